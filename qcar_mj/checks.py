@@ -37,3 +37,35 @@ def nonnegative(owner: str, name: str, value: object) -> float:
     if number < 0.0:
         raise InputError(f"{owner}: {name} must be >= 0, got {number!r}")
     return number
+
+
+def integer(owner: str, name: str, value: object) -> int:
+    """An integer (a bool or a float with an integral value is refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InputError(f"{owner}: {name} must be an integer, got {value!r}")
+    return int(value)
+
+
+def boolean(owner: str, name: str, value: object) -> bool:
+    """true or false (a string such as "no" or a number is refused, not converted)."""
+    if not isinstance(value, bool | np.bool_):
+        raise InputError(f"{owner}: {name} must be true or false, got {value!r}")
+    return bool(value)
+
+
+def text(owner: str, name: str, value: object, *, non_empty: bool = False) -> str:
+    """A string (a table, list or number is refused)."""
+    if not isinstance(value, str):
+        raise InputError(f"{owner}: {name} must be a string, got {value!r}")
+    if non_empty and not value.strip():
+        raise InputError(f"{owner}: {name} must not be empty")
+    return value
+
+
+def choice(owner: str, name: str, value: object, allowed: tuple[str, ...]) -> str:
+    """One of ``allowed`` (case-sensitive)."""
+    if not isinstance(value, str) or value not in allowed:
+        raise InputError(
+            f"{owner}: unknown {name} {value!r} (allowed: {', '.join(allowed)})"
+        )
+    return value

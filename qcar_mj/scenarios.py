@@ -52,14 +52,16 @@ Every unknown table or key, and every bad value, is an `InputError` naming it.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from qcar_mj.checks import finite, text
+from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS, make_controller
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile, NoDelay, delay_from_config
+from qcar_mj.inputs.files import bundled_or_path, read_toml
 from qcar_mj.inputs.road_config import tracks_from_config
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads
@@ -141,26 +143,14 @@ def bundled_scenarios() -> tuple[str, ...]:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A bundled scenario by name (``"paper-1"``) or a TOML file by path."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        candidate = bundled_dir() / f"{name_or_path}.toml"
-        if not candidate.is_file():
-            raise InputError(
-                f"unknown scenario '{name_or_path}' (bundled: {', '.join(bundled_scenarios())};"
-                " or give a path to a .toml file)"
-            )
-        path = candidate
-    if not path.is_file():
-        raise InputError(f"scenario file not found: {path}")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a UTF-8 text file") from None
-    try:
-        table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    """A bundled scenario by name (``"paper-1"``) or a TOML file by path.
+
+    Raises:
+        InputError: an unknown name, a file that cannot be read as UTF-8 TOML
+            (`qcar_mj.inputs.files`), or any bad table, key or value (named).
+    """
+    path = bundled_or_path(name_or_path, ".toml", bundled_dir(), "scenario", bundled_scenarios)
+    table, text = read_toml(path, "scenario file")
     try:
         return parse_scenario(table, base_dir=path.parent, default_name=path.stem,
                               source_text=text, source_path=str(path))  # fmt: skip
@@ -176,17 +166,32 @@ def parse_scenario(
     source_text: str = "",
     source_path: str = "",
 ) -> Scenario:
-    """Build a `Scenario` from a parsed TOML mapping (see the module docstring)."""
+    """Build a `Scenario` from a parsed TOML mapping (see the module docstring).
+
+    Everything is checked here, before any run: types strictly (a boolean is not a
+    number, a string is not a boolean), every key of every table, the options of every
+    controller given options (also those not run), the run's size against the
+    ``[sim]`` limits at the model's timestep, and the metrics window against the run.
+    """
+    if not table:
+        raise InputError(
+            "the scenario is empty: it needs at least one table, e.g. [road] or [sim] "
+            "(the bundled paper-1 is a complete example)"
+        )
     _check_keys("scenario", table, _TABLES)
+    name = text("scenario", "name", table.get("name", default_name), non_empty=True)
+    description = text("scenario", "description", table.get("description", ""))
     base_dir = base_dir or Path.cwd()
     vehicle = dict(_table(table, "vehicle"))
-    model = vehicle.pop("model", "quarter_car")
-    if not isinstance(model, str):
-        raise InputError(f"[vehicle] model must be a string, got {model!r}")
+    model = text("[vehicle]", "model", vehicle.pop("model", "quarter_car"), non_empty=True)
     if model.endswith(".xml") and not Path(model).is_absolute():
         model = str(base_dir / model)
-    disturbance = disturbance_from_config(vehicle.pop("disturbance", None))
-    model_params = _model_params(model)
+    disturbance_table = vehicle.pop("disturbance", None)
+    if disturbance_table is not None and not isinstance(disturbance_table, Mapping):
+        raise InputError("[vehicle] disturbance must be a table like [vehicle.disturbance]")
+    disturbance = disturbance_from_config(disturbance_table)
+    model_vehicle = load_vehicle(resolve_model_path(model))  # the file's own values
+    model_params = model_vehicle.params
     plant_overrides = parse_overrides(vehicle, "[vehicle]")
     model_params.replace(**plant_overrides)  # names the bad key early
     corners = model_params.corner_names
@@ -197,10 +202,16 @@ def parse_scenario(
 
     controller = dict(_table(table, "controller"))
     _check_keys("[controller]", controller, _CONTROLLER_KEYS)
+    controller_name = controller.get("name", "smc")
+    if not isinstance(controller_name, str) or controller_name not in CONTROLLER_NAMES:
+        raise InputError(
+            f"[controller] name: unknown controller {controller_name!r} "
+            f"(allowed: {', '.join(CONTROLLER_NAMES)})"
+        )
     estimate = controller.get("delay_estimate", "true")
-    if estimate == "true":
+    if isinstance(estimate, str) and estimate == "true":
         delay_estimates = delays
-    elif estimate == "none":
+    elif isinstance(estimate, str) and estimate == "none":
         delay_estimates = (NoDelay(),) * len(corners)
     elif isinstance(estimate, Mapping):
         delay_estimates = _delays("[controller] delay_estimate", estimate, corners)
@@ -212,30 +223,45 @@ def parse_scenario(
     if not isinstance(nominal, Mapping):
         raise InputError("[controller] nominal must be a table of parameter overrides")
     nominal = parse_overrides(nominal, "[controller] nominal")
-    model_params.replace(**nominal)
+    nominal_params = model_params.replace(**nominal)
     options = controller.get("options", {})
-    if not isinstance(options, Mapping) or not all(
-        isinstance(v, Mapping) for v in options.values()
-    ):
-        raise InputError("[controller.options.<name>] must be tables of options")
+    if not isinstance(options, Mapping):
+        raise InputError("[controller] options must be a table of [controller.options.<name>]")
+    for key, value in options.items():
+        if key not in OPTIONS:
+            raise InputError(
+                f"[controller.options] unknown controller '{key}' "
+                f"(allowed: {', '.join(CONTROLLER_NAMES)})"
+            )
+        if not isinstance(value, Mapping):
+            raise InputError(f"[controller.options.{key}] must be a table of options")
+    if "delay_estimate_s" in options.get("smc", {}) and "delay_estimate" in controller:
+        raise InputError(
+            "[controller] delay_estimate and [controller.options.smc] delay_estimate_s both "
+            "give the SMC's delay estimate: keep one"
+        )
+    for key, value in options.items():  # every controller given options, run or not
+        try:
+            make_controller(key, nominal_params, delay_estimates, value)
+        except InputError as exc:
+            raise InputError(f"[controller.options.{key}] {exc}") from None
 
     sim = dict(_table(table, "sim"))
     _check_keys("[sim]", sim, _SIM_KEYS)
     window = sim.pop("metrics_window_s", None)
-    if window is not None:
-        if not (isinstance(window, list) and len(window) == 2 and window[0] < window[1]):
-            raise InputError(f"[sim] metrics_window_s must be [start, end], got {window!r}")
-        window = (float(window[0]), float(window[1]))
     settings = SimSettings(**sim)
+    settings.check_steps(settings.timestep_s or float(model_vehicle.model.opt.timestep))
+    if window is not None:
+        window = _metrics_window(window, settings.duration_s)
     return Scenario(
-        name=str(table.get("name", default_name)),
-        description=str(table.get("description", "")),
+        name=name,
+        description=description,
         model=model,
         plant_overrides=plant_overrides,
         disturbance=disturbance if disturbance is not None else NoDisturbance(),
         tracks=tracks,
         delays=delays,
-        controller=str(controller.get("name", "smc")),
+        controller=controller_name,
         delay_estimates=delay_estimates,
         nominal_overrides=nominal,
         controller_options={k: dict(v) for k, v in options.items()},
@@ -247,9 +273,18 @@ def parse_scenario(
     )
 
 
-def _model_params(model: str) -> VehicleParams:
-    """The parameters of the model file (compiled once, without overrides)."""
-    return load_vehicle(resolve_model_path(model)).params
+def _metrics_window(window: Any, duration_s: float) -> tuple[float, float]:
+    """[start, end] (s) with 0 <= start < end <= duration_s."""
+    where = "[sim] metrics_window_s"
+    if not isinstance(window, list) or len(window) != 2:
+        raise InputError(f"{where} must be [start_s, end_s], got {window!r}")
+    start, end = (finite("[sim]", f"metrics_window_s[{i}]", v) for i, v in enumerate(window))
+    if not 0.0 <= start < end <= duration_s * (1 + 1e-12):
+        raise InputError(
+            f"{where} = [{start:g}, {end:g}] must lie within the run, 0 <= start < end <= "
+            f"duration_s = {duration_s:g}"
+        )
+    return start, end
 
 
 def _delays(
@@ -259,7 +294,10 @@ def _delays(
     if not table:
         return (NoDelay(),) * len(corners)
     if "type" in table:
-        shared = delay_from_config(table)
+        try:
+            shared = delay_from_config(table)
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from None
         return (shared,) * len(corners)
     unknown = [key for key in table if key not in corners]
     if unknown:

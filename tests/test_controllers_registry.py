@@ -77,7 +77,7 @@ def test_hinf_gain_option_and_skyhook_options():
         ("smc", {"boundary_layer": [0.1, 0.2]}, "boundary_layer"),
         ("hinf", {"gain": [1, 2, 3]}, "gain"),
         ("hinf", {"gain": [1, 2, 3, 4], "travel_limit_m": 0.1}, "travel_limit_m"),
-        ("lqr", {"travel_limit_m": -0.1}, "travel_m"),
+        ("lqr", {"travel_limit_m": -0.1}, "travel_limit_m"),
         ("passive", {"k1": 1.0}, "k1"),
         ("skyhook", {"c_sky_N_s_per_m": 1000.0, "damping_ratio": 0.5}, "damping_ratio"),
     ],

@@ -594,7 +594,7 @@ def test_config_csv_paths(tmp_path):
         {"type": "csv", "path": absolute, "speed_m_per_s": 1.0}, base_dir="/nonexistent"
     )
     assert road.source == absolute
-    with pytest.raises(ValueError, match=r"road: .*missing\.csv.*not found"):
+    with pytest.raises(ValueError, match=r"road: road profile file not found: .*missing\.csv"):
         road_from_config({"type": "csv", "path": "missing.csv", "speed_m_per_s": 1.0}, tmp_path)
 
 

@@ -144,11 +144,17 @@ def test_model_options_are_restored_after_a_run():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"duration_s": 0.0}, "duration_s must be a positive"),
-        ({"control_rate_hz": math.nan}, "control_rate_hz must be a positive"),
+        ({"duration_s": 0.0}, "duration_s must be > 0"),
+        ({"control_rate_hz": math.nan}, "control_rate_hz must be finite"),
+        ({"duration_s": True}, "duration_s must be a number, got True"),
+        ({"split_at_jumps": "no"}, "split_at_jumps must be true or false, got 'no'"),
         ({"duration_s": 0.0015, "control_rate_hz": 1000.0}, "not a whole number"),
         ({"integrator": "rk45"}, "unknown integrator"),
-        ({"force_limit_N": -1.0}, "force_limit_N must be a positive"),
+        ({"integrator": ["rk4"]}, "integrator must be a string"),
+        ({"force_limit_N": -1.0}, "force_limit_N must be > 0"),
+        ({"duration_s": 1e9}, r"1e\+12 samples, more than max_samples"),
+        ({"timestep_s": 1e-12}, r"5e\+12 physics steps, more than max_steps"),
+        ({"max_samples": 1.5}, "max_samples must be an integer"),
     ],
 )
 def test_bad_settings_are_named(kwargs, message):

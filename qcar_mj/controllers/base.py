@@ -65,6 +65,8 @@ class Controller(Protocol):
             (e.g. sliding variables), each one value per corner; empty if none.
         internal_units: their units, in the same order (optional: a law without it has
             its internals recorded without units).
+        history_needed_s: how far back (s) the law reads its own output through the
+            `CommandHistory` (optional, default 0): the delay queues keep at least that.
     """
 
     name: str

@@ -92,11 +92,13 @@ def _numbers(name: str, key: str, value: Any, count: int | None = None) -> list[
 
 
 def _limits(name: str, options: Mapping[str, Any]) -> DesignLimits | None:
-    given = {
-        field: _number(name, key, options[key])
-        for key, field in _LIMIT_OPTIONS.items()
-        if key in options
-    }
+    given = {}
+    for key, field in _LIMIT_OPTIONS.items():
+        if key in options:
+            value = _number(name, key, options[key])
+            if value <= 0.0:
+                raise InputError(f"controller '{name}': option '{key}' must be > 0, got {value}")
+            given[field] = value
     if not given:
         return None
     try:
@@ -218,9 +220,12 @@ def _make_smc(
         else:
             layer = _numbers(name, "boundary_layer", value, 4)
     if "delay_estimate_s" in options:
-        delay_estimate = ConstantDelay(
-            _number(name, "delay_estimate_s", options["delay_estimate_s"])
-        )
+        estimate_s = _number(name, "delay_estimate_s", options["delay_estimate_s"])
+        if estimate_s < 0.0:
+            raise InputError(
+                f"controller 'smc': option 'delay_estimate_s' must be >= 0 s, got {estimate_s}"
+            )
+        delay_estimate = ConstantDelay(estimate_s)
     sign = _number(name, "z4_zu_sign", options.get("z4_zu_sign", 1.0))
     return SlidingModeController(
         nominal, delay_estimate, boundary_layer=layer, z4_zu_sign=sign, **gains

@@ -265,6 +265,11 @@ class SlidingModeController:
         """The delay estimate of the first corner (all corners' for a shared profile)."""
         return self.delay_estimates[0]
 
+    @property
+    def history_needed_s(self) -> float:
+        """How far back (s) the law reads its own output: the longest ĥ."""
+        return max(e.max_delay_s for e in self.delay_estimates)
+
     def reset(self) -> None:
         self._latest = np.zeros_like(self._latest)
 

@@ -429,6 +429,8 @@ _CONFIG_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 def _config_number(key: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError(f"delay: key {key!r} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise InputError(f"delay: key {key!r} must be finite, got {value!r}")
     return float(value)
 
 
@@ -452,7 +454,7 @@ def delay_from_config(table: Mapping[str, Any]) -> DelayProfile:
             f"delay: missing key 'type' (allowed: {', '.join(map(repr, _CONFIG_KEYS))})"
         )
     kind = table["type"]
-    if kind not in _CONFIG_KEYS:
+    if not isinstance(kind, str) or kind not in _CONFIG_KEYS:
         raise InputError(
             f"delay: unknown type {kind!r} (allowed: {', '.join(map(repr, _CONFIG_KEYS))})"
         )

@@ -51,6 +51,8 @@ ISO8608_DEFAULT_N_MAX_CYCLES_PER_M = 2.83
 #: underestimates the band variance by about Δn² / (12 n_min²): 0.55 % (0.27 % in RMS);
 #: the scalar call costs about 18 µs (cost ∝ n_components).
 ISO8608_DEFAULT_N_COMPONENTS = 1000
+#: The most sinusoids accepted: about 2 ms per evaluation, a 5 s run of ≈ 40 s.
+ISO8608_MAX_N_COMPONENTS = 100_000
 
 #: Elements per block when the vectorised ISO profile is evaluated (bounds the memory of
 #: the (n_times, n_components) phase matrix to a few MB).
@@ -169,8 +171,11 @@ class IsoRoad(Road):
             _set(self, name, int(value))
         if self.seed < 0:
             raise InputError(f"{owner}: seed must be >= 0, got {self.seed!r}")
-        if self.n_components < 1:
-            raise InputError(f"{owner}: n_components must be >= 1, got {self.n_components!r}")
+        if not 1 <= self.n_components <= ISO8608_MAX_N_COMPONENTS:
+            raise InputError(
+                f"{owner}: n_components must be in 1 .. {ISO8608_MAX_N_COMPONENTS}, got "
+                f"{self.n_components!r} (each evaluation costs ∝ n_components)"
+            )
         n_min, n_max = _check_band(owner, self.n_min_cycles_per_m, self.n_max_cycles_per_m)
         _set(self, "n_min_cycles_per_m", n_min)
         _set(self, "n_max_cycles_per_m", n_max)

@@ -16,6 +16,7 @@ from scipy.interpolate import CubicSpline
 
 from qcar_mj.checks import positive
 from qcar_mj.errors import InputError
+from qcar_mj.inputs.files import MAX_CSV_BYTES, read_text
 from qcar_mj.inputs.roads import Road, _as_times, _set
 
 __all__ = ["MEASURED_MIN_ROWS", "MeasuredRoad"]
@@ -127,18 +128,7 @@ class MeasuredRoad(Road):
         `from_csv`; every row must have the same number of columns.
         """
         file = Path(path)
-        try:
-            if not file.is_file():
-                raise InputError(
-                    f"{file}: road profile file not found"
-                    if not file.exists()
-                    else f"{file}: road profile is not a regular file"
-                )
-            text = file.read_text(encoding="utf-8-sig")
-        except UnicodeDecodeError:
-            raise InputError(f"{file}: road profile is not UTF-8 text") from None
-        except OSError as exc:
-            raise InputError(f"{file}: cannot read road profile ({exc.strerror})") from None
+        text = read_text(file, "road profile file", MAX_CSV_BYTES)
         distance: list[float] = []
         heights: list[list[float]] = []
         width: int | None = None

@@ -192,6 +192,8 @@ def _roads_from_config(
 
     try:
         if cls is MeasuredRoad:
+            if not kwargs["path"].strip():
+                raise InputError("key 'path' for type 'csv' must not be empty")
             path = Path(kwargs["path"])
             if not path.is_absolute() and base_dir is not None:
                 path = Path(base_dir) / path

@@ -27,10 +27,11 @@ import mujoco
 import numpy as np
 
 import qcar_mj
+from qcar_mj.checks import boolean, choice, integer, positive, text
 from qcar_mj.controllers.base import Controller, Measurement
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile, NoDelay
-from qcar_mj.inputs.delay_queue import ActuatorQueues, DelayedActuator
+from qcar_mj.inputs.delay_queue import DEFAULT_HISTORY_MARGIN_S, ActuatorQueues, DelayedActuator
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads, unique_roads
 from qcar_mj.sim.stepping import IntervalStepper
@@ -40,6 +41,11 @@ from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
 from qcar_mj.vehicle.model import INTEGRATORS, Vehicle
 from qcar_mj.vehicle.plant import Plant
 
+#: The largest run accepted by default (`SimSettings.max_samples`, ``max_steps``): 1000 s
+#: at 1 kHz control (≈ 150 MB of trajectory for a quarter car, 4× for a full car) and
+#: 10⁴ s of 1 ms physics steps.
+MAX_SAMPLES = 1_000_001
+MAX_STEPS = 10_000_000
 #: Events closer than this are merged (s): far below any physics timestep.
 EVENT_MERGE_TOLERANCE_S = 1e-12
 
@@ -63,6 +69,9 @@ class SimSettings:
             |z_s'|, |z_u'|; a quarter car beyond them is not a suspension any more.
         max_force_N: divergence bound on the controller output |u|; MuJoCo itself
             replaces a ctrl above 1e10 by zero with only a warning, which would hide it.
+        max_samples, max_steps: the largest run accepted, in samples (control periods
+            + 1) and in physics steps (duration / timestep, before any splitting); a run
+            beyond them is refused before it starts (raise them to allow it).
     """
 
     duration_s: float = 5.0
@@ -75,30 +84,53 @@ class SimSettings:
     max_displacement_m: float = 10.0
     max_velocity_m_per_s: float = 1000.0
     max_force_N: float = 1e9
+    max_samples: int = MAX_SAMPLES
+    max_steps: int = MAX_STEPS
 
     def __post_init__(self) -> None:
         for name in (
             "duration_s", "control_rate_hz", "max_displacement_m", "max_velocity_m_per_s",
             "max_force_N",
         ):  # fmt: skip
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise InputError(f"sim: {name} must be a positive number, got {value!r}")
+            positive("sim", name, getattr(self, name))
         for name in ("timestep_s", "force_limit_N"):
-            value = getattr(self, name)
-            if value is not None and not (
-                isinstance(value, int | float) and math.isfinite(value) and value > 0
-            ):
-                raise InputError(f"sim: {name} must be a positive number, got {value!r}")
-        if self.integrator is not None and self.integrator.lower() not in INTEGRATORS:
-            raise InputError(
-                f"sim: unknown integrator '{self.integrator}' (allowed: {', '.join(INTEGRATORS)})"
-            )
+            if getattr(self, name) is not None:
+                positive("sim", name, getattr(self, name))
+        for name in ("split_at_jumps", "locate_damper_kinks"):
+            boolean("sim", name, getattr(self, name))
+        for name in ("max_samples", "max_steps"):
+            if integer("sim", name, getattr(self, name)) < 1:
+                raise InputError(f"sim: {name} must be >= 1, got {getattr(self, name)!r}")
+        if self.integrator is not None:
+            choice("sim", "integrator", text("sim", "integrator", self.integrator).lower(),
+                   tuple(INTEGRATORS))  # fmt: skip
         periods = self.duration_s * self.control_rate_hz
+        if periods + 1 > self.max_samples:
+            raise InputError(
+                f"sim: duration_s × control_rate_hz = {self.duration_s:g} s × "
+                f"{self.control_rate_hz:g} Hz is {periods + 1:.3g} samples, more than "
+                f"max_samples = {self.max_samples} (raise [sim] max_samples to allow it)"
+            )
         if abs(periods - round(periods)) > 1e-6 * max(1.0, periods):
             raise InputError(
                 f"sim: duration_s = {self.duration_s} is not a whole number of control "
                 f"periods (1/{self.control_rate_hz} s)"
+            )
+        if self.timestep_s is not None:
+            self.check_steps(self.timestep_s)
+
+    def check_steps(self, timestep_s: float) -> None:
+        """Refuse a run of more than ``max_steps`` physics steps of ``timestep_s`` (s).
+
+        Raises:
+            InputError: naming duration_s, timestep_s and max_steps.
+        """
+        steps = self.duration_s / timestep_s
+        if steps > self.max_steps:
+            raise InputError(
+                f"sim: duration_s / timestep_s = {self.duration_s:g} s / {timestep_s:g} s is "
+                f"{steps:.3g} physics steps, more than max_steps = {self.max_steps} "
+                "(raise [sim] max_steps to allow it)"
             )
 
     @property
@@ -223,8 +255,20 @@ def simulate(
     disturbance = disturbance if disturbance is not None else NoDisturbance()
     initial_state = initial_state or InitialState()
     model = vehicle.model
+    settings.check_steps(settings.timestep_s or float(model.opt.timestep))
     data = mujoco.MjData(model)
-    queues = ActuatorQueues([DelayedActuator(profile) for profile in delays])
+    # The history covers the longest look-back of any reader: the plant's delay and the
+    # controller's estimate (the SMC integrates its own output over [t - ĥ, t]).
+    look_back_s = float(getattr(controller, "history_needed_s", 0.0))
+    queues = ActuatorQueues(
+        [
+            DelayedActuator(
+                profile,
+                history_s=max(profile.max_delay_s, look_back_s) + DEFAULT_HISTORY_MARGIN_S,
+            )
+            for profile in delays
+        ]
+    )
     plant = Plant(vehicle, roads.roads, queues.queues, disturbance)
     distinct_roads, road_index = unique_roads(roads.roads)
     controller.reset()

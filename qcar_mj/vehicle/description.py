@@ -45,14 +45,15 @@ Every unknown table or key, and every bad value, is an `InputError` naming it.
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
-import tomllib
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from qcar_mj.errors import InputError
+from qcar_mj.inputs.files import bundled_or_path, read_toml
 from qcar_mj.vehicle.params import (
     CORNER_KEYS,
     AntiRollBar,
@@ -113,23 +114,13 @@ def bundled_descriptions() -> tuple[str, ...]:
 
 def load_description(name_or_path: str | Path) -> VehicleDescription:
     """A bundled description by name (``"full_car"``) or a TOML file by path."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        candidate = bundled_descriptions_dir() / f"{name_or_path}.toml"
-        if not candidate.is_file():
-            raise InputError(
-                f"unknown vehicle description '{name_or_path}' (bundled: "
-                f"{', '.join(bundled_descriptions())}; or give a path to a .toml file)"
-            )
-        path = candidate
-    if not path.is_file():
-        raise InputError(f"vehicle description not found: {path}")
-    try:
-        table = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML: {exc}") from None
+    path = bundled_or_path(
+        name_or_path, ".toml", bundled_descriptions_dir(), "vehicle description",
+        bundled_descriptions,
+    )  # fmt: skip
+    table, _ = read_toml(path, "vehicle description")
+    if not table:
+        raise InputError(f"vehicle description {path.name} is empty")
     try:
         description = parse_description(table, default_name=path.stem)
     except InputError as exc:
@@ -191,7 +182,12 @@ def parse_description(
         for key in ("left", "right"):
             if not isinstance(bar.get(key), str):
                 raise InputError(f"[anti_roll_bars.{axle}] needs {key} (a corner name)")
-        bars.append(AntiRollBar(axle, bar["left"], bar["right"], bar.get("k_N_m_per_rad", 0.0)))
+        stiffness = bar.get("k_N_m_per_rad", 0.0)
+        try:
+            bars.append(AntiRollBar(axle, bar["left"], bar["right"], stiffness))
+        except InputError as exc:
+            where = f"[anti_roll_bars.{axle}] k_N_m_per_rad = {stiffness!r}"
+            raise InputError(f"{where}: {exc}") from None
     params = VehicleParams(
         m_s=chassis["m_s"], corners=tuple(corners), dofs=tuple(dofs),
         anti_roll_bars=tuple(bars), **inertias,
@@ -211,10 +207,10 @@ def parse_description(
     sim = _table(table, "sim")
     _check_keys("[sim]", sim, {"timestep_s", "integrator"})
     timestep = _plain_number("[sim] timestep_s", sim.get("timestep_s", 0.001))
-    if not timestep > 0:
-        raise InputError(f"[sim] timestep_s must be > 0, got {timestep}")
+    if not (math.isfinite(timestep) and timestep > 0):
+        raise InputError(f"[sim] timestep_s must be a finite number > 0, got {timestep}")
     integrator = sim.get("integrator", "rk4")
-    if integrator not in INTEGRATORS:
+    if not isinstance(integrator, str) or integrator not in INTEGRATORS:
         raise InputError(f"[sim] integrator must be one of {', '.join(INTEGRATORS)}, "
                          f"got {integrator!r}")  # fmt: skip
     for key in ("description", "source"):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 
 from qcar_mj.errors import InputError
 
@@ -123,9 +124,11 @@ def disturbance_from_config(table: dict | None) -> Disturbance:
     """Build F_l from a TOML table ``{type = "none" | "sinusoidal" | "coulomb", ...}``."""
     if not table:
         return NoDisturbance()
+    if not isinstance(table, Mapping):
+        raise InputError(f"disturbance: expected a table, got {table!r}")
     table = dict(table)
     kind = table.pop("type", None)
-    if kind not in _DISTURBANCE_TYPES:
+    if not isinstance(kind, str) or kind not in _DISTURBANCE_TYPES:
         raise InputError(
             f"disturbance: unknown type {kind!r} (allowed: {', '.join(_DISTURBANCE_TYPES)})"
         )

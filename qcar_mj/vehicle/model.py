@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from qcar_mj.errors import InputError
+from qcar_mj.inputs.files import MAX_TEXT_BYTES, bundled_or_path, check_readable
 from qcar_mj.vehicle import callbacks
 from qcar_mj.vehicle.builder import CHASSIS_JOINTS, build_spec
 from qcar_mj.vehicle.description import VehicleDescription
@@ -68,18 +69,14 @@ def bundled_models() -> tuple[str, ...]:
 
 
 def resolve_model_path(name_or_path: str | Path) -> Path:
-    """A bundled model name (``"quarter_car"``) or a path to an MJCF file."""
-    candidate = Path(name_or_path)
-    if candidate.suffix == ".xml" or candidate.is_file():
-        if not candidate.is_file():
-            raise InputError(f"model file not found: {candidate}")
-        return candidate
-    bundled = models_dir() / f"{name_or_path}.xml"
-    if not bundled.is_file():
-        raise InputError(
-            f"unknown vehicle model '{name_or_path}' (bundled: {', '.join(bundled_models())})"
-        )
-    return bundled
+    """A bundled model name (``"quarter_car"``) or a path to an MJCF ``.xml`` file.
+
+    Raises:
+        InputError: an unknown name, or a path that is not a readable regular file
+            (`qcar_mj.inputs.files.check_readable`).
+    """
+    path = bundled_or_path(name_or_path, ".xml", models_dir(), "vehicle model", bundled_models)
+    return check_readable(path, "model file", MAX_TEXT_BYTES)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,12 +172,16 @@ def load_vehicle(
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except ValueError as exc:
-        raise InputError(f"{path}: MuJoCo could not read it: {exc}") from None
-    model = _compile(spec, path)
+        raise InputError(f"{path}: MuJoCo could not read it: {one_line(exc)}") from None
+    try:
+        model = _compile(spec, path)
+        params = read_params(model, path)  # the corners, chassis dofs and parameters
+    except InputError as exc:  # every message about the file names it
+        raise InputError(exc if path.name in str(exc) else f"{path}: {exc}") from None
     if overrides:
         # Overrides go into the file's own spec before compiling again: changing
         # body_mass of a compiled model is not enough (MuJoCo keeps derived constants).
-        params = read_params(model, path).replace(**dict(overrides))
+        params = params.replace(**dict(overrides))
         _apply_to_spec(spec, path, params)
         model = _compile(spec, path)
     return _finish(model, path, timestep_s, integrator)
@@ -205,7 +206,12 @@ def _compile(spec: mujoco.MjSpec, path: Path) -> mujoco.MjModel:
     try:
         return spec.compile()
     except ValueError as exc:
-        raise InputError(f"{path}: MuJoCo could not compile it: {exc}") from None
+        raise InputError(f"{path}: MuJoCo could not compile it: {one_line(exc)}") from None
+
+
+def one_line(exc: BaseException) -> str:
+    """MuJoCo's message in one line (it puts the element and line on lines of their own)."""
+    return "; ".join(part.strip() for part in str(exc).splitlines() if part.strip())
 
 
 def _finish(
