@@ -18,3 +18,8 @@ class CallbackConflictError(RuntimeError):
 
 class ViewerError(RuntimeError):
     """The Rerun viewer is not installed or could not be started."""
+
+
+class OutputError(RuntimeError):
+    """An output file could not be written (disk full, folder gone, ...): the command
+    line reports it in one line and exits 1, after keeping whatever else it could."""

@@ -38,9 +38,12 @@ data sent so far but has no RRD footer: the viewer opens it, and ``rerun rrd ver
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
 import re
+import shutil
 import time
 import uuid
 import warnings
@@ -54,10 +57,12 @@ import numpy as np
 import rerun as rr
 
 import qcar_mj
-from qcar_mj.errors import InputError
+from qcar_mj.errors import InputError, OutputError
 from qcar_mj.inputs.tracks import CornerRoads
+from qcar_mj.outputs import temporary_path
 from qcar_mj.recording import layout as lay
 from qcar_mj.recording.content import context_markdown, format_value, metrics_markdown
+from qcar_mj.recording.file_pump import FilePump, pipes_available
 from qcar_mj.recording.layout import (
     ANGLES,
     CONTROLLER_ROOT,
@@ -87,6 +92,10 @@ _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 SEND_INTERVAL_S = 0.1
 #: Longest wait for a live viewer to take the data at a flush (s).
 LIVE_FLUSH_TIMEOUT_S = 1.0
+#: Longest wait for the file writer at a flush (s): a local disk takes milliseconds.
+FILE_FLUSH_TIMEOUT_S = 10.0
+#: Less free space than this (bytes) after a failed write is reported as a full disk.
+FULL_DISK_BYTES = 1 << 20
 #: Status-text levels.
 LEVEL_INFO, LEVEL_WARN, LEVEL_ERROR = "INFO", "WARN", "ERROR"
 #: Colours (RGB) of the runs of a study, by controller, and of corners in a single run.
@@ -198,9 +207,27 @@ class Recording:
         if spawn:
             spawn_viewer(self.rerun_stream)
             sinks.append(rr.GrpcSink())
+        #: why the file could not be written (disk full, ...), or None: the recording
+        #: then stops writing, the run goes on, and `close` raises `OutputError`
+        self.failure: str | None = None
+        self._writing: Path | None = None
+        #: the thread that writes the file from Rerun's pipe (`file_pump`: Rerun's own
+        #: writer hangs after a failed write), or None where there are no named pipes
+        self._pump: FilePump | None = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(self.path))
+            # written under a temporary name, renamed at `close` (`qcar_mj.outputs`)
+            self._writing = temporary_path(self.path)
+            if pipes_available():
+                try:
+                    self._pump = FilePump(self._writing)
+                except OSError as exc:
+                    raise OutputError(
+                        f"recording {self.path} not written: {exc.strerror or exc}"
+                    ) from None
+                sinks.append(rr.FileSink(self._pump.pipe))
+            else:
+                sinks.append(rr.FileSink(self._writing))
         self.rerun_stream.set_sinks(*sinks, default_blueprint=self._blueprint())
         if recording_name is not None:
             self.rerun_stream.send_recording_name(recording_name)
@@ -326,6 +353,8 @@ class Recording:
         in rad where the vehicle has them (`validation_differences`).
         """
         self._check_open()
+        if self.failure is not None:  # the file cannot be written: stop sending
+            return
         layout = self._layout(run_path)
         root = f"{RUNS_ROOT}/{layout.entity_path}"
         t_s = np.asarray(t_s, dtype=float)
@@ -390,6 +419,8 @@ class Recording:
         from qcar_mj.analysis.metrics import metric_unit
 
         self._check_open()
+        if self.failure is not None:  # the file cannot be written: stop sending
+            return
         layout = self._layout(run_path)
         by_run = self._metrics.setdefault(layout.group, {})
         by_run[layout.label] = dict(metrics)
@@ -415,6 +446,8 @@ class Recording:
         """A static markdown document at ``summary/<name>`` (the study's and the
         validation's summaries: ``tables``, ``claims``, ``lyapunov``, ``validation``)."""
         self._check_open()
+        if self.failure is not None:  # the file cannot be written: stop sending
+            return
         self.rerun_stream.log(
             f"{SUMMARY_ROOT}/{name}",
             rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN),
@@ -449,6 +482,35 @@ class Recording:
                 self._flush()
             finally:
                 self.rerun_stream.disconnect()
+                self._join_pump()
+                self._finish_file()
+        if self.failure is not None and reason is None:
+            raise OutputError(self.failure)
+
+    def _join_pump(self) -> None:
+        """Wait for the file's writer thread to write the end of the stream."""
+        if self._pump is None:
+            return
+        if not self._pump.join(FILE_FLUSH_TIMEOUT_S) and self.failure is None:
+            self._writing_failed(f"the file was not finished within {FILE_FLUSH_TIMEOUT_S} s")
+        self._check_pump()
+
+    def _check_pump(self) -> None:
+        if self._pump is not None and self._pump.error is not None and self.failure is None:
+            self._writing_failed(self._pump.error.strerror or str(self._pump.error))
+
+    def _finish_file(self) -> None:
+        """Rename the complete file over the target, or remove what a failed write left."""
+        if self._writing is None:
+            return
+        if self.failure is not None:
+            with contextlib.suppress(OSError):
+                self._writing.unlink()
+            return
+        try:
+            os.replace(self._writing, self.path)
+        except OSError as exc:
+            self.failure = f"recording {self.path} not written: {exc.strerror or exc}"
 
     @property
     def closed(self) -> bool:
@@ -457,16 +519,33 @@ class Recording:
     # -- internals -----------------------------------------------------------------------
 
     def _flush(self) -> None:
-        """Flush every sink. A live viewer that stops answering is warned about once and
-        no longer waited for; the file (if any) keeps being written."""
-        if not self._live:
-            self.rerun_stream.flush()
-        elif not self._live_lost:
-            try:
-                self.rerun_stream.flush(timeout_sec=LIVE_FLUSH_TIMEOUT_S)
-            except RuntimeError as exc:
+        """Flush every sink, never for longer than a timeout.
+
+        A live viewer that stops answering is warned about once and no longer waited for
+        (the file, if any, keeps being written). A file that cannot be written (its
+        writer stopped: disk full, file system gone; or a flush that timed out) sets
+        `failure`: nothing more is sent, and the run goes on.
+        """
+        self._check_pump()
+        if self.failure is not None or (self._live and self._live_lost):
+            return
+        timeout_s = LIVE_FLUSH_TIMEOUT_S if self._live else FILE_FLUSH_TIMEOUT_S
+        try:
+            self.rerun_stream.flush(timeout_sec=timeout_s)
+        except RuntimeError as exc:
+            if self._live and "File-writer" not in str(exc):
                 self._live_lost = True
                 warnings.warn(f"the Rerun viewer is not receiving data: {exc}", stacklevel=3)
+            else:
+                self._writing_failed(str(exc))
+
+    def _writing_failed(self, error: str) -> None:
+        reason = error
+        if self.path is not None:
+            with contextlib.suppress(OSError):
+                if shutil.disk_usage(self.path.parent).free < FULL_DISK_BYTES:
+                    reason = "no space left on the device"
+        self.failure = f"recording {self.path} not written: {reason}"
 
     def _check_open(self) -> None:
         if self._closed:
@@ -501,6 +580,8 @@ class Recording:
         return lay.single_run_blueprint(path, layout, extent(1))
 
     def _send_blueprint(self, force: bool = False) -> None:
+        if self.failure is not None:
+            return
         # A study's blueprint grows with every run and weighs ~100 kB: it is sent when a
         # new tab (scenario) opens and at the close, not after every run.
         if self.layout == "study" and not force:
@@ -645,6 +726,9 @@ class RunStream:
 
     def _send_pending(self) -> None:
         if not self._pending:
+            return
+        if self.recording.failure is not None:  # nothing more reaches the file
+            self._pending.clear()
             return
         block = (
             self._pending[0] if len(self._pending) == 1 else Trajectory.concatenate(self._pending)
@@ -792,6 +876,8 @@ class RunStream:
                 recording._send_blueprint()
 
     def _log_status(self, t_s: float, text: str, level: str) -> None:
+        if self.recording.failure is not None:
+            return
         self.recording.rerun_stream.send_columns(
             f"{self.root}/status",
             indexes=[_time_column(np.array([t_s]))],

@@ -10,6 +10,12 @@ from pathlib import Path
 import rerun as rr
 
 from qcar_mj.errors import InputError, ViewerError
+from qcar_mj.inputs.files import check_readable
+
+#: What every .rrd file starts with ("RRF" and the format version).
+RRD_MAGIC = b"RRF"
+#: A recording larger than this is refused by `view` (bytes).
+MAX_RRD_BYTES = 64 * 2**30
 
 _NO_VIEWER = (
     "the Rerun viewer ('rerun' command) was not found: install rerun-sdk in this "
@@ -25,12 +31,10 @@ def view(path: str | Path, *, wait: bool = True) -> subprocess.Popen:
         wait: block until the viewer is closed.
 
     Raises:
-        InputError: the file does not exist.
+        InputError: the file does not exist, or is not a Rerun recording.
         ViewerError: the viewer is not installed or could not start.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"recording not found: {path}")
+    path = check_recording_file(path)
     executable = viewer_executable()
     if executable is None:
         raise ViewerError(_NO_VIEWER)
@@ -44,6 +48,28 @@ def view(path: str | Path, *, wait: bool = True) -> subprocess.Popen:
             f"{path} with 'rerun {path}' on a machine with one)"
         )
     return process
+
+
+def check_recording_file(path: str | Path) -> Path:
+    """``path`` if it is a readable ``.rrd`` file that starts as Rerun's files do.
+
+    Raises:
+        InputError: naming the file: missing, not ``.rrd``, not a regular file, empty, or
+            without Rerun's header.
+    """
+    path = Path(path)
+    if path.suffix != ".rrd":
+        raise InputError(f"a recording must be a .rrd file: {path}")
+    path = check_readable(path, "recording", MAX_RRD_BYTES)
+    try:
+        with open(path, "rb") as file:
+            header = file.read(4)
+    except OSError as exc:
+        raise InputError(f"recording {path}: {exc.strerror or exc}") from None
+    if not header.startswith(RRD_MAGIC):
+        what = "empty" if not header else "not a Rerun recording (no RRF header)"
+        raise InputError(f"recording {path} is {what}")
+    return path
 
 
 def spawn_viewer(recording: rr.RecordingStream) -> None:

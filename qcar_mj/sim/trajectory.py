@@ -212,13 +212,22 @@ class Trajectory:
         return out
 
     def save(self, path: str | Path) -> Path:
-        """Write a ``.npz`` file (arrays as above plus ``metadata_json``)."""
+        """Write a ``.npz`` file (arrays as above plus ``metadata_json``), atomically:
+        under a temporary name, renamed when complete (`qcar_mj.outputs`).
+
+        Raises:
+            InputError: the name does not end in ``.npz``.
+            OutputError: the file could not be written (it is then left as it was).
+        """
+        from qcar_mj.outputs import atomic_output
+
         path = Path(path)
         if path.suffix != ".npz":
             raise InputError(f"trajectory file must end in .npz: {path}")
         meta = {**self.metadata, "status": self.status, "diagnostics": dict(self.diagnostics)}
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(path, **self.arrays(), **{_METADATA_KEY: np.array(json.dumps(meta))})
+        with atomic_output(path, "trajectory file") as temporary, open(temporary, "wb") as file:
+            np.savez(file, **self.arrays(), **{_METADATA_KEY: np.array(json.dumps(meta))})
         return path
 
     @classmethod

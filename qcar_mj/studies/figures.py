@@ -12,6 +12,7 @@ import importlib.util
 from collections.abc import Mapping
 from pathlib import Path
 
+from qcar_mj.outputs import atomic_output
 from qcar_mj.sim.trajectory import Trajectory
 
 #: The paper's figure numbers per scenario, in the order of `PANELS`.
@@ -62,7 +63,10 @@ def draw_scenario_figures(
         ax.legend(fontsize=8, loc="best")
         fig.tight_layout()
         path = out_dir / f"{prefix}{stem}_{scenario}.png"
-        fig.savefig(path)
-        plt.close(fig)
+        try:
+            with atomic_output(path, "figure") as temporary:
+                fig.savefig(temporary, format="png")
+        finally:
+            plt.close(fig)
         written.append(path)
     return written

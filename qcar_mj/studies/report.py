@@ -11,6 +11,8 @@ import numpy as np
 
 import qcar_mj
 from qcar_mj.controllers.hinf import HInfinityController
+from qcar_mj.errors import OutputError
+from qcar_mj.outputs import write_text
 from qcar_mj.scenarios import PAPER_SCENARIOS
 from qcar_mj.studies import figures
 from qcar_mj.studies.reproduce import (
@@ -102,12 +104,19 @@ def write_report(
         body = result.format_markdown().split("\n", 1)[1]  # drop its own heading
         lines += [f"### {scenario}", body, ""]
     lines += ["## Figures", ""]
+    failures: list[str] = []
     if figures.figures_available():
         for scenario in PAPER_SCENARIOS:
             runs = {c: o.trajectory for (s, c), o in reproduction.outcomes.items() if s == scenario}
             if not runs:
                 continue
-            for path in figures.draw_scenario_figures(scenario, runs, out_dir / "figures"):
+            try:
+                paths = figures.draw_scenario_figures(scenario, runs, out_dir / "figures")
+            except OutputError as exc:  # the report is still written, saying so
+                failures.append(str(exc))
+                lines += [f"(the figures of {scenario} could not be written: {exc})", ""]
+                continue
+            for path in paths:
                 lines.append(f"![{path.stem}](figures/{path.name})")
             lines.append("")
     else:
@@ -123,9 +132,11 @@ def write_report(
             f"Every run is in `{rrd_path.name}` (open with `qcar-mj view {rrd_path.name}`).",
             "",
         ]
-    path = out_dir / "report.md"
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
+    report = write_text(out_dir / "report.md", "\n".join(lines), "report")
+    if failures:
+        more = f" (and {len(failures) - 1} more scenarios)" if len(failures) > 1 else ""
+        raise OutputError(f"{failures[0]}{more}; {report} was written")
+    return report
 
 
 def _hinf_lines(settings: dict) -> list[str]:

@@ -205,9 +205,9 @@ def write_model(
     path = Path(path)
     if path.suffix != ".xml":
         raise InputError(f"model file must end in .xml: {path}")
-    text = model_xml(description, source_name)
-    path.write_text(text, encoding="utf-8")
-    return path
+    from qcar_mj.outputs import write_text
+
+    return write_text(path, model_xml(description, source_name), "model file")
 
 
 def _header(description: VehicleDescription, source_name: str | None) -> str:
