@@ -1,21 +1,31 @@
 """The command line: ``qcar-mj validate | run | reproduce | view | model``.
 
-Errors of use (a missing file, a bad key, an impossible parameter) exit with status 2
-and a one-line message on stderr naming the bad input, without a traceback.
+Exit statuses (README "Errors and faults"): 0 done; 1 a run diverged, a validation case
+failed, or an output could not be written (one line says which; whatever else could be
+saved is saved); 2 an error of use (a missing file, a bad key, an impossible parameter,
+an output that cannot be written): one line on stderr naming the input, before any work
+starts, never a traceback; 130 Ctrl-C and 143 SIGTERM, after saving the partial run where
+asked and closing the recording.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
+import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from qcar_mj.errors import InputError, ViewerError
+from qcar_mj.errors import InputError, OutputError, ViewerError
+from qcar_mj.inputs.files import shown
+from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.sim.simulate import SimulationError
 
@@ -23,6 +33,7 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 #: A study's recording keeps the samples on this grid (Hz): the viewer shows a 5 s run on
 #: about a thousand pixels, so 1 kHz would only make the file large and slow to load.
 STUDY_SAMPLE_RATE_HZ = 200.0
@@ -39,7 +50,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     )
     from qcar_mj.vehicle.params import DOF_UNITS
 
-    _check_suffix(args.rrd, ".rrd", "recording file")
+    _check_output(args.rrd, "--rrd", "recording file", ".rrd")
     started = time.perf_counter()
     cases = default_cases()
     # 12 cases: three rows of four cars keep the summary's scene readable.
@@ -80,6 +91,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if not args.json:
         print(f"validating MuJoCo against the SciPy references and by decoupling: {len(cases)} "
               "cases", file=sys.stderr)  # fmt: skip
+    failures: list[str] = []
     try:
         results = run_validation(
             cases, progress=progress, on_default_run=record if recording is not None else None
@@ -88,9 +100,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             from qcar_mj.recording.content import validation_markdown
 
             recording.record_document("validation", validation_markdown(results))
-    finally:
-        if recording is not None:
-            recording.close()
+    except BaseException as exc:
+        _close_recording(recording, f"{type(exc).__name__}: {exc}")
+        raise
+    _close_recording(recording, None, failures)
     passed = all(r.passed for r in results)
     if args.json:
         print(json.dumps({
@@ -102,7 +115,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         print(format_table(results))
         print(f"\n{'all cases passed' if passed else 'SOME CASES FAILED'} "
               f"in {time.perf_counter() - started:.1f} s")  # fmt: skip
-    return EXIT_OK if passed else EXIT_FAILED
+    _report(failures)
+    return EXIT_OK if passed and not failures else EXIT_FAILED
 
 
 def _json_safe(value):
@@ -127,16 +141,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from qcar_mj.experiment import build_controller, run_scenario
     from qcar_mj.sim.simulate import SimulationError, SimulationInterrupted
 
-    _check_suffix(args.save, ".npz", "trajectory file")
-    _check_suffix(args.rrd, ".rrd", "recording file")
+    save = _check_output(args.save, "--save", "trajectory file", ".npz")
+    _check_output(args.rrd, "--rrd", "recording file", ".rrd")
     scenario = load_scenario(args.scenario)
-    controller = build_controller(scenario, args.controller)
+    if args.controller is not None and not args.controller.strip():
+        raise InputError("--controller: an empty name (smc, hinf, lqr, skyhook or passive)")
+    try:
+        controller = build_controller(scenario, args.controller)
+    except InputError as exc:
+        if args.controller is None:
+            raise
+        raise InputError(f"--controller {args.controller}: {exc}") from None
     run_path = f"{scenario.name}/{controller.name}"
     if not args.json:
         print(f"running {scenario.name} with {controller.name} "
               f"({scenario.settings.duration_s:g} s simulated)", file=sys.stderr)  # fmt: skip
     recording = _open_recording(args, f"qcar-mj run {run_path}", layout="single")
     progress = _progress_printer() if not args.json and sys.stderr.isatty() else None
+    failures: list[str] = []
     try:
         if recording is None:
             outcome = run_scenario(scenario, controller, progress=progress)
@@ -154,27 +176,84 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 text, level = run_verdict(outcome)
                 stream.close(text, level=level)
     except (SimulationError, SimulationInterrupted) as exc:
-        if args.save:
-            exc.trajectory.save(args.save)
-            print(f"qcar-mj: partial run saved to {args.save}", file=sys.stderr)
-        if recording is not None:
-            recording.close(str(exc))
+        # the partial run is kept where asked, and the recording closed with its footer
+        if save is not None:
+            with contextlib.suppress(OutputError):
+                exc.trajectory.save(save)
+                print(f"qcar-mj: partial run saved to {save}", file=sys.stderr)
+        _close_recording(recording, str(exc))
         raise
-    finally:
-        if recording is not None and not recording.closed:
-            recording.close()
-    if args.save:
-        outcome.trajectory.save(args.save)
+    except BaseException as exc:
+        _close_recording(recording, f"{type(exc).__name__}: {exc}")
+        raise
+    _close_recording(recording, None, failures)
+    # the results are printed before they are saved: a failing disk does not lose them
     if args.json:
         _print_json(outcome.as_json())
     else:
         for key, value in outcome.metrics.as_dict().items():
             print(f"  {key:<24} {value:12.5g}  {metric_unit(key)}")
         print(f"status: {outcome.status}")
+    if save is not None:
+        try:
+            outcome.trajectory.save(save)
+        except OutputError as exc:
+            failures.append(str(exc))
+    _report(failures)
     if outcome.diverged:
         print(f"qcar-mj: {outcome.status}", file=sys.stderr)
         return EXIT_FAILED
-    return EXIT_OK
+    return EXIT_FAILED if failures else EXIT_OK
+
+
+def _check_output(path: str | Path | None, option: str, what: str, suffix: str) -> Path | None:
+    """An output path checked before any work (`qcar_mj.outputs.check_output`); the
+    message names the option."""
+    if path is None:
+        return None
+    try:
+        return check_output(path, what, suffix)
+    except InputError as exc:
+        raise InputError(f"{option}: {exc}") from None
+
+
+def _creatable_folder(folder: str, option: str) -> Path:
+    """A folder that exists and is writable, or can be made (its nearest existing parent
+    is a writable folder); nothing is created here."""
+    path = Path(folder)
+    if not str(folder).strip():
+        raise InputError(f"{option}: an empty folder name")
+    for part in path.parts:
+        if len(part.encode()) > MAX_NAME_BYTES:
+            raise InputError(f"{option}: the folder name '{shown(part)}' is too long "
+                             f"(more than {MAX_NAME_BYTES} bytes)")  # fmt: skip
+    existing = path
+    while not os.path.lexists(existing) and existing != existing.parent:
+        existing = existing.parent
+    try:
+        check_folder(existing, f"{option} folder" if existing == path else f"the parent of {path}")
+    except InputError as exc:
+        raise InputError(f"{option}: {exc}") from None
+    return path
+
+
+def _close_recording(recording, reason: str | None, failures: list[str] | None = None) -> None:
+    """Close a recording (None: nothing to do); a file that could not be written goes to
+    ``failures`` (or is dropped, when the run itself failed and says so)."""
+    if recording is None or recording.closed:
+        return
+    try:
+        recording.close(reason)
+    except OutputError as exc:
+        if failures is not None:
+            failures.append(str(exc))
+    if reason is not None and recording.failure is not None:
+        print(f"qcar-mj: {recording.failure}", file=sys.stderr)
+
+
+def _report(failures: list[str]) -> None:
+    for failure in failures:
+        print(f"qcar-mj: {failure}", file=sys.stderr)
 
 
 def _progress_printer():
@@ -187,12 +266,6 @@ def _progress_printer():
               end=end, file=sys.stderr, flush=True)  # fmt: skip
 
     return show
-
-
-def _check_suffix(path: str | None, suffix: str, what: str) -> None:
-    """Check an output path before the work, so a typo does not cost a run."""
-    if path is not None and Path(path).suffix != suffix:
-        raise InputError(f"{what} must end in {suffix}: {path}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,9 +313,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         tables_markdown,
     )
 
-    _check_suffix(args.rrd, ".rrd", "recording file")
-    out_dir = Path(args.out)
-    rrd_path = Path(args.rrd) if args.rrd else out_dir / "paper.rrd"
+    # everything checked before the folder is made: a bad input leaves nothing behind
+    rrd_path = _check_output(args.rrd, "--rrd", "recording file", ".rrd")
+    out_dir = _creatable_folder(args.out, "--out")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rrd_path = rrd_path or _check_output(out_dir / "paper.rrd", "--out", "recording file", ".rrd")
     args.rrd = str(rrd_path)
     started = time.perf_counter()
     recording = _open_recording(
@@ -272,16 +347,19 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     try:
         reproduction = reproduce(progress=progress, on_run=on_run)
     except BaseException as exc:
+        reason = str(exc) if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
         for stream in streams.values():
-            stream.fail(f"{type(exc).__name__}: {exc}")
-        recording.close(f"{type(exc).__name__}: {exc}")
+            stream.fail(reason or "interrupted")
+        _close_recording(recording, reason or "interrupted")
         raise
     recording.record_document("tables", tables_markdown(reproduction))
     recording.record_document("claims", claims_markdown(reproduction.claims))
     recording.record_document("lyapunov", audit_markdown(reproduction.audits))
-    recording.close()
-    report = write_report(reproduction, out_dir, rrd_path=rrd_path)
+    failures: list[str] = []
+    _close_recording(recording, None, failures)
+    report = out_dir / "report.md"
     elapsed = time.perf_counter() - started
+    # printed first: a report that cannot be written does not lose the tables
     if args.json:
         result = as_json(reproduction)
         result.update(report=str(report), rrd=str(rrd_path), elapsed_s=elapsed)
@@ -291,16 +369,18 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print()
         print(format_claims(reproduction.claims))
         print(f"\nreport: {report}\nrecording: {rrd_path}\n({elapsed:.1f} s)")
-    return EXIT_OK
+    try:
+        write_report(reproduction, out_dir, rrd_path=rrd_path)
+    except OutputError as exc:
+        failures.append(str(exc))
+    _report(failures)
+    return EXIT_FAILED if failures else EXIT_OK
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
     from qcar_mj.recording.viewer import view
 
-    path = Path(args.file)
-    if not path.is_file():
-        raise InputError(f"recording not found: {path}")
-    view(path)
+    view(args.file)  # checks the file first
     return EXIT_OK
 
 
@@ -309,13 +389,10 @@ def _cmd_model_build(args: argparse.Namespace) -> int:
     from qcar_mj.vehicle.description import load_description
     from qcar_mj.vehicle.model import load_vehicle
 
-    _check_suffix(args.output, ".xml", "model file")
-    description = load_description(args.description)
-    out = Path(args.output)
+    out = _check_output(args.output, "--output", "model file", ".xml")
     if out.exists() and not args.force:
         raise InputError(f"{out} exists (use --force to overwrite it)")
-    if not out.parent.is_dir():
-        raise InputError(f"output folder not found: {out.parent}")
+    description = load_description(args.description)
     path = write_model(description, out)
     vehicle = load_vehicle(path)  # what was written loads and reads back
     print(f"wrote {path}: {description.name}, {', '.join(vehicle.params.dofs)}; corners "
@@ -362,7 +439,7 @@ def _exaggerate_option(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="qcar-mj",
         description="The paper's nonlinear, delayed quarter car on MuJoCo.",
     )
@@ -413,21 +490,65 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors in one line (no usage block), exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"qcar-mj: error: {message} (see {self.prog} --help)\n")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C (the run stops, what it made is kept), exit 143."""
+
+
+_received: dict[str, int | None] = {"signal": None}
+
+
+def _on_sigterm(signum: int, frame) -> None:
+    _received["signal"] = signum
+    raise Terminated("terminated (SIGTERM)")
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (timeout, CI, docker stop) raises `Terminated` while the command runs."""
+    _received["signal"] = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+    else:  # signals reach only the main thread
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    # Rerun's Rust side logs its own errors (a full disk, ...) on stderr; qcar-mj reports
+    # them itself in one line. RUST_LOG set by the user still wins.
+    os.environ.setdefault("RUST_LOG", "off")
     parser = build_parser()
-    args = parser.parse_args(argv)
     try:
-        _check_exaggerate(getattr(args, "exaggerate", None))  # before any work starts
-        return args.func(args)
-    except InputError as exc:
-        print(f"qcar-mj: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt as exc:
-        print(f"qcar-mj: {exc or 'interrupted'}", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except (SimulationError, ViewerError) as exc:
-        print(f"qcar-mj: {exc}", file=sys.stderr)
-        return EXIT_FAILED
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a usage error already printed in one line
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    with _sigterm_as_interrupt():
+        try:
+            _check_exaggerate(getattr(args, "exaggerate", None))  # before any work starts
+            return args.func(args)
+        except InputError as exc:
+            print(f"qcar-mj: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        except KeyboardInterrupt as exc:
+            terminated = _received["signal"] == signal.SIGTERM or isinstance(exc, Terminated)
+            text = str(exc) or "interrupted"
+            if terminated and not isinstance(exc, Terminated):
+                text = f"terminated (SIGTERM): {text}"
+            print(f"qcar-mj: {text}", file=sys.stderr)
+            return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+        except (SimulationError, ViewerError, OutputError) as exc:
+            print(f"qcar-mj: {exc}", file=sys.stderr)
+            return EXIT_FAILED
 
 
 if __name__ == "__main__":

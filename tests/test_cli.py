@@ -36,6 +36,7 @@ def short(tmp_path):
 
 def test_run_json_save_and_rrd(short, tmp_path, capsys):
     npz, rrd = tmp_path / "out" / "run.npz", tmp_path / "out" / "run.rrd"
+    npz.parent.mkdir()
     code = main(["run", str(short), "--controller", "lqr", "--json", "--save", str(npz),
                  "--rrd", str(rrd)])  # fmt: skip
     assert code == 0

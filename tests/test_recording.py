@@ -543,7 +543,10 @@ def test_killed_process_leaves_the_flushed_blocks(tmp_path):
         """
     )
     subprocess.run([sys.executable, "-c", script], cwd=tmp_path, check=False, timeout=60)
-    path = tmp_path / "killed.rrd"
+    # a file is renamed to its name when closed: a killed process leaves it under its
+    # temporary name, holding what was flushed
+    assert not (tmp_path / "killed.rrd").exists()
+    (path,) = tmp_path.glob(".qcar-mj-partial-*-killed.rrd")
     times, stored = scalars(read_columns(path), "/runs/run/delay")
     np.testing.assert_array_equal(times, sim_time_ns(np.arange(30) * 1e-3))
     np.testing.assert_array_equal(stored[:, 0], np.arange(30) * 1e-3 * 1e3)  # ms

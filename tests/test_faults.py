@@ -1,0 +1,303 @@
+"""Faults while a command runs (issue #9): a full disk, an unwritable folder, SIGINT and
+SIGTERM mid-run, two processes writing the same outputs, a recording whose writer
+stops. Each must end in a clear line and the documented exit status, keep what could be
+kept (the printed results, the partial trajectory, a recording with its footer), and
+leave no half-written file under an output's name.
+
+A full disk is a small tmpfs where the test may mount one (root on Linux), else a
+stand-in: the output's temporary file is a symlink to ``/dev/full``, whose every write
+fails with ENOSPC.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rrd_contents import read_columns, rerun_verify, status
+
+from qcar_mj import outputs
+from qcar_mj.cli import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, main
+from qcar_mj.errors import OutputError
+from qcar_mj.recording import stream as st
+from qcar_mj.sim.trajectory import Trajectory
+
+SHORT = '[sim]\nduration_s = 0.5\n[road]\ntype = "bump"\nheight_m = 0.05\n'
+#: Long enough to be stopped part-way by a signal, whatever the machine's load.
+LONG = "[sim]\nduration_s = 120.0\n"
+
+
+def _scenario(folder: Path, text: str = SHORT, name: str = "short.toml") -> Path:
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def _stderr_lines(capsys) -> list[str]:
+    return [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+
+
+def _leftovers(folder: Path) -> list[str]:
+    return [p.name for p in folder.iterdir() if p.name.startswith(outputs.TEMPORARY_PREFIX)]
+
+
+@pytest.fixture
+def full_folder(tmp_path, monkeypatch):
+    """A folder on a full file system: a 64 KiB tmpfs, or the /dev/full stand-in."""
+    folder = tmp_path / "full"
+    folder.mkdir()
+    mounted = False
+    if sys.platform.startswith("linux") and os.geteuid() == 0:
+        mounted = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(folder)],
+            capture_output=True,
+        ).returncode == 0
+    if mounted:
+        (folder / "filler").write_bytes(b"\0" * 60_000)  # leave almost nothing free
+    else:
+        if not Path("/dev/full").exists():
+            pytest.skip("neither a tmpfs mount nor /dev/full is available")
+
+        def to_dev_full(path: Path) -> Path:
+            link = path.with_name(f"{outputs.TEMPORARY_PREFIX}{uuid.uuid4().hex}-{path.name}")
+            link.symlink_to("/dev/full")
+            return link
+
+        monkeypatch.setattr(outputs, "temporary_path", to_dev_full)
+        monkeypatch.setattr(st, "temporary_path", to_dev_full)
+    yield folder
+    if mounted:
+        subprocess.run(["umount", "-l", str(folder)], check=False)
+
+
+def test_a_full_disk_under_the_recording_keeps_the_run(tmp_path, full_folder, capsys):
+    npz = tmp_path / "kept.npz"
+    code = main(["run", str(_scenario(tmp_path)), "--json", "--save", str(npz),
+                 "--rrd", str(full_folder / "run.rrd")])  # fmt: skip
+    assert code == EXIT_FAILED
+    report = json.loads(capsys.readouterr().out)  # the results were printed
+    assert report["status"] == "completed"
+    assert len(Trajectory.load(npz)) == 501  # and the trajectory saved
+    assert not (full_folder / "run.rrd").exists()
+    assert not _leftovers(full_folder)
+
+
+def test_a_full_disk_under_the_trajectory_keeps_the_results(tmp_path, full_folder, capsys):
+    npz = full_folder / "run.npz"
+    code = main(["run", str(_scenario(tmp_path)), "--json", "--save", str(npz)])
+    assert code == EXIT_FAILED
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["status"] == "completed"
+    lines = [line for line in captured.err.splitlines() if line.strip()]
+    assert lines[-1] == f"qcar-mj: trajectory file {npz} not written: no space left on the device"
+    assert "Traceback" not in captured.err
+    assert not npz.exists() and not _leftovers(full_folder)  # no truncated .npz
+
+
+def test_a_full_disk_under_the_report_keeps_the_tables(tmp_path, full_folder, monkeypatch,
+                                                       capsys):
+    from rrd_contents import document
+
+    from qcar_mj.studies import report as report_module
+
+    monkeypatch.setattr(report_module.figures, "figures_available", lambda: False)
+    real_write = report_module.write_text  # the report alone lands on the full disk
+    monkeypatch.setattr(report_module, "write_text",
+                        lambda path, text, what: real_write(full_folder / path.name, text, what))
+    out = tmp_path / "rep"
+    assert _reproduce_short(out, monkeypatch) == EXIT_FAILED
+    captured = capsys.readouterr()
+    assert set(json.loads(captured.out)["tables"]) == {"suspension", "tyre"}  # printed first
+    assert captured.err.splitlines()[-1] == (
+        f"qcar-mj: report {full_folder / 'report.md'} not written: no space left on the device"
+    )
+    assert "Table 1" in document(read_columns(out / "paper.rrd"), "/summary/tables")
+    assert not (full_folder / "report.md").exists() and not _leftovers(full_folder)
+
+
+def _reproduce_short(out: Path, monkeypatch) -> int:
+    """``qcar-mj reproduce`` of the paper's scenarios for 0.5 s with smc and hinf (the
+    study takes 30 s)."""
+    import dataclasses
+
+    from qcar_mj.scenarios import PAPER_SCENARIOS
+    from qcar_mj.studies import reproduce as reproduce_module
+
+    real_reproduce, real_load = reproduce_module.reproduce, reproduce_module.load_scenario
+
+    def short(name):
+        scenario = real_load(name)
+        settings = dataclasses.replace(scenario.settings, duration_s=0.5)
+        return dataclasses.replace(scenario, settings=settings, metrics_window_s=None)
+
+    monkeypatch.setattr(reproduce_module, "load_scenario", short)
+    monkeypatch.setattr(reproduce_module, "reproduce", lambda **kw: real_reproduce(
+        PAPER_SCENARIOS, ("smc", "hinf"), uncertain=False, **kw))  # fmt: skip
+    return main(["reproduce", "--out", str(out), "--json"])
+
+
+def test_an_unwritable_folder_is_refused_before_the_run(tmp_path, monkeypatch, capsys):
+    folder = tmp_path / "locked"
+    folder.mkdir()
+    folder.chmod(0o500)
+    if os.access(folder, os.W_OK):  # root ignores the mode: stand in for the refusal
+        real = outputs.tempfile.mkstemp
+
+        def refuse(*args, **kwargs):
+            if Path(kwargs.get("dir", "")) == folder:
+                raise PermissionError(13, "Permission denied")
+            return real(*args, **kwargs)
+
+        monkeypatch.setattr(outputs.tempfile, "mkstemp", refuse)
+    for option, name in (("--save", "x.npz"), ("--rrd", "x.rrd")):
+        code = main(["run", str(_scenario(tmp_path)), option, str(folder / name)])
+        assert code == EXIT_USAGE
+        (line,) = _stderr_lines(capsys)  # one line, and no "running ..." before it
+        assert line.startswith(f"qcar-mj: error: {option}: the folder of the ")
+        assert str(folder) in line and line.endswith("Permission denied")
+    folder.chmod(0o700)
+
+
+def test_a_recording_whose_writer_stops_does_not_stop_the_run(tmp_path, monkeypatch):
+    from qcar_mj.controllers import PassiveController
+    from qcar_mj.inputs.roads import BumpRoad
+    from qcar_mj.sim.simulate import SimSettings, simulate
+    from qcar_mj.vehicle.model import load_vehicle
+
+    rec = st.Recording(tmp_path / "stopped.rrd")
+    calls = {"n": 0}
+
+    def flush(timeout_sec=None):
+        assert timeout_sec is not None  # every flush has a timeout
+        calls["n"] += 1
+        if calls["n"] > 2:
+            raise RuntimeError("File-writer thread shut down prematurely")
+
+    monkeypatch.setattr(rec.rerun_stream, "flush", flush)
+    with rec.stream("run", send_interval_s=0.0) as run:
+        trajectory = simulate(load_vehicle(), BumpRoad(), PassiveController(),
+                              settings=SimSettings(duration_s=0.5, control_rate_hz=250.0),
+                              on_block=run.on_block, block_size=10)  # fmt: skip
+    assert len(trajectory) == 126  # the run went on
+    assert rec.failure is not None and "not written" in rec.failure
+    with pytest.raises(OutputError, match=r"stopped\.rrd not written"):
+        rec.close()
+    assert not (tmp_path / "stopped.rrd").exists() and not _leftovers(tmp_path)
+
+
+# -- signals --------------------------------------------------------------------------------
+
+
+def _start(tmp_path: Path, *options: str) -> subprocess.Popen:
+    scenario = _scenario(tmp_path, LONG, "long.toml")
+    return subprocess.Popen(
+        [sys.executable, "-m", "qcar_mj.cli", "run", str(scenario), *options],
+        cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def _wait_until_running(process: subprocess.Popen, rrd: Path) -> None:
+    """Until the run has written to its recording (it is stepping), or 60 s."""
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline and process.poll() is None:
+        partial = list(rrd.parent.glob(f"{outputs.TEMPORARY_PREFIX}*{rrd.name}"))
+        if partial and partial[0].stat().st_size > 200_000:
+            return
+        time.sleep(0.1)
+    raise AssertionError("the run did not start")
+
+
+@pytest.mark.parametrize(
+    ("signum", "code", "says"),
+    [(signal.SIGINT, EXIT_INTERRUPTED, "qcar-mj: interrupted at t = "),
+     (signal.SIGTERM, EXIT_TERMINATED, "qcar-mj: terminated (SIGTERM): interrupted at t = ")],
+    ids=["SIGINT", "SIGTERM"],
+)  # fmt: skip
+def test_a_signal_mid_run_keeps_the_partial_run(tmp_path, signum, code, says):
+    npz, rrd = tmp_path / "partial.npz", tmp_path / "partial.rrd"
+    process = _start(tmp_path, "--save", str(npz), "--rrd", str(rrd))
+    try:
+        _wait_until_running(process, rrd)
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            process.kill()
+    assert process.returncode == code, err
+    assert "Traceback" not in err
+    assert err.splitlines()[-1].startswith(says)
+    partial = Trajectory.load(npz)
+    assert 0.0 < partial.t[-1] < 120.0 and partial.status.startswith("interrupted at t =")
+    result = rerun_verify(rrd)  # closed with its footer
+    assert result.returncode == 0, result.stdout + result.stderr
+    text, level = status(read_columns(rrd), "/runs/long/smc")[-1]
+    assert text.startswith("stopped: interrupted at t =") and level == "ERROR"
+    assert not _leftovers(tmp_path)
+
+
+def test_an_interrupt_before_the_run_says_so(tmp_path, monkeypatch, capsys):
+    import qcar_mj.cli as cli
+
+    def interrupted(_):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "load_scenario", interrupted)
+    assert main(["run", "paper-1"]) == EXIT_INTERRUPTED
+    assert _stderr_lines(capsys) == ["qcar-mj: interrupted"]
+
+
+# -- two writers ------------------------------------------------------------------------------
+
+
+def test_two_processes_writing_the_same_outputs_do_not_corrupt_them(tmp_path):
+    scenario = _scenario(tmp_path, SHORT.replace("0.5", "2.0"))
+    npz, rrd = tmp_path / "same.npz", tmp_path / "same.rrd"
+    command = [sys.executable, "-m", "qcar_mj.cli", "run", str(scenario), "--json",
+               "--save", str(npz), "--rrd", str(rrd)]  # fmt: skip
+    processes = [subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for _ in range(2)]  # fmt: skip
+    results = [p.communicate(timeout=120) for p in processes]
+    assert [p.returncode for p in processes] == [0, 0], results
+    # each wrote its own temporary files and renamed them whole: the last one wins
+    reports = [json.loads(out) for out, _ in results]
+    assert reports[0]["metrics"] == reports[1]["metrics"]
+    saved = Trajectory.load(npz)
+    assert len(saved) == 2001 and np.all(np.isfinite(saved.zs))
+    assert rerun_verify(rrd).returncode == 0
+    assert status(read_columns(rrd), "/runs/short/smc")[-1][0].startswith("completed")
+    assert not _leftovers(tmp_path)
+
+
+# -- the live viewer ------------------------------------------------------------------------
+
+
+def test_spawn_streams_the_run_to_the_viewer(tmp_path, monkeypatch):
+    from qcar_mj.recording import viewer
+
+    spawned = {}
+    monkeypatch.setattr(viewer, "viewer_executable", lambda: "/bin/true")
+    monkeypatch.setattr(viewer.rr, "spawn", lambda **kw: spawned.update(kw))
+    live = tmp_path / "live.rrd"  # the viewer's connection, as a file the test can read
+    monkeypatch.setattr(st.rr, "GrpcSink", lambda *a, **k: st.rr.FileSink(live))
+    assert main(["run", str(_scenario(tmp_path)), "--spawn"]) == 0
+    assert isinstance(spawned["recording"], st.rr.RecordingStream)
+    assert status(read_columns(live), "/runs/short/smc")[-1][0].startswith("completed")
+
+
+def test_spawn_without_a_viewer_is_one_line(tmp_path, monkeypatch, capsys):
+    from qcar_mj.recording import viewer
+
+    monkeypatch.setattr(viewer, "viewer_executable", lambda: None)
+    assert main(["run", str(_scenario(tmp_path)), "--spawn"]) == EXIT_FAILED
+    (line,) = _stderr_lines(capsys)[-1:]
+    assert line.startswith("qcar-mj: ") and "rerun" in line.lower()
+    assert len([x for x in _stderr_lines(capsys)]) == 0
