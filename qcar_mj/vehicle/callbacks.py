@@ -11,11 +11,20 @@ Usage::
 
     with installed(data, passive=plant.passive, control=plant.control):
         mujoco.mj_step(model, data)
+
+A handler may also be a `CompiledCallback`, a C function ``void f(const mjModel*,
+mjData*)`` (e.g. a numba ``cfunc``, `qcar_mj.vehicle.compiled`) that dispatches on the
+data itself. When every registered data uses the same compiled function for a callback,
+that function is installed directly and MuJoCo calls it without Python (or the GIL);
+otherwise the Python trampoline is installed and calls the compiled function through
+ctypes for the data that registered it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import dataclasses
 import threading
 from collections.abc import Callable, Iterator
 
@@ -23,7 +32,29 @@ import mujoco
 
 from qcar_mj.errors import CallbackConflictError
 
-Callback = Callable[[mujoco.MjModel, mujoco.MjData], None]
+_CFUNC = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CompiledCallback:
+    """A compiled MuJoCo callback: the address of ``void f(const mjModel*, mjData*)``.
+
+    Called from Python (by the trampoline, when it must share the slot with Python
+    handlers) it passes the raw model and data pointers.
+    """
+
+    address: int
+    name: str = "compiled"
+    pointer: object = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "pointer", _CFUNC(self.address))
+
+    def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        self.pointer(m._address, d._address)
+
+
+Callback = Callable[[mujoco.MjModel, mujoco.MjData], None] | CompiledCallback
 
 # id(MjData) -> (passive, control). MuJoCo hands the callbacks the very Python objects
 # that were passed to mj_step, so identity is a safe key while the data is alive.
@@ -41,6 +72,37 @@ def _control_trampoline(m: mujoco.MjModel, d: mujoco.MjData) -> None:
     handler = _handlers.get(id(d))
     if handler is not None and handler[1] is not None:
         handler[1](m, d)
+
+
+_TRAMPOLINES = (_passive_trampoline, _control_trampoline)
+_SETTERS = (mujoco.set_mjcb_passive, mujoco.set_mjcb_control)
+_GETTERS = (mujoco.get_mjcb_passive, mujoco.get_mjcb_control)
+
+
+def _wanted(slot: int) -> object:
+    """What slot 0 (passive) or 1 (control) should hold for the registered handlers."""
+    handlers = [h[slot] for h in _handlers.values() if h[slot] is not None]
+    if not handlers:
+        return None
+    first = handlers[0]
+    if isinstance(first, CompiledCallback) and all(h is first for h in handlers):
+        return first.pointer
+    return _TRAMPOLINES[slot]
+
+
+def _ours(value: object) -> bool:
+    return value is None or value in _TRAMPOLINES or any(
+        isinstance(h, CompiledCallback) and h.pointer is value
+        for pair in _handlers.values() for h in pair
+    )  # fmt: skip
+
+
+def _sync() -> None:
+    """Install, per slot, the compiled function all handlers share, else the trampoline."""
+    for slot in (0, 1):
+        wanted = _wanted(slot)
+        if _GETTERS[slot]() is not wanted:
+            _SETTERS[slot](wanted)
 
 
 def any_installed() -> bool:
@@ -77,29 +139,20 @@ def installed(
     key = id(data)
     with _lock:
         current = (mujoco.get_mjcb_passive(), mujoco.get_mjcb_control())
-        foreign = [
-            cb
-            for cb, ours in zip(current, (_passive_trampoline, _control_trampoline), strict=True)
-            if cb is not None and cb is not ours
-        ]
-        if foreign:
+        if not all(_ours(cb) for cb in current):
             raise CallbackConflictError(
                 "a MuJoCo callback not installed by qcar_mj is active; remove it first"
             )
         if key in _handlers:
             raise CallbackConflictError("this MjData already has callbacks registered")
         _handlers[key] = (passive, control)
-        if len(_handlers) == 1:
-            mujoco.set_mjcb_passive(_passive_trampoline)
-            mujoco.set_mjcb_control(_control_trampoline)
+        _sync()
     try:
         yield
     finally:
         with _lock:
             _handlers.pop(key, None)
-            if not _handlers:
-                mujoco.set_mjcb_passive(None)
-                mujoco.set_mjcb_control(None)
+            _sync()
 
 
 def registered_count() -> int:
