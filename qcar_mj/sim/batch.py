@@ -1,0 +1,774 @@
+"""The batch engine: many runs of one vehicle stepped together, as replicas in one MjModel.
+
+A sweep runs the same vehicle many times with other masses, coefficients, roads, delays
+or gains. `run_batch` builds one MjModel holding every run as a replica of the vehicle
+file (`replica_model`: the file's own MjSpec, each replica with its own masses and
+coefficients applied as `qcar_mj.vehicle.model.load_vehicle` applies overrides, read
+back and checked after compiling), and steps them together: one compiled passive
+callback for all replicas (`qcar_mj.vehicle.compiled`), one compiled loop per block of
+control periods that measures every replica, runs its controller (the array laws of
+`qcar_mj.controllers.array_laws`), pushes the command into its delay queues
+(`qcar_mj.inputs.delay_arrays`) and calls MuJoCo's C functions directly. A replica is a
+vehicle: quarter, half and full cars all work. A replica that diverges is parked (its
+forces off, its state at rest) and reported as diverged at that instant, with the
+quantity, exactly as the single-car driver words it; the others go on.
+
+Exactness (what differs from the exact single-car driver `qcar_mj.sim.simulate`). The
+single-car driver ends steps at every force jump of the delayed actuator, at road and
+delay breakpoints, and (`qcar_mj.sim.stepping`) at every damper kink it locates. A batch
+cannot end a step for one replica only, so it never splits a step (which is also what
+keeps it within a few percent of MuJoCo's native-spring speed). Instead:
+
+- the delayed force is held over each step at its **exact mean** over the step
+  (`qcar_mj.inputs.delay_arrays.queue_applied_mean`): the impulse of every step is
+  exact; a jump of size Δu inside a step of length h moves the state by at most
+  Δu h² / (8 m) (m the mass it acts on) compared with the exact driver;
+- the recorded accelerations are those at the sample instant with the force just after
+  it, as the exact driver records them: MuJoCo's first RK4 stage gives them with the
+  step's mean force, and the difference M⁻¹ Jᵀ (u(t⁺) - ū) is added (``mj_solveM``);
+- a damper kink (d' = 0 inside a step) and a road or delay breakpoint inside a step are
+  stepped across: RK4 loses its order there, as it does in the exact driver with
+  ``locate_damper_kinks = false``.
+
+The differences this makes are measured, on every bundled scenario with every controller,
+by ``scripts/bench_sweep.py --agreement`` (the README's table); a test checks a small
+batch. With no delay, no damper asymmetry and no road breakpoint the batch gives the
+single-car driver's numbers to rounding.
+
+Determinism. Every replica's arithmetic is its own (MuJoCo's per-body pipeline, the
+per-corner laws and queues, per-replica metrics): the result of a run does not depend on
+the other runs in its batch, on its place in it, or on the process that ran it (a test
+checks batches of different sizes and orders bit for bit).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import mujoco
+import numba
+import numpy as np
+
+from qcar_mj.analysis.batch_metrics import (
+    MetricLayout,
+    accumulate,
+    growth_ratio_from_row,
+    metrics_from_row,
+    weighting_matrices,
+)
+from qcar_mj.analysis.metrics import Metrics
+from qcar_mj.controllers.array_laws import LAW_SMC, corner_law, law_of
+from qcar_mj.controllers.base import Controller
+from qcar_mj.errors import InputError
+from qcar_mj.inputs.delay import DelayProfile
+from qcar_mj.inputs.delay_arrays import (
+    MAX_PIECES,
+    DelayTable,
+    antiderivative,
+    delay_rows,
+    delay_value,
+    force_pieces,
+    last_at_or_before,
+    linear_force,
+    queue_push,
+    ring_length,
+    start_index,
+)
+from qcar_mj.inputs.road_tables import evaluate, road_rows
+from qcar_mj.inputs.roads import Road
+from qcar_mj.inputs.tracks import CornerRoads
+from qcar_mj.sim.simulate import SimSettings
+from qcar_mj.vehicle import callbacks, compiled
+from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
+from qcar_mj.vehicle.model import (
+    CHASSIS_BODY,
+    INTEGRATORS,
+    _apply_to_spec,
+    load_vehicle,
+    resolve_model_path,
+)
+from qcar_mj.vehicle.params import CORNER_COEFFICIENTS, STANDARD_GRAVITY_M_PER_S2, VehicleParams
+
+__all__ = [
+    "ATTACH_GROUP_SIZE",
+    "BatchOutcome",
+    "BatchRun",
+    "replica_model",
+    "run_batch",
+]
+
+#: Replicas attached into one group spec before the groups are attached into the batch:
+#: ``MjSpec.attach`` slows with the size of the parent (1000 quarter cars one by one took
+#: 5.8 s, in groups of 32 0.25 s, measured on the project's 2-core machine).
+ATTACH_GROUP_SIZE = 32
+#: Control periods per compiled call: between calls Python may take a Ctrl-C.
+PERIODS_PER_CALL = 500
+
+# Replica status codes, and the quantities a divergence names.
+RUNNING, COMPLETED, DIVERGED_STATE, DIVERGED_FORCE = range(4)
+QUANTITIES = ("zs", "zu", "zs_dot", "zu_dot", "u")
+_INTEGRATOR_CODES = {"rk4": 0, "euler": 1, "implicit": 2, "implicitfast": 2}
+# Columns of the per-corner integer table.
+G_WHEEL_Q, G_WHEEL_V, G_UNUSED, G_ROAD, G_DELAY, G_ESTIMATE, G_REPLICA, G_CORNER = range(8)
+# Measurement scratch rows.
+M_ZS, M_ZS_DOT, M_ZU, M_ZU_DOT, M_ZR, M_ZR_DOT = range(6)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class BatchRun:
+    """One run of a batch, resolved (SI units).
+
+    Attributes:
+        params: the plant's parameters (the model file's with the run's overrides).
+        roads: the road under each corner (`qcar_mj.inputs.tracks.corner_roads`).
+        delays: the actuator delay of each corner.
+        controller: the run's controller, built as for a single run (`make_controller`);
+            its array law is used.
+        settings: duration, rates, timestep, integrator, limits and bounds.
+        disturbance: F_l on the sprung mass at each corner.
+        metrics_window_s: the metrics window, None for the whole run.
+    """
+
+    params: VehicleParams
+    roads: CornerRoads
+    delays: tuple[DelayProfile, ...]
+    controller: Controller
+    settings: SimSettings
+    disturbance: Disturbance = dataclasses.field(default_factory=NoDisturbance)
+    metrics_window_s: tuple[float | None, float | None] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchOutcome:
+    """What one run of a batch gave.
+
+    Attributes:
+        status: ``"completed"`` or the divergence message of the exact driver
+            (``run diverged at t = ... s: zs = ... (bound 10)``).
+        diverged: the run stopped at a divergence.
+        diverged_at_s: when (s), or None.
+        diverged_quantity: which quantity (``zs``, ``zu_dot_fl``, ``u``, ...), or None.
+        metrics: over the run's window, clipped to what the run reached.
+        samples: control instants recorded.
+        growth_ratio: late over earlier peak deflection, as
+            `qcar_mj.studies.reproduce.growth_ratio` computes it (inf if diverged).
+        max_travel_m: the largest suspension travel of any corner over the metrics
+            window (m), `qcar_mj.studies.reproduce.max_travel_m`.
+    """
+
+    status: str
+    diverged: bool
+    diverged_at_s: float | None
+    diverged_quantity: str | None
+    metrics: Metrics
+    samples: int
+    growth_ratio: float
+    max_travel_m: float
+
+
+# ----------------------------------------------------------------------------- the model
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplicaIndex:
+    """Addresses of one replica in the batch model (its corners' handles carry the
+    suspension tendon's wraps: the batch model has no tendons of its own)."""
+
+    prefix: str
+    chassis_qpos: tuple[int, ...]
+    chassis_dof: tuple[int, ...]
+    corners: tuple[compiled.CornerHandle, ...]  # replica, road and disturbance set later
+    bars: tuple[compiled.BarHandle, ...]
+
+
+#: MuJoCo stages a batch model turns off, each after checking it has nothing to do there:
+#: native springs (the force laws are the callback's), gravity (off in every vehicle
+#: file) and constraints (no contacts, limits, equalities or friction loss). Measured on
+#: 1000 quarter-car replicas: about 10 % faster, the same numbers (tests).
+_DISABLED_STAGES = (
+    mujoco.mjtDisableBit.mjDSBL_SPRING | mujoco.mjtDisableBit.mjDSBL_GRAVITY
+    | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+)  # fmt: skip
+
+
+def _strip(spec: mujoco.MjSpec) -> None:
+    """Remove what a batch replica does not step: drawing (geoms, sites, lights: contacts
+    are off and densities zero) and the suspension and anti-roll tendons and the motors
+    on them, whose lengths, rates and forces the compiled callback computes from the
+    same coefficients (MuJoCo's per-tendon and per-actuator work is about a third of a
+    quarter car's step)."""
+    for kind in ("geoms", "sites", "lights", "actuators", "tendons"):
+        for element in list(getattr(spec, kind)):
+            spec.delete(element)
+
+
+def _copy_options(target: mujoco.MjSpec, source: mujoco.MjSpec) -> None:
+    for name in ("timestep", "integrator", "gravity", "disableflags", "enableflags",
+                 "jacobian"):  # fmt: skip
+        setattr(target.option, name, getattr(source.option, name))
+
+
+def _check_nothing_to_disable(model: mujoco.MjModel, path: Path) -> None:
+    checks = {
+        "native joint or tendon stiffness": bool(model.jnt_stiffness.any())
+        or bool(model.tendon_stiffness.any()),
+        "gravity": bool(model.opt.gravity.any()),
+        "contacts": not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT,
+        "equality constraints": model.neq > 0,
+        "joint or tendon limits": bool(model.jnt_limited.any())
+        or bool(model.tendon_limited.any()),
+        "friction loss": bool(model.dof_frictionloss.any())
+        or bool(model.tendon_frictionloss.any()),
+        "native damping": bool(model.dof_damping.any()) or bool(model.tendon_damping.any()),
+    }
+    found = [what for what, present in checks.items() if present]
+    if found:
+        raise InputError(
+            f"{path}: the batch engine needs a vehicle without {', '.join(found)} "
+            "(the qcar_mj conventions: the force laws come from the callback)"
+        )
+
+
+def replica_model(
+    model: str | Path, params: Sequence[VehicleParams]
+) -> tuple[mujoco.MjModel, list[ReplicaIndex]]:
+    """One MjModel with a replica of the vehicle file per parameter set.
+
+    Each replica is the file's MjSpec with its parameters applied as `load_vehicle`
+    applies overrides, stripped (`_strip`), attached with the prefix ``g<j>_r<k>_``.
+    After compiling, every replica's masses, inertias and coefficients are read back and
+    must equal the parameters given.
+
+    Raises:
+        InputError: a parameter set that does not fit the file (other corners or dofs),
+            or a file with native forces or constraints.
+        RuntimeError: the compiled model does not hold the parameters given.
+    """
+    path = resolve_model_path(model)
+    base = load_vehicle(path)
+    _check_nothing_to_disable(base.model, path)
+    for p in params:
+        if p.corner_names != base.params.corner_names or p.dofs != base.params.dofs:
+            raise InputError(f"{path.name}: a replica's corners or dofs differ from the file's")
+    callbacks.ensure_none_installed(f"compile a batch of {path.name}")
+    source = mujoco.MjSpec.from_file(str(path))
+    _strip(source)
+    root = mujoco.MjSpec()
+    _copy_options(root, source)
+    root.option.disableflags |= _DISABLED_STAGES
+    prefixes = []
+    for start in range(0, len(params), ATTACH_GROUP_SIZE):
+        group = mujoco.MjSpec()
+        _copy_options(group, root)
+        j = start // ATTACH_GROUP_SIZE
+        for k, p in enumerate(params[start : start + ATTACH_GROUP_SIZE]):
+            child = source.copy()
+            _apply_to_spec(child, path, p)
+            group.attach(child, prefix=f"r{k}_", frame=group.worldbody.add_frame())
+            prefixes.append(f"g{j}_r{k}_")
+        root.attach(group, prefix=f"g{j}_", frame=root.worldbody.add_frame())
+    try:
+        compiled_model = root.compile()
+    except ValueError as exc:
+        raise InputError(f"{path}: MuJoCo could not compile a batch of it: {exc}") from None
+    index = [_replica_index(compiled_model, prefix, base, p)
+             for prefix, p in zip(prefixes, params, strict=True)]  # fmt: skip
+    return compiled_model, index
+
+
+def _id(model: mujoco.MjModel, kind: int, name: str) -> int:
+    i = mujoco.mj_name2id(model, kind, name)
+    if i < 0:
+        raise RuntimeError(f"batch model: no {mujoco.mjtObj(kind).name} '{name}'")
+    return i
+
+
+def _tendon_wraps(base, tendon: int) -> list[tuple[str, float]]:
+    """(joint name, coefficient) of a tendon of the vehicle file, in its order."""
+    m = base.model
+    adr, num = int(m.tendon_adr[tendon]), int(m.tendon_num[tendon])
+    return [(m.joint(int(m.wrap_objid[w])).name, float(m.wrap_prm[w]))
+            for w in range(adr, adr + num)]  # fmt: skip
+
+
+def _replica_index(model: mujoco.MjModel, prefix: str, base, p: VehicleParams) -> ReplicaIndex:
+    obj = mujoco.mjtObj
+    chassis = _id(model, obj.mjOBJ_BODY, prefix + CHASSIS_BODY)
+    inertia = model.body_inertia[chassis].tolist()
+    if (float(model.body_mass[chassis]), inertia) != (p.m_s, [p.i_roll, p.i_pitch, p.i_yaw]):
+        raise RuntimeError(f"batch model: replica {prefix} does not hold the sprung mass given")
+    first, count = int(model.body_jntadr[chassis]), int(model.body_jntnum[chassis])
+    chassis_qpos = tuple(int(model.jnt_qposadr[j]) for j in range(first, first + count))
+    chassis_dof = tuple(int(model.jnt_dofadr[j]) for j in range(first, first + count))
+
+    def joint(name: str) -> tuple[int, int]:
+        j = _id(model, obj.mjOBJ_JOINT, prefix + name)
+        return int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
+
+    corners = []
+    for c, corner in zip(base.corners, p.corners, strict=True):
+        wheel = _id(model, obj.mjOBJ_JOINT, f"{prefix}wheel_{c.name}_z")
+        if float(model.body_mass[model.jnt_bodyid[wheel]]) != corner.m_u:
+            raise RuntimeError(f"batch model: replica {prefix} does not hold m_u given")
+        values = []
+        for key in CORNER_COEFFICIENTS:
+            numeric = _id(model, obj.mjOBJ_NUMERIC, f"{prefix}{c.name}_{key}")
+            value = float(model.numeric_data[model.numeric_adr[numeric]])
+            if value != getattr(corner, key):
+                raise RuntimeError(f"batch model: replica {prefix} does not hold {key} given")
+            values.append(value)
+        wraps = tuple((*joint(name), coef) for name, coef in _tendon_wraps(base, c.tendon_id))
+        wheel_q, wheel_v = joint(f"wheel_{c.name}_z")
+        sprung = tuple((dof, coef) for _q, dof, coef in wraps if dof != wheel_v)
+        if [s[1] for s in sprung] != list(c.sprung_coefs):
+            raise RuntimeError(f"batch model: replica {prefix} corner {c.name} tendon differs")
+        corners.append(compiled.CornerHandle(
+            0, -1, wheel_q, wheel_v, sprung, tuple(values), 0, NoDisturbance(), wraps,
+        ))  # fmt: skip
+    bars = []
+    for bar in p.anti_roll_bars:
+        numeric = _id(model, obj.mjOBJ_NUMERIC, f"{prefix}anti_roll_{bar.axle}_k")
+        if float(model.numeric_data[model.numeric_adr[numeric]]) != bar.k_N_m_per_rad:
+            raise RuntimeError(f"batch model: replica {prefix} does not hold k_arb given")
+        track = p.corner(bar.left).y_m - p.corner(bar.right).y_m
+        tendon = mujoco.mj_name2id(base.model, obj.mjOBJ_TENDON, f"anti_roll_{bar.axle}")
+        pairs = [(*joint(name), coef) for name, coef in _tendon_wraps(base, tendon)]
+        bars.append(compiled.BarHandle(
+            0, -1, bar.k_N_m_per_rad / (track * track),
+            tuple((dof, coef) for _q, dof, coef in pairs), tuple(q for q, _d, _c in pairs),
+        ))  # fmt: skip
+    return ReplicaIndex(prefix, chassis_qpos, chassis_dof, tuple(corners), tuple(bars))
+
+
+# ----------------------------------------------------------------------------- the loop
+
+
+@numba.njit(cache=True, nogil=True)
+def _park(r, cq, cv, gi, n_corners, qpos, qvel, active):
+    active[r] = 0
+    for j in range(cq.shape[1]):
+        qpos[cq[r, j]] = 0.0
+        qvel[cv[r, j]] = 0.0
+    for c in range(n_corners):
+        g = r * n_corners + c
+        qpos[gi[g, G_WHEEL_Q]] = 0.0
+        qvel[gi[g, G_WHEEL_V]] = 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _run_periods(
+    k_begin, k_end, n_periods, period, n_sub, integrator, m_ptr, d_ptr, time_view,
+    qpos, qvel, qacc, cq, cv, gi, sprung_dof, sprung_coef, n_sprung, lever, bounds,
+    law_kind, law_corner, gain, j_pinv, road_ints, road_floats, road_heap, delay_ints,
+    delay_floats, delay_heap, values, cumulative, active, status, status_value,
+    meas, u_cmd, u_lim, u_start, alpha, beta, start, corr_in, corr_out, acc, tyre, mats,
+    vecs, n_rows,
+):  # fmt: skip
+    """Step control periods k_begin .. k_end - 1 (module docstring); returns the next k.
+
+    The queues are ring buffers (instant first, `qcar_mj.inputs.delay_arrays`) and the
+    metrics accumulate as the run goes (`qcar_mj.analysis.batch_metrics`), so memory
+    does not grow with the run; what depends only on a road or a delay profile (the
+    road's height, the delay's pieces) is computed once per row, not per corner.
+    """
+    n_rep, n_dofs = cq.shape
+    n_corners = lever.shape[0]
+    n_g = gi.shape[0]
+    n_delays = delay_ints.shape[0]
+    h = period / n_sub
+    mp = compiled.as_pointer(m_ptr)
+    dp = compiled.as_pointer(d_ptr)
+    zs = np.empty(n_corners)
+    zs_dot = np.empty(n_corners)
+    zu = np.empty(n_corners)
+    zu_dot = np.empty(n_corners)
+    zr = np.empty(n_corners)
+    q_dot = np.empty(n_dofs)
+    road_value = np.empty((road_ints.shape[0], 2))
+    window_at = np.empty(n_delays)  # per delay row: t - ĥ(t) and the push before it
+    window_index = np.empty(n_delays, dtype=np.int64)
+    first_index = np.empty(n_delays, dtype=np.int64)
+    piece_count = np.empty(n_delays, dtype=np.int64)
+    piece_index = np.empty((n_delays, MAX_PIECES), dtype=np.int64)
+    piece_w0 = np.empty((n_delays, MAX_PIECES))
+    piece_w1 = np.empty((n_delays, MAX_PIECES))
+    ring = values.shape[0]
+    n_metric_dofs = 0 if (n_corners == 1 and n_dofs == 1) else n_dofs
+    corner_values = np.empty((n_corners, 6))
+    dof_values = np.empty(max(n_metric_dofs, 1))
+    metric_scratch = np.empty(16 + 7 * n_corners + 2 * n_dofs)
+    k = k_begin
+    while k < k_end:
+        t = k * period
+        time_view[0] = t
+        for row in range(road_ints.shape[0]):
+            z, zd = evaluate(t, road_ints[row, 0], road_ints[row, 1], road_ints[row, 2],
+                             road_floats[row], road_heap)  # fmt: skip
+            road_value[row, 0], road_value[row, 1] = z, zd
+        if law_kind == LAW_SMC:
+            i_t = last_at_or_before(k, t, period, ring)
+            for e in range(n_delays):
+                window = delay_value(t, delay_ints[e, 0], delay_ints[e, 1], delay_ints[e, 2],
+                                     delay_floats[e], delay_heap, False)  # fmt: skip
+                window_at[e] = t - window if window != 0.0 else math.nan
+                if window != 0.0:
+                    window_index[e] = last_at_or_before(k, t - window, period, ring)
+        for r in range(n_rep):
+            if active[r] == 0:
+                continue
+            base = r * n_corners
+            for c in range(n_corners):
+                g = base + c
+                a = lever[c, 0] * qpos[cq[r, 0]]
+                b = lever[c, 0] * qvel[cv[r, 0]]
+                for j in range(1, n_dofs):
+                    a += lever[c, j] * qpos[cq[r, j]]
+                    b += lever[c, j] * qvel[cv[r, j]]
+                row = gi[g, G_ROAD]
+                meas[M_ZS, g], meas[M_ZS_DOT, g] = a, b
+                meas[M_ZU, g] = qpos[gi[g, G_WHEEL_Q]]
+                meas[M_ZU_DOT, g] = qvel[gi[g, G_WHEEL_V]]
+                meas[M_ZR, g], meas[M_ZR_DOT, g] = road_value[row, 0], road_value[row, 1]
+            # divergence: positions (zs then zu), then velocities, first beyond its bound
+            bad = -1
+            for group in range(4):
+                bound = bounds[r, 0] if group < 2 else bounds[r, 1]
+                rows = (M_ZS, M_ZU, M_ZS_DOT, M_ZU_DOT)[group]
+                for c in range(n_corners):
+                    value = meas[rows, base + c]
+                    if not -bound <= value <= bound:
+                        bad = group * n_corners + c
+                        status_value[r] = value
+                        break
+                if bad >= 0:
+                    break
+            if bad >= 0:
+                status[r, 0], status[r, 1], status[r, 2], status[r, 3] = (
+                    DIVERGED_STATE, bad // n_corners, bad % n_corners, k,
+                )  # fmt: skip
+                _park(r, cq, cv, gi, n_corners, qpos, qvel, active)
+                continue
+            for c in range(n_corners):
+                zs[c], zs_dot[c] = meas[M_ZS, base + c], meas[M_ZS_DOT, base + c]
+                zu[c], zu_dot[c] = meas[M_ZU, base + c], meas[M_ZU_DOT, base + c]
+                zr[c] = meas[M_ZR, base + c]
+            for j in range(n_dofs):
+                q_dot[j] = qvel[cv[r, j]]
+            for c in range(n_corners):
+                g = base + c
+                u_integral = 0.0
+                if law_kind == LAW_SMC:
+                    e = gi[g, G_ESTIMATE]
+                    if window_at[e] == window_at[e]:  # a window of nonzero length
+                        u_integral = antiderivative(g, k, i_t, t, period, values, cumulative) - (
+                            antiderivative(g, k, window_index[e], window_at[e], period, values,
+                                           cumulative)
+                        )  # fmt: skip
+                u_cmd[g] = corner_law(law_kind, c, law_corner[g], zs, zs_dot, zu, zu_dot, zr,
+                                      q_dot, u_integral, gain[r], j_pinv[r])  # fmt: skip
+            bad = -1
+            for c in range(n_corners):
+                if not abs(u_cmd[base + c]) <= bounds[r, 2]:
+                    bad = c
+                    status_value[r] = u_cmd[base + c]
+                    break
+            if bad >= 0:
+                status[r, 0], status[r, 1], status[r, 2], status[r, 3] = (
+                    DIVERGED_FORCE, 4, bad, k,
+                )  # fmt: skip
+                _park(r, cq, cv, gi, n_corners, qpos, qvel, active)
+                continue
+            limit = bounds[r, 3]
+            for c in range(n_corners):  # (a parked replica keeps its last, unused, entries)
+                u = u_cmd[base + c]
+                if limit == limit:  # a force limit is set
+                    u = min(max(u, -limit), limit)
+                u_lim[base + c] = u
+        queue_push(k, period, u_lim, values, cumulative)
+        n_pushed = k + 1
+        for s in range(n_sub):
+            a = t + s * h
+            b = t + period if s == n_sub - 1 else a + h
+            if s > 0:
+                time_view[0] = a
+            start[0] = a
+            for e in range(n_delays):
+                kind, off, cnt = delay_ints[e, 0], delay_ints[e, 1], delay_ints[e, 2]
+                if s == 0:
+                    first_index[e] = start_index(n_pushed, a, kind, off, cnt, delay_floats[e],
+                                                 delay_heap, period, ring)  # fmt: skip
+                piece_count[e] = force_pieces(n_pushed, a, b, kind, off, cnt, delay_floats[e],
+                                              delay_heap, period, ring, piece_index[e],
+                                              piece_w0[e], piece_w1[e])  # fmt: skip
+            for g in range(n_g):
+                if active[gi[g, G_REPLICA]] == 0:
+                    alpha[g] = beta[g] = 0.0
+                    continue
+                e = gi[g, G_DELAY]
+                if s == 0:
+                    i = first_index[e]
+                    u_start[g] = values[i & (ring - 1), g] if i >= 0 else 0.0
+                i0_moment = 0.0
+                i1_moment = 0.0
+                for m in range(piece_count[e]):
+                    i = piece_index[e, m]
+                    value = values[i & (ring - 1), g] if i >= 0 else 0.0
+                    i0_moment += value * piece_w0[e, m]
+                    i1_moment += value * piece_w1[e, m]
+                alpha[g], beta[g] = linear_force(i0_moment, i1_moment, b - a)
+            compiled.mj_forward(mp, dp)
+            if s == 0:
+                for i in range(corr_in.shape[0]):
+                    corr_in[i] = 0.0
+                for g in range(n_g):
+                    if active[gi[g, G_REPLICA]] == 0:
+                        continue
+                    du = u_start[g] - alpha[g]
+                    if du != 0.0:
+                        for j in range(n_sprung[g]):
+                            corr_in[sprung_dof[g, j]] += sprung_coef[g, j] * du
+                        corr_in[gi[g, G_WHEEL_V]] -= du
+                compiled.mj_solveM(mp, dp, compiled.as_pointer(corr_out.ctypes.data),
+                                   compiled.as_pointer(corr_in.ctypes.data), 1)
+                for r in range(n_rep):
+                    if active[r] == 0:
+                        continue
+                    base = r * n_corners
+                    for c in range(n_corners):
+                        g = base + c
+                        zs_ddot = 0.0
+                        for j in range(n_dofs):
+                            dof = cv[r, j]
+                            term = lever[c, j] * (qacc[dof] + corr_out[dof])
+                            zs_ddot = term if j == 0 else zs_ddot + term
+                        corner_values[c, 0] = meas[M_ZS, g] - meas[M_ZU, g]
+                        corner_values[c, 1] = meas[M_ZU, g] - meas[M_ZR, g]
+                        corner_values[c, 2] = zs_ddot
+                        corner_values[c, 3] = u_start[g]
+                        corner_values[c, 4] = u_cmd[g]
+                        corner_values[c, 5] = meas[M_ZU_DOT, g] - meas[M_ZR_DOT, g]
+                    for j in range(n_metric_dofs):
+                        dof = cv[r, j]
+                        dof_values[j] = qacc[dof] + corr_out[dof]
+                    accumulate(acc[r], k, t, n_periods + 1, n_corners, n_metric_dofs,
+                               corner_values, dof_values, tyre[r], mats, vecs,
+                               metric_scratch)  # fmt: skip
+                    n_rows[r] = k + 1
+                if k == n_periods:
+                    break
+            if integrator == 0:
+                compiled.mj_RungeKutta(mp, dp, 4)
+            elif integrator == 1:
+                compiled.mj_Euler(mp, dp)
+            else:
+                compiled.mj_implicit(mp, dp)
+        if k == n_periods:
+            for r in range(n_rep):
+                if active[r] != 0:
+                    status[r, 0] = COMPLETED
+            return k + 1
+        k += 1
+    return k
+
+
+# ----------------------------------------------------------------------------- running
+
+
+def _max_travel_m(metrics: Metrics) -> float:
+    """`qcar_mj.studies.reproduce.max_travel_m` of a run's metrics (m)."""
+    return max(v for k, v in metrics.as_dict().items() if k.startswith("max_suspension_travel"))
+
+
+def _key(obj: Road | DelayProfile) -> str:
+    return json.dumps(obj.describe(), sort_keys=True, default=repr)
+
+
+def _check_same(runs: Sequence[BatchRun]) -> SimSettings:
+    first = runs[0].settings
+    for run in runs:
+        s = run.settings
+        shared = ("duration_s", "control_rate_hz", "timestep_s", "integrator")
+        if any(getattr(s, f) != getattr(first, f) for f in shared):
+            raise InputError("a batch's runs must share duration, rates, timestep and integrator")
+        if run.controller.name != runs[0].controller.name:
+            raise InputError("a batch's runs must share the controller")
+    return first
+
+
+def run_batch(model: str | Path, runs: Sequence[BatchRun]) -> list[BatchOutcome]:
+    """Run ``runs`` together as replicas of ``model`` (module docstring).
+
+    Args:
+        model: a bundled model name or an MJCF path, the file every run's parameters
+            come from.
+        runs: the runs; they share the settings' duration, control rate, timestep and
+            integrator, and the controller's kind.
+
+    Returns:
+        One outcome per run, in order.
+
+    Raises:
+        InputError: runs that cannot share a batch, or a road, delay, disturbance or
+            controller without an array form.
+        compiled.CompiledUnavailableError: the compiled callbacks cannot be used here.
+    """
+    if not runs:
+        return []
+    settings = _check_same(runs)
+    n_rep = len(runs)
+    model_obj, index = replica_model(model, [run.params for run in runs])
+    base_params = runs[0].params
+    n_corners, n_dofs = base_params.n_corners, len(base_params.dofs)
+    lever = np.ascontiguousarray(base_params.lever_arms())
+    period = settings.control_period_s
+    n_periods = settings.n_periods
+    timestep = settings.timestep_s if settings.timestep_s is not None else float(
+        model_obj.opt.timestep
+    )  # fmt: skip
+    n_sub = max(1, math.ceil(period / timestep - 1e-9))
+    model_obj.opt.timestep = period / n_sub
+    integrator = (settings.integrator or next(
+        k for k, v in INTEGRATORS.items() if v == model_obj.opt.integrator)).lower()  # fmt: skip
+    model_obj.opt.integrator = INTEGRATORS[integrator]
+
+    # roads and delays, deduplicated by value
+    road_keys: dict[str, int] = {}
+    roads: list[Road] = []
+    delay_keys: dict[str, int] = {}
+    profiles: list[DelayProfile] = []
+
+    def road_row(road: Road) -> int:
+        key = _key(road)
+        if key not in road_keys:
+            road_keys[key] = len(roads)
+            roads.append(road)
+        return road_keys[key]
+
+    def delay_row(profile: DelayProfile) -> int:
+        key = _key(profile)
+        if key not in delay_keys:
+            delay_keys[key] = len(profiles)
+            profiles.append(profile)
+        return delay_keys[key]
+
+    corner_handles, bar_handles = [], []
+    gi = np.zeros((n_rep * n_corners, 8), dtype=np.int64)
+    sprung_dof = np.zeros((n_rep * n_corners, 3), dtype=np.int64)
+    sprung_coef = np.zeros((n_rep * n_corners, 3))
+    n_sprung = np.zeros(n_rep * n_corners, dtype=np.int64)
+    cq = np.zeros((n_rep, n_dofs), dtype=np.int64)
+    cv = np.zeros((n_rep, n_dofs), dtype=np.int64)
+    bounds = np.zeros((n_rep, 4))
+    laws = []
+    tyre = np.zeros((n_rep, n_corners, 5))
+    for r, (run, rep) in enumerate(zip(runs, index, strict=True)):
+        if run.roads.corners != base_params.corner_names:
+            raise InputError("a run's roads are for other corners than the model's")
+        cq[r], cv[r] = rep.chassis_qpos, rep.chassis_dof
+        s = run.settings
+        bounds[r] = (s.max_displacement_m, s.max_velocity_m_per_s, s.max_force_N,
+                     math.nan if s.force_limit_N is None else s.force_limit_N)  # fmt: skip
+        law = law_of(run.controller, n_corners, n_dofs)
+        laws.append(law)
+        estimates = law.estimates or run.delays
+        for c in range(n_corners):
+            g = r * n_corners + c
+            handle = dataclasses.replace(rep.corners[c], replica=r,
+                                         road=road_row(run.roads.roads[c]),
+                                         disturbance=run.disturbance)  # fmt: skip
+            corner_handles.append(handle)
+            gi[g] = (handle.wheel_qpos_adr, handle.wheel_dof_adr, -1, handle.road,
+                     delay_row(run.delays[c]), delay_row(estimates[c]), r, c)  # fmt: skip
+            n_sprung[g] = len(handle.sprung)
+            for j, (dof, coef) in enumerate(handle.sprung):
+                sprung_dof[g, j], sprung_coef[g, j] = dof, coef
+            share = run.params.quarter_car(c)
+            tyre[r, c] = (share.m_s, share.m_u, share.k_f, share.b_f, STANDARD_GRAVITY_M_PER_S2)
+        bar_handles.extend(dataclasses.replace(b, replica=r) for b in rep.bars)
+    kinds = {law.kind for law in laws}
+    if len(kinds) != 1:
+        raise InputError("a batch's runs must share the controller")
+    law_corner = np.ascontiguousarray(np.concatenate([law.corner for law in laws]))
+    gain = np.ascontiguousarray(np.stack([law.gain for law in laws]))
+    j_pinv = np.ascontiguousarray(np.stack([law.j_pinv for law in laws]))
+
+    end_s = settings.duration_s
+    lag_max = max((getattr(road, "lag_s", 0.0) for road in roads), default=0.0)
+    road_table = road_rows(roads, (-lag_max - period, end_s + period))
+    tables = compiled.corner_rows(corner_handles, bar_handles, road_table, n_rep)
+    delays: DelayTable = delay_rows(profiles)
+
+    data = mujoco.MjData(model_obj)
+    layout = compiled.data_layout(data)
+    time_view = np.ctypeslib.as_array(
+        (ctypes.c_double * 1).from_address(data._address + 8 * layout.offsets[0])
+    )
+    n_metric_dofs = 0 if (n_corners == 1 and n_dofs == 1) else n_dofs
+    layout_metrics = MetricLayout(n_corners, n_metric_dofs)
+    acc = layout_metrics.new_rows(n_rep, [run.metrics_window_s for run in runs])
+    mats, vecs = weighting_matrices(period)
+    longest = max([p.max_delay_s for p in profiles] + [0.0]) + 2.0 * period
+    ring = ring_length(longest, period)
+    values = np.zeros((ring, n_rep * n_corners))
+    cumulative = np.zeros((ring, n_rep * n_corners))
+    status = np.zeros((n_rep, 4), dtype=np.int64)
+    status_value = np.zeros(n_rep)
+    n_rows = np.zeros(n_rep, dtype=np.int64)
+    meas = np.zeros((6, n_rep * n_corners))
+    u_cmd, u_lim, u_start, alpha, beta = (np.zeros(n_rep * n_corners) for _ in range(5))
+    start = np.zeros(1)
+    corr_in, corr_out = np.zeros(model_obj.nv), np.zeros(model_obj.nv)
+    context = compiled.passive_context(model_obj, tables, (alpha, beta, start))
+    code = _INTEGRATOR_CODES[integrator]
+    with compiled.registered(data, passive=context):
+        with callbacks.installed(data, passive=compiled.PASSIVE_CALLBACK):
+            k = 0
+            while k <= n_periods:
+                k = _run_periods(
+                    k, min(k + PERIODS_PER_CALL, n_periods + 1), n_periods, period, n_sub,
+                    code, model_obj._address, data._address, time_view, data.qpos,
+                    data.qvel, data.qacc, cq, cv, gi, sprung_dof, sprung_coef,
+                    n_sprung, lever, bounds, laws[0].kind, law_corner, gain, j_pinv,
+                    road_table.ints, road_table.floats, road_table.heap, delays.ints,
+                    delays.floats, delays.heap, values, cumulative, tables.active,
+                    status, status_value, meas, u_cmd, u_lim, u_start, alpha, beta, start,
+                    corr_in, corr_out, acc, tyre, mats, vecs, n_rows,
+                )  # fmt: skip
+    del context
+
+    outcomes = []
+    corners = base_params.corner_names
+    suffixes = ["" if n_corners == 1 else f"_{c}" for c in corners]
+    for r in range(n_rep):
+        n = int(n_rows[r])
+        metrics = metrics_from_row(acc[r], corners, base_params.dofs)
+        code_r = int(status[r, 0])
+        diverged = code_r in (DIVERGED_STATE, DIVERGED_FORCE)
+        at = quantity = None
+        status_text = "completed"
+        if diverged:
+            at = int(status[r, 3]) * period
+            quantity = QUANTITIES[int(status[r, 1])] + suffixes[int(status[r, 2])]
+            value = float(status_value[r])
+            if code_r == DIVERGED_STATE:
+                bound = bounds[r, 0] if status[r, 1] < 2 else bounds[r, 1]
+                status_text = (f"run diverged at t = {at:.6g} s: {quantity} = {value:.6g} "
+                               f"(bound {bound:g})")  # fmt: skip
+            else:
+                status_text = f"controller output {quantity} = {value:.6g} N at t = {at:.6g} s"
+                if math.isfinite(value):
+                    status_text += f" (bound {bounds[r, 2]:g} N)"
+        elif code_r != COMPLETED:
+            raise RuntimeError(f"batch: replica {r} neither completed nor diverged")
+        growth = growth_ratio_from_row(acc[r], diverged)
+        travel = _max_travel_m(metrics)
+        outcomes.append(BatchOutcome(
+            status=status_text, diverged=diverged, diverged_at_s=at, diverged_quantity=quantity,
+            metrics=metrics, samples=n, growth_ratio=growth, max_travel_m=travel,
+        ))  # fmt: skip
+    return outcomes
