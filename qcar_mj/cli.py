@@ -1,4 +1,4 @@
-"""The command line: ``qcar-mj validate | run | reproduce | view | model``.
+"""The command line: ``qcar-mj validate | run | reproduce | sweep | view | model``.
 
 Errors of use (a missing file, a bad key, an impossible parameter) exit with status 2
 and a one-line message on stderr naming the bad input, without a traceback.
@@ -231,6 +231,39 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``qcar-mj sweep``: plan (every combination resolved and checked), then run."""
+    from qcar_mj.studies.sweep import load_sweep, plan_sweep, run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    if args.batch_size is not None and args.batch_size < 1:
+        raise InputError(f"--batch-size must be >= 1, got {args.batch_size}")
+    spec = load_sweep(args.sweep)
+    out_dir = Path(args.out) if args.out else Path(f"qcar_mj_sweep_{spec.name}")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out: not a folder: {out_dir}")
+    plan = plan_sweep(spec)
+    if not args.json:
+        print(f"sweep {spec.name}: {len(plan.runs)} runs ({', '.join(plan.controllers)}) "
+              f"into {out_dir}", file=sys.stderr)  # fmt: skip
+    result = run_sweep(
+        plan, out_dir, workers=args.workers, executor=args.executor,
+        batch_size=args.batch_size, progress=not args.json and sys.stderr.isatty(),
+    )  # fmt: skip
+    if args.json:
+        _print_json(result.as_json())
+    else:
+        print(f"{result.completed} of {result.runs} runs in the table ({result.diverged} "
+              f"diverged, {result.failed} failed, {result.resumed} from before) in "
+              f"{result.elapsed_s:.1f} s: {result.table}, {result.csv}, "
+              f"{result.report}")  # fmt: skip
+    if result.interrupted:
+        print("qcar-mj: interrupted; the finished runs are in the table", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_FAILED if result.failed else EXIT_OK
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     from qcar_mj.recording.viewer import view
 
@@ -321,6 +354,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--spawn", action="store_true", help="also stream to a live viewer")
     rep.add_argument("--json", action="store_true", help="print one JSON object")
     rep.set_defaults(func=_cmd_reproduce)
+
+    sweep = sub.add_parser("sweep", help="run a sweep or Monte Carlo study (one row per run)")
+    sweep.add_argument("sweep", help="a bundled sweep (delay-margin, mass-delay-map, "
+                       "monte-carlo) or a sweep .toml path")  # fmt: skip
+    sweep.add_argument("--out", metavar="DIR", help="results folder (default "
+                       "qcar_mj_sweep_<name>); its finished runs are not redone")  # fmt: skip
+    sweep.add_argument("--workers", type=int, metavar="N", help="worker processes "
+                       "(default: one per core)")  # fmt: skip
+    sweep.add_argument("--executor", default="process", metavar="SPEC", help="process "
+                       "(default), thread, serial, dask-local or dask://HOST:PORT")  # fmt: skip
+    sweep.add_argument("--batch-size", type=int, metavar="N", help="runs per batch "
+                       "(default: the sweep's, else 250)")  # fmt: skip
+    sweep.add_argument("--json", action="store_true", help="print one JSON object")
+    sweep.set_defaults(func=_cmd_sweep)
 
     view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer")
     view.add_argument("file")

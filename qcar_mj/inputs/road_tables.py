@@ -48,6 +48,7 @@ __all__ = [
     "KIND_STEP",
     "RoadTable",
     "UnsupportedRoadError",
+    "check_compilable",
     "evaluate",
     "iso_table",
     "road_rows",
@@ -173,6 +174,19 @@ def _base_row(road: Road, heap: list[np.ndarray], heap_size: list[int],
         f"road type '{getattr(road, 'type_name', type(road).__name__)}' has no compiled "
         "form (supported: flat, bump, sine, step, csv, iso8608)"
     )
+
+
+def check_compilable(roads: Sequence[Road]) -> None:
+    """Raise `UnsupportedRoadError` for a road `road_rows` cannot tabulate (cheap: no
+    tables are built)."""
+    supported = (FlatRoad, BumpRoad, SineRoad, SmoothStepRoad, MeasuredRoad, IsoRoad)
+    for road in roads:
+        base = road.road if isinstance(road, ShiftedRoad) else road
+        if isinstance(base, ShiftedRoad) or not isinstance(base, supported):
+            raise UnsupportedRoadError(
+                f"road type '{getattr(base, 'type_name', type(base).__name__)}' has no compiled "
+                "form (supported: flat, bump, sine, step, csv, iso8608)"
+            )
 
 
 def road_rows(
