@@ -699,6 +699,24 @@ class BatchJob:
     runs: tuple  # of qcar_mj.sim.batch.BatchRun
 
 
+#: Modules a worker needs, imported once by the fork server its workers are forked from.
+WORKER_PRELOAD = ["qcar_mj.studies.sweep", "qcar_mj.sim.batch"]
+
+
+def worker_context():
+    """The multiprocessing context of the process pool: a fork server that has imported
+    qcar_mj (and loaded numba's cached code) once, so a worker (and a pool rebuilt after
+    a worker died) starts in milliseconds; on platforms without fork servers, spawn."""
+    import multiprocessing
+
+    try:
+        context = multiprocessing.get_context("forkserver")
+    except ValueError:
+        return multiprocessing.get_context("spawn")
+    context.set_forkserver_preload(WORKER_PRELOAD)
+    return context
+
+
 def _worker_init() -> None:  # pragma: no cover - runs in the workers
     """Workers leave Ctrl-C to the parent, which stops them."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -711,7 +729,7 @@ def run_job(job: BatchJob) -> list[dict[str, Any]]:
     outcomes = run_batch(job.model, list(job.runs))
     return [{
         "status": o.status, "diverged": o.diverged,
-        "diverged_at_s": math.nan if o.diverged_at_s is None else o.diverged_at_s,
+        "diverged_at_s": o.diverged_at_s,
         "diverged_quantity": o.diverged_quantity or "", "growth_ratio": o.growth_ratio,
         "max_travel_m": o.max_travel_m, "samples": o.samples, "metrics": o.metrics.as_dict(),
     } for o in outcomes]  # fmt: skip
@@ -783,11 +801,8 @@ class _Pool:
         if callable(spec):
             self.executor = spec()
         elif spec == "process":
-            import multiprocessing
-
             self.executor = cf.ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_worker_init,
+                max_workers=self.workers, mp_context=worker_context(), initializer=_worker_init,
             )  # fmt: skip
         elif spec == "thread":
             self.executor = cf.ThreadPoolExecutor(max_workers=self.workers)
@@ -823,20 +838,29 @@ class _Pool:
         self.stop(kill=True)
         self._start()
 
+    @property
+    def window(self) -> int:
+        """How many jobs to keep submitted at once (the rest wait in the parent)."""
+        return 1 if self.executor is None and self.client is None else 2 * self.workers
+
     def submit(self, job: BatchJob):
         if self.client is not None:
             return self.client.submit(run_job, job, pure=False)
         if self.executor is None:
             future: cf.Future = cf.Future()
-            try:
-                future.set_result(run_job(job))
-            except Exception as exc:  # the serial pool records it like the others
-                future.set_exception(exc)
+            future.job = job  # run when waited for, so rows are written as they come
             return future
         return self.executor.submit(run_job, job)
 
     def wait(self, futures: Sequence) -> list:
         """The futures done within `POLL_S` (maybe none)."""
+        if self.executor is None and self.client is None:
+            future = futures[0]
+            try:
+                future.set_result(run_job(future.job))
+            except Exception as exc:  # the serial pool records it like the others
+                future.set_exception(exc)
+            return [future]
         if self.client is not None:
             from distributed import wait
 
@@ -911,7 +935,7 @@ def _row(plan: SweepPlan, run: PlannedRun, result: Mapping[str, Any] | None,
         row[key] = json.dumps(value, sort_keys=True) if isinstance(value, dict | list) else value
     if result is None:
         row.update(status=f"failed: {error}", verdict="failed", kept_stability=False,
-                   diverged=False, diverged_at_s=math.nan, diverged_quantity="",
+                   diverged=False, diverged_at_s=None, diverged_quantity="",
                    growth_ratio=math.nan, max_travel_m=math.nan, samples=0, failed=True,
                    error=error)  # fmt: skip
         return row
@@ -1033,21 +1057,27 @@ def run_sweep(
         bar = tqdm(total=len(todo), unit="run", desc=plan.spec.name, file=sys.stderr)
     interrupted = False
     pool = None
-    try:
-        with _sigterm_as_interrupt():
+    with _sigterm_as_interrupt():
+        try:
             jobs = _jobs(plan, todo, batch_size or plan.spec.batch_size, workers)
             write_table(plan, list(rows.values()), out)  # the kept rows, stale ones dropped
             if jobs:
                 pool = _Pool(executor, workers)
                 _drive(plan, pool, jobs, rows, out, bar)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        if bar is not None:
-            bar.close()
-        if pool is not None:
-            pool.stop(kill=True)
-    write_table(plan, list(rows.values()), out)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            if bar is not None:
+                bar.close()
+            if pool is not None:
+                pool.stop(kill=True)
+        write_table(plan, list(rows.values()), out)
+        return _finish(plan, rows, kept, stale, interrupted, out, started, cpu0, workers,
+                       executor, report)
+
+
+def _finish(plan, rows, kept, stale, interrupted, out, started, cpu0, workers, executor,
+            report) -> SweepResult:  # fmt: skip
     elapsed = time.perf_counter() - started
     result_rows = list(rows.values())
     result = SweepResult(
@@ -1063,7 +1093,10 @@ def run_sweep(
     if report:
         from qcar_mj.studies.sweep_report import write_sweep_report
 
-        write_sweep_report(plan, result_rows, out, result)
+        try:
+            write_sweep_report(plan, result_rows, out, result)
+        except KeyboardInterrupt:  # the rows are written; the report is what stopped
+            result = dataclasses.replace(result, interrupted=True)
     return result
 
 
@@ -1071,11 +1104,14 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
            rows: dict[str, dict[str, Any]], out: Path, bar) -> None:  # fmt: skip
     """Submit the jobs, collect results, retry a failed batch once, write after each.
 
-    A worker that dies breaks a process pool: every job it holds fails. The pool is
-    rebuilt and those jobs are submitted again; only the jobs the pool was running when
-    it broke have used an attempt (the others had not started).
+    A worker that dies breaks a process pool: every job it holds fails with it. The pool
+    is rebuilt; the jobs it was running become suspects and run again one at a time,
+    alone in the pool, so a job that breaks it alone is the one whose worker died: it
+    is retried once and then recorded as failed rows, and the others are not blamed.
     """
     attempts = {job.number: 0 for job in jobs}
+    queue: list[BatchJob] = list(jobs)
+    suspects: list[BatchJob] = []
     pending: dict[Any, BatchJob] = {}
     running: dict[int, bool] = {}
 
@@ -1090,12 +1126,17 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
         if bar is not None:
             bar.update(len(job.indices))
 
-    for job in jobs:
-        submit(job)
-    while pending:
+    while queue or suspects or pending:
+        if suspects:
+            if not pending:
+                submit(suspects.pop(0))
+        else:
+            while queue and len(pending) < pool.window:
+                submit(queue.pop(0))
         for future, job in pending.items():
             state = getattr(future, "running", None)
             running[job.number] = bool(state()) if callable(state) else True
+        alone = len(pending) == 1
         broken: list[BatchJob] = []
         for future in pool.wait(list(pending)):
             job = pending.pop(future)
@@ -1106,7 +1147,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
                 continue
             except Exception as exc:  # the batch raised, or a Dask worker died
                 if attempts[job.number] < BATCH_ATTEMPTS:
-                    submit(job)
+                    queue.append(job)
                 else:
                     fail(job, f"{type(exc).__name__}: {exc}")
                     write_table(plan, list(rows.values()), out)
@@ -1117,16 +1158,21 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             if bar is not None:
                 bar.update(len(job.indices))
             write_table(plan, list(rows.values()), out)
-        if broken:
-            lost = broken + list(pending.values())
-            pending.clear()
-            if pool.restartable:
-                pool.restart()
-            for job in lost:
-                if not running.get(job.number, True):
-                    attempts[job.number] -= 1  # it never ran: this is not its retry
-                if pool.restartable and attempts[job.number] < BATCH_ATTEMPTS:
-                    submit(job)
+        if not broken:
+            continue
+        lost = broken + list(pending.values())
+        pending.clear()
+        if pool.restartable:
+            pool.restart()
+        for job in lost:
+            if not pool.restartable:
+                fail(job, "a worker died (the pool broke)")
+            elif alone and job in broken:  # it broke the pool on its own
+                if attempts[job.number] < BATCH_ATTEMPTS:
+                    suspects.insert(0, job)
                 else:
-                    fail(job, "a worker died (the pool broke)")
-            write_table(plan, list(rows.values()), out)
+                    fail(job, "a worker died running this batch, twice")
+            else:
+                attempts[job.number] -= 1  # not attributed: it ran beside the culprit
+                (suspects if running.get(job.number, True) else queue).append(job)
+        write_table(plan, list(rows.values()), out)

@@ -111,8 +111,18 @@ def any_installed() -> bool:
 
 
 def ensure_none_installed(action: str) -> None:
-    """Raise `CallbackConflictError` if a callback is installed (before compiling)."""
-    if any_installed():
+    """Raise `CallbackConflictError` if a Python callback is installed (before compiling).
+
+    A compiled callback of qcar_mj's own does not count: it cannot raise a Python
+    exception, and it does nothing for a data not registered with it (MuJoCo's compiler
+    steps its own), so models compile while other simulations step with it.
+    """
+    with _lock:
+        compiled = {id(h.pointer) for pair in _handlers.values() for h in pair
+                    if isinstance(h, CompiledCallback)}  # fmt: skip
+    installed = [cb for cb in (mujoco.get_mjcb_passive(), mujoco.get_mjcb_control())
+                 if cb is not None]  # fmt: skip
+    if any(id(cb) not in compiled for cb in installed):
         raise CallbackConflictError(
             f"cannot {action} while a MuJoCo callback is installed: MuJoCo refuses to "
             "compile models then; compile every model before stepping"
