@@ -33,9 +33,10 @@ from qcar_mj.inputs.delay import DelayProfile, NoDelay
 from qcar_mj.inputs.delay_queue import ActuatorQueues, DelayedActuator
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads, unique_roads
-from qcar_mj.sim.stepping import IntervalStepper
+from qcar_mj.sim import compiled_driver
+from qcar_mj.sim.stepping import CompiledStepper, IntervalStepper
 from qcar_mj.sim.trajectory import Trajectory
-from qcar_mj.vehicle import callbacks
+from qcar_mj.vehicle import callbacks, compiled
 from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
 from qcar_mj.vehicle.model import INTEGRATORS, Vehicle
 from qcar_mj.vehicle.plant import Plant
@@ -182,6 +183,7 @@ def simulate(
     progress: Callable[[float], None] | None = None,
     on_block: Callable[[Trajectory], None] | None = None,
     block_size: int = 1000,
+    callbacks_mode: str = "auto",
 ) -> Trajectory:
     """Run one vehicle on its road under one controller.
 
@@ -202,6 +204,11 @@ def simulate(
             `Trajectory` (for streaming to a recording), and with the last, shorter
             block when the run ends, also when it stops early (before the exception).
         block_size: samples per block.
+        callbacks_mode: ``"auto"`` steps with the compiled callbacks
+            (`qcar_mj.vehicle.compiled.CompiledPlant`: the same forces bit for bit) when
+            every road, delay and disturbance has a compiled form and the Python ones
+            otherwise (an ISO 8608 road's exact sum, a `CallableDelay`, a user's road);
+            ``"python"`` always the Python callbacks; ``"compiled"`` refuses to fall back.
 
     Returns:
         The trajectory at every control instant, t = 0 .. duration inclusive.
@@ -225,7 +232,17 @@ def simulate(
     model = vehicle.model
     data = mujoco.MjData(model)
     queues = ActuatorQueues([DelayedActuator(profile) for profile in delays])
-    plant = Plant(vehicle, roads.roads, queues.queues, disturbance)
+    if callbacks_mode not in ("auto", "python", "compiled"):
+        raise InputError(f"callbacks_mode must be auto, python or compiled, not {callbacks_mode!r}")
+    plant: Plant | compiled.CompiledPlant = Plant(vehicle, roads.roads, queues.queues, disturbance)
+    if callbacks_mode != "python":
+        try:
+            compiled.data_layout(data)
+            plant = compiled.CompiledPlant(vehicle, roads.roads, queues.queues, disturbance,
+                                           settings.n_periods + 1)  # fmt: skip
+        except compiled.CompiledUnavailableError:
+            if callbacks_mode == "compiled":
+                raise
     distinct_roads, road_index = unique_roads(roads.roads)
     controller.reset()
 
@@ -240,7 +257,12 @@ def simulate(
         for c, p in zip(vehicle.corners, params.corners, strict=True)
         if settings.locate_damper_kinks and p.b_e != p.b_c
     ]
-    stepper = IntervalStepper(model, data, plant, max_step_s, kink_dofs)
+    if isinstance(plant, compiled.CompiledPlant):
+        stepper: IntervalStepper | CompiledStepper = CompiledStepper(
+            model, data, plant, max_step_s, kink_dofs
+        )
+    else:
+        stepper = IntervalStepper(model, data, plant, max_step_s, kink_dofs)
     metadata = _metadata(vehicle, roads, controller, delays, disturbance, settings, max_step_s)
 
     chassis_q, chassis_v = list(vehicle.chassis_qpos_adr), list(vehicle.chassis_dof_adr)
@@ -286,10 +308,48 @@ def simulate(
         flush(status)
         return build(0, n_rows, status)
 
+    mirror = plant.push if isinstance(plant, compiled.CompiledPlant) else None
+    compiled_stepper = isinstance(stepper, CompiledStepper)
+    exact = None
+    if compiled_stepper:
+        exact = compiled_driver.prepare(vehicle, data, plant, stepper, controller, queues,
+                                        delays, disturbance, settings, static_events)  # fmt: skip
     t_k = 0.0
     try:
-        with callbacks.installed(data, passive=plant.passive, control=plant.control):
-            for k in range(n_periods + 1):
+        with (plant.installed(data) if isinstance(plant, compiled.CompiledPlant)
+              else callbacks.installed(data, passive=plant.passive, control=plant.control)):
+            info = np.zeros(3)
+            k = 0
+            while exact is not None:  # the compiled loop, a block of periods per call
+                k, stop, kinks = exact.periods(k, min(k + block_size, n_periods + 1), rows,
+                                               internal_rows, info)  # fmt: skip
+                stepper.kinks_located += kinks
+                n_rows = k
+                t_k = min(k, n_periods) * period
+                if stop == compiled_driver.STOP_STATE:
+                    group, corner, value = int(info[0]), int(info[1]), float(info[2])
+                    name = ("zs", "zu", "zs_dot", "zu_dot")[group] + suffixes[corner]
+                    bound = z_bound if group < 2 else v_bound
+                    raise DivergenceError(
+                        f"run diverged at t = {t_k:.6g} s: {name} = {value:.6g} (bound {bound:g})",
+                        t_k, partial(f"diverged at t = {t_k:.6g} s: {name} = {value:.6g}"),
+                        name, value,
+                    )  # fmt: skip
+                if stop == compiled_driver.STOP_FORCE:
+                    corner, value = int(info[1]), float(info[2])
+                    message = (f"controller output u{suffixes[corner]} = {value:.6g} N at "
+                               f"t = {t_k:.6g} s")  # fmt: skip
+                    if math.isfinite(value):
+                        message += f" (bound {u_bound:g} N)"
+                    raise DivergenceError(message, t_k, partial(message), "u" + suffixes[corner],
+                                          value)  # fmt: skip
+                if progress is not None:
+                    progress(min(n_rows, n_periods) / n_periods)
+                if on_block is not None and n_rows - flushed >= block_size:
+                    flush("running")
+                if stop == compiled_driver.STOP_DONE:
+                    break
+            for k in range(n_periods + 1 if exact is None else 0):
                 t_k = k * period
                 data.time = t_k
                 qpos = data.qpos.tolist()
@@ -326,7 +386,10 @@ def simulate(
                         message += f" (bound {u_bound:g} N)"
                     raise DivergenceError(message, t_k, partial(message), "u" + suffixes[i], u[i])
                 u_limited = u if limit is None else np.clip(u, -limit, limit)
-                queues.push(t_k, u_limited.tolist())
+                pushed = u_limited.tolist()
+                queues.push(t_k, pushed)
+                if mirror is not None:
+                    mirror(t_k, pushed)
                 plant.step_start_s = t_k
                 mujoco.mj_forward(model, data)
                 acc = data.qacc.tolist()
@@ -355,7 +418,10 @@ def simulate(
                     events = [t_next]
                 start = t_k
                 for end in events:
-                    stepper.advance(start, end)
+                    if compiled_stepper:  # the mj_forward above is its first stage
+                        stepper.advance(start, end, forward_done=start == t_k)
+                    else:
+                        stepper.advance(start, end)
                     start = end
     except SimulationError:
         raise

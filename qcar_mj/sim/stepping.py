@@ -13,10 +13,15 @@ extra RK4 steps; with b_e = b_c there is no kink and nothing is located.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Sequence
 
 import mujoco
+import numba
+import numpy as np
+
+from qcar_mj.vehicle import compiled
 
 #: |d'| below this (m/s) counts as the kink itself: the crossing is located to about
 #: this / |d''| seconds, far below any physics timestep.
@@ -147,3 +152,184 @@ class IntervalStepper:
                 side = 1
         self.kinks_located += 1
         return t0 + s
+
+
+# ----------------------------------------------------------------------------- compiled
+
+
+@numba.njit(cache=True, inline="always")
+def _py_max(x: float, y: float) -> float:
+    """Python's max(x, y) for floats: x unless y > x (NaN in x stays)."""
+    return y if y > x else x
+
+
+@numba.njit(cache=True, inline="always")
+def _py_min(x: float, y: float) -> float:
+    """Python's min(x, y) for floats: x unless y < x."""
+    return y if y < x else x
+
+
+@numba.njit(cache=True, inline="always")
+def _rate(qvel, dofs, coefs, count, j) -> float:
+    total = 0.0
+    for k in range(count[j]):
+        total += coefs[j, k] * qvel[dofs[j, k]]
+    return total
+
+
+@numba.njit(cache=True, inline="always")
+def _one_step(m_ptr, d_ptr, t_s, h_s, timestep, time_view, start, first, integrator):
+    timestep[0] = h_s
+    start[0] = t_s
+    if first and integrator >= 0:  # the driver's mj_forward at t_s was this step's first stage
+        if integrator == 0:
+            compiled.mj_RungeKutta(m_ptr, d_ptr, 4)
+        elif integrator == 1:
+            compiled.mj_Euler(m_ptr, d_ptr)
+        else:
+            compiled.mj_implicit(m_ptr, d_ptr)
+    else:
+        compiled.mj_step(m_ptr, d_ptr)
+    time_view[0] = t_s + h_s
+
+
+@numba.njit(cache=True)
+def _advance(m_addr, d_addr, start_s, end_s, max_step_s, timestep, time_view, start, qpos,
+             qvel, dofs, coefs, count, integrator, saved_q, saved_v, before,
+             after) -> int:  # fmt: skip
+    """`IntervalStepper.advance` with the same arithmetic; returns the kinks located."""
+    m_ptr = compiled.as_pointer(m_addr)
+    d_ptr = compiled.as_pointer(d_addr)
+    n_kink = count.shape[0]
+    kinks = 0
+    first = True
+    t = start_s
+    while end_s - t > MIN_STEP_S:
+        n = max(1, math.ceil((end_s - t) / max_step_s - 1e-9))
+        h = (end_s - t) / n
+        for i in range(n):
+            t_next = end_s if i == n - 1 else t + h
+            if n_kink == 0:
+                _one_step(m_ptr, d_ptr, t, t_next - t, timestep, time_view, start, first,
+                          integrator)  # fmt: skip
+                first = False
+                t = t_next
+                continue
+            saved_q[:] = qpos
+            saved_v[:] = qvel
+            for j in range(n_kink):
+                before[j] = _rate(saved_v, dofs, coefs, count, j)
+            _one_step(m_ptr, d_ptr, t, t_next - t, timestep, time_view, start, first,
+                      integrator)  # fmt: skip
+            first = False
+            for j in range(n_kink):
+                after[j] = _rate(qvel, dofs, coefs, count, j)
+            crossing = -1
+            for j in range(n_kink):
+                if before[j] * after[j] < 0.0 and abs(before[j]) > KINK_RATE_TOLERANCE_M_PER_S:
+                    crossing = j
+                    break
+            if crossing < 0:
+                t = t_next
+                continue
+            t_kink = _locate(m_ptr, d_ptr, t, t_next - t, before[crossing], after[crossing],
+                             crossing, timestep, time_view, start, qpos, qvel, saved_q,
+                             saved_v, dofs, coefs, count)  # fmt: skip
+            kinks += 1
+            while True:
+                earlier = -1
+                for j in range(n_kink):
+                    rate = _rate(qvel, dofs, coefs, count, j)
+                    if (j != crossing and before[j] * rate < 0.0
+                            and abs(before[j]) > KINK_RATE_TOLERANCE_M_PER_S):  # fmt: skip
+                        earlier = j
+                        break
+                if earlier < 0:
+                    break
+                kinks -= 1  # the later kink is located again from there
+                crossing = earlier
+                rate = _rate(qvel, dofs, coefs, count, crossing)
+                t_kink = _locate(m_ptr, d_ptr, t, t_kink - t, before[crossing], rate, crossing,
+                                 timestep, time_view, start, qpos, qvel, saved_q, saved_v, dofs,
+                                 coefs, count)  # fmt: skip
+                kinks += 1
+            t = t_kink
+            break  # re-plan the rest of the interval from the kink
+    time_view[0] = end_s
+    return kinks
+
+
+@numba.njit(cache=True)
+def _locate(m_ptr, d_ptr, t0, h, r0, r1, corner, timestep, time_view, start, qpos, qvel,
+            saved_q, saved_v, dofs, coefs, count) -> float:  # fmt: skip
+    """`IntervalStepper._locate`, the same arithmetic."""
+    lo, f_lo, hi, f_hi = 0.0, r0, h, r1
+    side = 0
+    s = h
+    for _ in range(KINK_MAX_ITERATIONS):
+        s = lo - f_lo * (hi - lo) / (f_hi - f_lo)
+        s = _py_min(_py_max(s, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
+        qpos[:] = saved_q
+        qvel[:] = saved_v
+        time_view[0] = t0
+        _one_step(m_ptr, d_ptr, t0, s, timestep, time_view, start, False, -1)
+        f = _rate(qvel, dofs, coefs, count, corner)
+        if abs(f) <= KINK_RATE_TOLERANCE_M_PER_S or hi - lo <= MIN_STEP_S:
+            break
+        if f * f_lo > 0.0:
+            lo, f_lo = s, f
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
+        else:
+            hi, f_hi = s, f
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+    return t0 + s
+
+
+class CompiledStepper:
+    """`IntervalStepper` compiled: the same steps (and the same kinks located, bit for
+    bit) without Python per step, for a plant whose callbacks are compiled
+    (`qcar_mj.vehicle.compiled.CompiledPlant`, whose step start it writes).
+
+    ``advance(start, end, forward_done=True)`` reuses the driver's ``mj_forward`` at
+    ``start`` as the first step's first stage (``mj_step`` is ``mj_forward`` then the
+    integrator), saving one evaluation of the model per control period.
+    """
+
+    def __init__(self, model, data, plant, max_step_s: float,
+                 kink_dofs: Sequence[Sequence[tuple[int, float]]] = ()) -> None:  # fmt: skip
+        from qcar_mj.vehicle.model import INTEGRATORS
+
+        self.model, self.data, self.plant = model, data, plant
+        self.max_step_s = max_step_s
+        layout = compiled.data_layout(data)
+        offset = compiled.timestep_offset(model)
+        self._timestep = np.ctypeslib.as_array(
+            (ctypes.c_double * 1).from_address(model._address + 8 * offset))
+        self._time = np.ctypeslib.as_array(
+            (ctypes.c_double * 1).from_address(data._address + 8 * layout.offsets[0]))
+        width = max([len(c) for c in kink_dofs] + [1])
+        self._count = np.array([len(c) for c in kink_dofs], dtype=np.int64)
+        self._dofs = np.zeros((len(kink_dofs), width), dtype=np.int64)
+        self._coefs = np.zeros((len(kink_dofs), width))
+        for j, corner in enumerate(kink_dofs):
+            for k, (dof, coef) in enumerate(corner):
+                self._dofs[j, k], self._coefs[j, k] = dof, coef
+        names = {v: k for k, v in INTEGRATORS.items()}
+        self._integrator = {"rk4": 0, "euler": 1, "implicit": 2, "implicitfast": 2}[
+            names[int(model.opt.integrator)]]  # fmt: skip
+        self._saved_q, self._saved_v = np.zeros(model.nq), np.zeros(model.nv)
+        self._before, self._after = np.zeros(len(kink_dofs)), np.zeros(len(kink_dofs))
+        self.kinks_located = 0
+
+    def advance(self, start_s: float, end_s: float, forward_done: bool = False) -> None:
+        """Integrate from ``start_s`` (the data's time) to exactly ``end_s``."""
+        self.kinks_located += _advance(
+            self.model._address, self.data._address, start_s, end_s, self.max_step_s,
+            self._timestep, self._time, self.plant.start, self.data.qpos, self.data.qvel,
+            self._dofs, self._coefs, self._count, self._integrator if forward_done else -1,
+            self._saved_q, self._saved_v, self._before, self._after,
+        )  # fmt: skip

@@ -49,11 +49,15 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from qcar_mj.errors import CallbackConflictError
+from qcar_mj.inputs.delay import STAGE_TIME_TOL_S
+from qcar_mj.inputs.delay_arrays import DELAY_FLOAT_WIDTH, delay_value
 from qcar_mj.inputs.road_tables import RoadTable, evaluate
 from qcar_mj.vehicle import callbacks
 
 __all__ = [
+    "CONTROL_CALLBACK",
     "PASSIVE_CALLBACK",
+    "CompiledPlant",
     "CompiledUnavailableError",
     "PlantTables",
     "corner_rows",
@@ -150,6 +154,7 @@ def _libmujoco() -> ctypes.CDLL:
 
 _lib = _libmujoco()
 _MJ_FUNCTIONS = {
+    "mj_step": types.void(types.voidptr, types.voidptr),
     "mj_forward": types.void(types.voidptr, types.voidptr),
     "mj_RungeKutta": types.void(types.voidptr, types.voidptr, types.intc),
     "mj_Euler": types.void(types.voidptr, types.voidptr),
@@ -160,6 +165,7 @@ _MJ_FUNCTIONS = {
 for _name in _MJ_FUNCTIONS:
     llvm.add_symbol(f"qcar_mj_{_name}", ctypes.cast(getattr(_lib, _name), ctypes.c_void_p).value)
 #: MuJoCo's C functions, callable from numba code (linker symbols: cacheable).
+mj_step = types.ExternalFunction("qcar_mj_mj_step", _MJ_FUNCTIONS["mj_step"])
 mj_forward = types.ExternalFunction("qcar_mj_mj_forward", _MJ_FUNCTIONS["mj_forward"])
 mj_RungeKutta = types.ExternalFunction("qcar_mj_mj_RungeKutta", _MJ_FUNCTIONS["mj_RungeKutta"])
 mj_Euler = types.ExternalFunction("qcar_mj_mj_Euler", _MJ_FUNCTIONS["mj_Euler"])
@@ -267,6 +273,47 @@ def _find_time_offset(data: mujoco.MjData) -> int:
 
 
 _layout: DataLayout | None = None
+_timestep_offset: int | None = None
+
+
+def timestep_offset(model: mujoco.MjModel) -> int:
+    """The word offset of ``opt.timestep`` in mjModel, found by sentinels and verified.
+
+    Raises:
+        CompiledUnavailableError: not found, or it does not read back as the binding's.
+    """
+    global _timestep_offset
+    base = model._address
+    saved = model.opt.timestep
+    first, second = _TIME_SENTINELS
+    try:
+        if _timestep_offset is None:
+            model.opt.timestep = first
+            address, hits = base, []
+            while not hits and address - base < _MAX_SCAN_BYTES:
+                page_end = (address // _PAGE_BYTES + 1) * _PAGE_BYTES
+                chunk = np.ctypeslib.as_array(
+                    (ctypes.c_double * ((page_end - address) // 8)).from_address(address)
+                )
+                hits = [(address - base) // 8 + int(i) for i in np.flatnonzero(chunk == first)]
+                address = page_end
+            model.opt.timestep = second
+            found = [w for w in hits
+                     if ctypes.c_double.from_address(base + 8 * w).value == second]  # fmt: skip
+            if len(found) != 1:
+                raise CompiledUnavailableError(f"mjModel layout: opt.timestep at words {found}")
+            _timestep_offset = found[0]
+        for sentinel in _TIME_SENTINELS:
+            model.opt.timestep = sentinel
+            read = ctypes.c_double.from_address(base + 8 * _timestep_offset).value
+            if read != sentinel:
+                raise CompiledUnavailableError(
+                    f"mjModel layout: opt.timestep read through word {_timestep_offset} is "
+                    f"{read!r}, the binding says {sentinel!r}"
+                )
+    finally:
+        model.opt.timestep = saved
+    return _timestep_offset
 
 
 def data_layout(data: mujoco.MjData) -> DataLayout:
@@ -605,6 +652,75 @@ def _passive_callback(m, d):  # pragma: no cover - called by MuJoCo
 PASSIVE_CALLBACK = callbacks.CompiledCallback(_passive_callback.address, "qcar_mj passive")
 
 
+# Control context layout (int64 words): per corner c the actuator actuator[c] applies the
+# command of queue c read through delay row c (`qcar_mj.inputs.delay_arrays`) at the
+# stage time, as `DelayedActuator.applied_at_stage` reads it.
+(CX_N, CX_ACTUATOR, CX_DELAY_I, CX_DELAY_F, CX_DELAY_HEAP, CX_DELAY_HEAP_LEN, CX_TIMES,
+ CX_VALUES, CX_CAPACITY, CX_COUNT, CX_START, CX_NU, CX_NDELAYS) = range(13)  # fmt: skip
+CONTROL_CONTEXT_WORDS = 13
+
+
+@numba.njit(cache=True)
+def applied_at_stage(t: float, start: float, kind: int, offset: int, count: int,
+                     p: np.ndarray, heap: np.ndarray, times: np.ndarray, n: int,
+                     values: np.ndarray) -> float:  # fmt: skip
+    """`DelayedActuator.applied_at_stage` on arrays (initial command 0, no pruning)."""
+    tol = STAGE_TIME_TOL_S
+    if -tol <= t - start <= tol:
+        stage = t + tol
+        read = stage - delay_value(stage, kind, offset, count, p, heap, False)
+        lo, hi = 0, n
+        while lo < hi:  # bisect_right
+            mid = (lo + hi) // 2
+            if read < times[mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+    else:
+        stage = t - tol
+        read = stage - delay_value(stage, kind, offset, count, p, heap, True)
+        lo, hi = 0, n
+        while lo < hi:  # bisect_left
+            mid = (lo + hi) // 2
+            if times[mid] < read:
+                lo = mid + 1
+            else:
+                hi = mid
+    return values[lo - 1] if lo else 0.0
+
+
+@numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
+def _control_callback(m, d):  # pragma: no cover - called by MuJoCo
+    registry = numba.carray(as_pointer(registry_address()), (REGISTRY_WORDS,), np.int64)
+    context_address = _slot_context(registry, address_of(d), 2)
+    if context_address == 0:
+        return
+    ctx = numba.carray(as_pointer(context_address), (CONTROL_CONTEXT_WORDS,), np.int64)
+    base = REGISTRY_FIELD_BASE
+    words = numba.carray(d, (registry[REGISTRY_MAX_OFFSET] + 1,), np.int64)
+    numbers = numba.carray(d, (registry[base + F_TIME] + 1,), np.float64)
+    t = numbers[registry[base + F_TIME]]
+    ctrl = numba.carray(as_pointer(words[registry[base + F_CTRL]]), (ctx[CX_NU],), np.float64)
+    n = ctx[CX_N]
+    nd = ctx[CX_NDELAYS]
+    actuator = numba.carray(as_pointer(ctx[CX_ACTUATOR]), (n,), np.int64)
+    di = numba.carray(as_pointer(ctx[CX_DELAY_I]), (nd, 3), np.int64)
+    df = numba.carray(as_pointer(ctx[CX_DELAY_F]), (nd, DELAY_FLOAT_WIDTH), np.float64)
+    heap = numba.carray(as_pointer(ctx[CX_DELAY_HEAP]), (ctx[CX_DELAY_HEAP_LEN],), np.float64)
+    capacity = ctx[CX_CAPACITY]
+    times = numba.carray(as_pointer(ctx[CX_TIMES]), (capacity,), np.float64)
+    values = numba.carray(as_pointer(ctx[CX_VALUES]), (n, capacity), np.float64)
+    pushed = numba.carray(as_pointer(ctx[CX_COUNT]), (1,), np.int64)[0]
+    start = numba.carray(as_pointer(ctx[CX_START]), (1,), np.float64)[0]
+    for c in range(n):
+        ctrl[actuator[c]] = applied_at_stage(t, start, di[c, 0], di[c, 1], di[c, 2], df[c],
+                                             heap, times, pushed, values[c])  # fmt: skip
+
+
+#: The compiled control callback (the delayed command of each corner at the stage time).
+CONTROL_CALLBACK = callbacks.CompiledCallback(_control_callback.address, "qcar_mj control")
+
+
 def _address(array: np.ndarray) -> int:
     if not (array.flags.c_contiguous and array.flags.aligned):
         raise ValueError("compiled tables must be C-contiguous and aligned")
@@ -705,3 +821,92 @@ def registered(
             _registry_view[free] = 0  # a tombstone: slots never move while in use
             _registry_view[free + 1] = _registry_view[free + 2] = 0
         del passive, control  # the contexts outlive their registration
+
+
+class CompiledPlant:
+    """The exact driver's plant (`qcar_mj.vehicle.plant.Plant`) with compiled callbacks.
+
+    The same forces and delayed commands, bit for bit, without Python at the integrator
+    stages: the passive forces of `plant_forces` and the control callback reading a
+    mirror of each corner's queue (`push` copies every command the driver pushes into
+    the Python queues, which stay the authority for the controller's integral and the
+    jump times).
+
+    Raises:
+        CompiledUnavailableError: a road (an ISO 8608 sum, a user's road), a delay
+            profile or a disturbance without a compiled form, or an unverified layout.
+    """
+
+    def __init__(self, vehicle, roads, actuators, disturbance, capacity: int) -> None:
+        from qcar_mj.errors import InputError
+        from qcar_mj.inputs.delay_arrays import delay_rows
+        from qcar_mj.inputs.road_tables import road_rows
+        from qcar_mj.inputs.tracks import unique_roads
+        from qcar_mj.vehicle.plant import _anti_roll_handles
+
+        self.roads = tuple(roads)
+        distinct, index = unique_roads(roads)
+        try:
+            road_table = road_rows(distinct, allow_iso_table=False)
+            delays = delay_rows([a.profile for a in actuators])
+        except InputError as exc:
+            raise CompiledUnavailableError(str(exc)) from None
+        model = vehicle.model
+        data = model.numeric_data
+        corners = [
+            CornerHandle(
+                0, c.tendon_id, c.wheel_qpos_adr, c.wheel_dof_adr,
+                tuple(zip(c.sprung_dofs, c.sprung_coefs, strict=True)),
+                tuple(float(data[c.numeric_adr[k]]) for k in ("k_s1", "k_n1", "b_e", "b_c",
+                                                                "k_f", "b_f")),
+                index[i], disturbance,
+            )
+            for i, c in enumerate(vehicle.corners)
+        ]  # fmt: skip
+        bars = [BarHandle(0, t, g, w) for t, g, w in _anti_roll_handles(vehicle)]
+        self.tables = corner_rows(corners, bars, road_table, 1)
+        self.model = model
+        self.passive = passive_context(model, self.tables)
+        n = len(vehicle.corners)
+        self.times = np.zeros(capacity)
+        self.values = np.zeros((n, capacity))
+        self.count = np.zeros(1, dtype=np.int64)
+        self.start = np.zeros(1)
+        self.actuators = np.array([c.actuator_id for c in vehicle.corners], dtype=np.int64)
+        self.delays = delays
+        ctx = np.zeros(CONTROL_CONTEXT_WORDS, dtype=np.int64)
+        ctx[CX_N], ctx[CX_NU], ctx[CX_NDELAYS] = n, model.nu, delays.ints.shape[0]
+        ctx[CX_ACTUATOR] = _address(self.actuators)
+        ctx[CX_DELAY_I], ctx[CX_DELAY_F] = _address(delays.ints), _address(delays.floats)
+        ctx[CX_DELAY_HEAP], ctx[CX_DELAY_HEAP_LEN] = _address(delays.heap), delays.heap.size
+        ctx[CX_TIMES], ctx[CX_VALUES], ctx[CX_CAPACITY] = (
+            _address(self.times), _address(self.values), capacity,
+        )  # fmt: skip
+        ctx[CX_COUNT], ctx[CX_START] = _address(self.count), _address(self.start)
+        self.control = Context(ctx, (self.actuators, delays, self.times, self.values, self.count,
+                                     self.start))  # fmt: skip
+
+    @property
+    def step_start_s(self) -> float:
+        """Start time (s) of the step being integrated (read by the control callback)."""
+        return float(self.start[0])
+
+    @step_start_s.setter
+    def step_start_s(self, value: float) -> None:
+        self.start[0] = value
+
+    def push(self, t_s: float, u_N: Sequence[float]) -> None:
+        """Mirror a push of every corner's command (N) at t_s (s)."""
+        k = int(self.count[0])
+        if k >= self.times.size:
+            raise CompiledUnavailableError("CompiledPlant: more pushes than its capacity")
+        self.times[k] = t_s
+        self.values[:, k] = u_N
+        self.count[0] = k + 1
+
+    @contextmanager
+    def installed(self, data: mujoco.MjData) -> Iterator[None]:
+        """Register ``data`` and install the compiled callbacks for it."""
+        with registered(data, passive=self.passive, control=self.control):
+            with callbacks.installed(data, passive=PASSIVE_CALLBACK, control=CONTROL_CALLBACK):
+                yield
