@@ -1,19 +1,29 @@
-"""How fast one run is: wall time, CPU time, real-time factor, cost per control period.
+"""How fast one run is: CPU per control period, against a bare ``mj_step`` loop.
 
 Runs 10 s of simulated time at 1 kHz control and 1 ms RK4 steps for several vehicles,
-controllers and delay settings, repeats each, and prints medians, then the full car's
-cost per control period over the quarter car's for the same controller and road, measured
-in the same run. The split-at-jumps driver adds steps where the delayed force jumps inside
-a control period; the table shows their cost.
+controllers and delay settings, repeats each, and prints medians: wall and CPU time, the
+real-time factor, the CPU per control period, and that over the CPU per step of a bare
+``mj_step`` loop on the same vehicle model (no callbacks, no controller), measured in
+the same run. Each case runs the exact driver twice: as it runs by default (compiled
+callbacks, stepper and, for a quarter car with an array-law controller, the compiled
+period loop; the same numbers bit for bit) and with ``callbacks_mode="python"`` (the
+Python callbacks and loop), so the speed-up is measured side by side. ``--profile``
+prints a cProfile summary of one run (paper-2, SMC) both ways. The machine has 2 cores
+and is shared: figures vary by 10-20 % from run to run.
 
-    python scripts/bench_simulate.py [--repeats 5]
+    python scripts/bench_simulate.py [--repeats 5] [--profile]
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
+import io
+import pstats
 import statistics
 import time
+
+import mujoco
 
 from qcar_mj.controllers.registry import make_controller
 from qcar_mj.inputs.delay import NoDelay, SinusoidalDelay
@@ -26,11 +36,46 @@ from qcar_mj.vehicle.model import load_vehicle
 DURATION_S = 10.0
 FIGURE6_DELAY = SinusoidalDelay(mean_s=0.015, amplitude_s=0.010, frequency_hz=0.5)
 ONE_SIDED = Tracks(BumpRoad(), FlatRoad())
+BARE_STEPS = 10_000
+
+
+def bare_step_us(model_name: str) -> float:
+    """CPU per bare RK4 ``mj_step`` of the model (µs), no callbacks."""
+    vehicle = load_vehicle(model_name, timestep_s=1e-3, integrator="rk4")
+    data = mujoco.MjData(vehicle.model)
+    cpu0 = time.process_time()
+    for _ in range(BARE_STEPS):
+        mujoco.mj_step(vehicle.model, data)
+    return 1e6 * (time.process_time() - cpu0) / BARE_STEPS
+
+
+def _run(model, name, road, delay, settings, mode):
+    vehicle = load_vehicle(model)
+    controller = make_controller(name, vehicle.params, delay)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    simulate(vehicle, road, controller, delay=delay, settings=settings, callbacks_mode=mode)
+    return time.perf_counter() - wall0, time.process_time() - cpu0
+
+
+def profile(mode: str) -> str:
+    """cProfile of paper-2 (bump, h(t)) with the SMC, top functions by own time."""
+    settings = SimSettings(duration_s=5.0, control_rate_hz=1000.0, timestep_s=1e-3)
+    vehicle = load_vehicle("quarter_car")
+    controller = make_controller("smc", vehicle.params, FIGURE6_DELAY)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    simulate(vehicle, BumpRoad(), controller, delay=FIGURE6_DELAY, settings=settings,
+             callbacks_mode=mode)  # fmt: skip
+    profiler.disable()
+    out = io.StringIO()
+    pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(8)
+    return out.getvalue()
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--profile", action="store_true")
     args = parser.parse_args()
     settings = SimSettings(duration_s=DURATION_S, control_rate_hz=1000.0, timestep_s=1e-3)
     unsplit = SimSettings(duration_s=DURATION_S, control_rate_hz=1000.0, timestep_s=1e-3,
@@ -42,6 +87,8 @@ def main() -> None:
          FIGURE6_DELAY, settings),
         ("quarter car, smc, bump, h(t), no splitting", "quarter_car", "smc", BumpRoad(),
          FIGURE6_DELAY, unsplit),
+        ("quarter car, lqr, bump, h(t)", "quarter_car", "lqr", BumpRoad(), FIGURE6_DELAY,
+         settings),
         ("quarter car, lqr, ISO 8608 C, h(t)", "quarter_car", "lqr", IsoRoad("C", 20.0, seed=1),
          FIGURE6_DELAY, settings),
         ("half car, smc, bump", "half_car", "smc", BumpRoad(), NoDelay(), settings),
@@ -51,32 +98,30 @@ def main() -> None:
         ("full car, smc, one-sided bump, h(t) of Fig. 6", "full_car", "smc", ONE_SIDED,
          FIGURE6_DELAY, settings),
     ]  # fmt: skip
-    print(f"{DURATION_S:g} s simulated, 1 kHz control, RK4 1 ms; median of {args.repeats}\n")
-    print("| case | wall (s) | CPU (s) | real-time factor | µs per control period |")
-    print("|---|---|---|---|---|")
-    per_period: dict[str, float] = {}
+    bare = {m: statistics.median(bare_step_us(m) for _ in range(args.repeats))
+            for m in ("quarter_car", "half_car", "full_car")}  # fmt: skip
+    print(f"{DURATION_S:g} s simulated, 1 kHz control, RK4 1 ms; median of {args.repeats}. Bare "
+          "mj_step (no callbacks): " + ", ".join(f"{m} {us:.2f} µs" for m, us in bare.items())
+          + "\n")  # fmt: skip
+    print("| case | wall (s) | CPU (s) | real-time factor | µs per control period | × bare "
+          "mj_step | Python path: µs per period | × bare |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
     for label, model, name, road, delay, case_settings in cases:
-        walls, cpus = [], []
+        fast, slow = [], []
         for _ in range(args.repeats):
-            vehicle = load_vehicle(model)
-            controller = make_controller(name, vehicle.params, delay)
-            wall0, cpu0 = time.perf_counter(), time.process_time()
-            simulate(vehicle, road, controller, delay=delay, settings=case_settings)
-            walls.append(time.perf_counter() - wall0)
-            cpus.append(time.process_time() - cpu0)
-        wall, cpu = statistics.median(walls), statistics.median(cpus)
+            fast.append(_run(model, name, road, delay, case_settings, "auto"))
+            slow.append(_run(model, name, road, delay, case_settings, "python"))
+        wall = statistics.median(w for w, _ in fast)
+        cpu = statistics.median(c for _, c in fast)
+        cpu_python = statistics.median(c for _, c in slow)
         periods = case_settings.n_periods
-        per_period[label] = 1e6 * cpu / periods
-        print(f"| {label} | {wall:.3f} | {cpu:.3f} | {DURATION_S / wall:.1f}× | "
-              f"{per_period[label]:.1f} |")  # fmt: skip
-    print()
-    for full, quarter in (
-        ("full car, smc, one-sided bump", "quarter car, smc, bump"),
-        ("full car, smc, one-sided bump, h(t) of Fig. 6", "quarter car, smc, bump, h(t) of Fig. 6"),
-        ("full car, passive, one-sided bump", "quarter car, passive, bump"),
-    ):
-        print(f"CPU per control period, {full} / {quarter}: "
-              f"{per_period[full] / per_period[quarter]:.2f}×")  # fmt: skip
+        per, per_python = 1e6 * cpu / periods, 1e6 * cpu_python / periods
+        print(f"| {label} | {wall:.3f} | {cpu:.3f} | {DURATION_S / wall:.1f}× | {per:.1f} | "
+              f"{per / bare[model]:.2f}× | {per_python:.1f} | "
+              f"{per_python / bare[model]:.1f}× |")  # fmt: skip
+    if args.profile:
+        for mode in ("python", "auto"):
+            print(f"\nprofile, paper-2 SMC 5 s, callbacks_mode={mode!r}:\n{profile(mode)}")
 
 
 if __name__ == "__main__":

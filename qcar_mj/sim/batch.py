@@ -600,7 +600,8 @@ def _check_same(runs: Sequence[BatchRun]) -> SimSettings:
     return first
 
 
-def run_batch(model: str | Path, runs: Sequence[BatchRun]) -> list[BatchOutcome]:
+def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
+              ) -> list[BatchOutcome]:  # fmt: skip
     """Run ``runs`` together as replicas of ``model`` (module docstring).
 
     Args:
@@ -608,6 +609,8 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun]) -> list[BatchOutcome]
             come from.
         runs: the runs; they share the settings' duration, control rate, timestep and
             integrator, and the controller's kind.
+        threads: step the runs as this many batches in as many threads at once (the
+            compiled loop releases the GIL); the results are the same whatever the count.
 
     Returns:
         One outcome per run, in order.
@@ -619,6 +622,14 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun]) -> list[BatchOutcome]
     """
     if not runs:
         return []
+    if threads > 1 and len(runs) > 1:
+        import concurrent.futures
+
+        size = math.ceil(len(runs) / threads)
+        parts = [runs[i : i + size] for i in range(0, len(runs), size)]
+        with concurrent.futures.ThreadPoolExecutor(max_workers=len(parts)) as pool:
+            done = list(pool.map(lambda part: run_batch(model, part), parts))
+        return [outcome for part in done for outcome in part]
     settings = _check_same(runs)
     n_rep = len(runs)
     model_obj, index = replica_model(model, [run.params for run in runs])

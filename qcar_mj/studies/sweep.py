@@ -726,12 +726,15 @@ def run_job(job: BatchJob) -> list[dict[str, Any]]:
     """Run one batch (in a worker): one result mapping per run, in the job's order."""
     from qcar_mj.sim.batch import run_batch
 
+    cpu0 = time.process_time()
     outcomes = run_batch(job.model, list(job.runs))
+    cpu = (time.process_time() - cpu0) / max(1, len(outcomes))  # the worker's CPU, per run
     return [{
         "status": o.status, "diverged": o.diverged,
         "diverged_at_s": o.diverged_at_s,
         "diverged_quantity": o.diverged_quantity or "", "growth_ratio": o.growth_ratio,
         "max_travel_m": o.max_travel_m, "samples": o.samples, "metrics": o.metrics.as_dict(),
+        "worker_cpu_s": cpu,
     } for o in outcomes]  # fmt: skip
 
 
@@ -940,7 +943,7 @@ def _row(plan: SweepPlan, run: PlannedRun, result: Mapping[str, Any] | None,
                    error=error)  # fmt: skip
         return row
     label = verdict(result["diverged"], result["growth_ratio"], result["max_travel_m"])
-    row.update({k: v for k, v in result.items() if k != "metrics"})
+    row.update({k: v for k, v in result.items() if k not in ("metrics", "worker_cpu_s")})
     row.update(verdict=label, kept_stability=label == "ok", failed=False, error="")
     row.update(result["metrics"])
     return row
@@ -1057,13 +1060,14 @@ def run_sweep(
         bar = tqdm(total=len(todo), unit="run", desc=plan.spec.name, file=sys.stderr)
     interrupted = False
     pool = None
+    worker_cpu = [0.0]
     with _sigterm_as_interrupt():
         try:
             jobs = _jobs(plan, todo, batch_size or plan.spec.batch_size, workers)
             write_table(plan, list(rows.values()), out)  # the kept rows, stale ones dropped
             if jobs:
                 pool = _Pool(executor, workers)
-                _drive(plan, pool, jobs, rows, out, bar)
+                _drive(plan, pool, jobs, rows, out, bar, worker_cpu)
         except KeyboardInterrupt:
             interrupted = True
         finally:
@@ -1072,11 +1076,14 @@ def run_sweep(
             if pool is not None:
                 pool.stop(kill=True)
         write_table(plan, list(rows.values()), out)
-        return _finish(plan, rows, kept, stale, interrupted, out, started, cpu0, workers,
-                       executor, report)
+        own = _cpu_s() - cpu0
+        if isinstance(executor, str) and executor in ("serial", "thread"):
+            worker_cpu[0] = 0.0  # the runs' CPU is this process's own
+        return _finish(plan, rows, kept, stale, interrupted, out, started, own + worker_cpu[0],
+                       workers, executor, report)
 
 
-def _finish(plan, rows, kept, stale, interrupted, out, started, cpu0, workers, executor,
+def _finish(plan, rows, kept, stale, interrupted, out, started, cpu_s, workers, executor,
             report) -> SweepResult:  # fmt: skip
     elapsed = time.perf_counter() - started
     result_rows = list(rows.values())
@@ -1087,7 +1094,7 @@ def _finish(plan, rows, kept, stale, interrupted, out, started, cpu0, workers, e
         failed=sum(1 for r in result_rows if r["failed"]), resumed=len(kept),
         stale_dropped=stale, interrupted=interrupted, table=out / RESULTS_PARQUET,
         csv=out / RESULTS_CSV, report=out / REPORT, elapsed_s=elapsed,
-        cpu_s=_cpu_s() - cpu0, workers=workers,
+        cpu_s=cpu_s, workers=workers,
         executor=executor if isinstance(executor, str) else "callable",
     )  # fmt: skip
     if report:
@@ -1101,7 +1108,8 @@ def _finish(plan, rows, kept, stale, interrupted, out, started, cpu0, workers, e
 
 
 def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
-           rows: dict[str, dict[str, Any]], out: Path, bar) -> None:  # fmt: skip
+           rows: dict[str, dict[str, Any]], out: Path, bar,
+           worker_cpu: list[float]) -> None:  # fmt: skip
     """Submit the jobs, collect results, retry a failed batch once, write after each.
 
     A worker that dies breaks a process pool: every job it holds fails with it. The pool
@@ -1155,6 +1163,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             for index, result in zip(job.indices, results, strict=True):
                 run = plan.runs[index]
                 rows[run.run_id] = _row(plan, run, result)
+                worker_cpu[0] += result["worker_cpu_s"]
             if bar is not None:
                 bar.update(len(job.indices))
             write_table(plan, list(rows.values()), out)

@@ -96,8 +96,9 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
         f"- {result.completed} completed ({result.diverged} of them diverged), "
         f"{result.failed} failed, {result.resumed} taken from an earlier run of this sweep"
         + (", **interrupted**" if result.interrupted else "") + ".",
-        f"- {result.elapsed_s:.1f} s wall, {result.cpu_s:.1f} s CPU (this process and its "
-        f"finished workers), {result.workers} workers, executor `{result.executor}`.",
+        f"- {result.elapsed_s:.1f} s wall, {result.cpu_s:.1f} s CPU (this process and the "
+        f"runs' batches in the workers), {result.workers} workers, executor "
+        f"`{result.executor}`.",
         "- Engine: the batch engine (`qcar_mj.sim.batch`): runs as replicas of the vehicle "
         "file, the delayed force over each step as the force linear in time with its exact "
         "impulse and first moment, damper kinks stepped across; its agreement with the "
