@@ -86,6 +86,7 @@ def test_a_run_does_not_depend_on_its_batch():
     for a, b in zip(forward, backward, strict=True):
         assert a == b  # frozen dataclasses: every metric and field, bit for bit
     assert alone[0] == forward[2]
+    assert run_batch(scenario.model, runs, threads=2) == forward
 
 
 def test_a_diverged_replica_is_a_row_and_leaves_the_others_alone():
