@@ -17,15 +17,22 @@ Exactness (what differs from the exact single-car driver `qcar_mj.sim.simulate`)
 single-car driver ends steps at every force jump of the delayed actuator, at road and
 delay breakpoints, and (`qcar_mj.sim.stepping`) at every damper kink it locates. A batch
 cannot end a step for one replica only, so it never splits a step (which is also what
-keeps it within a few percent of MuJoCo's native-spring speed). Instead:
+keeps it close to MuJoCo's native-spring speed). Instead:
 
-- the delayed force is held over each step at its **exact mean** over the step
-  (`qcar_mj.inputs.delay_arrays.queue_applied_mean`): the impulse of every step is
-  exact; a jump of size Δu inside a step of length h moves the state by at most
-  Δu h² / (8 m) (m the mass it acts on) compared with the exact driver;
+- the delayed force over each step is applied as the force **linear in time with the
+  same impulse and first moment** as the exact piecewise-constant force
+  (`qcar_mj.inputs.delay_arrays.force_pieces`, `linear_force`: both moments computed
+  exactly from the pieces between the arrivals of the pushes). RK4 integrates a force
+  linear in time exactly, so each step changes velocity and position as the staircase
+  would, up to the spring coupling within the step (third order in h). Holding the mean
+  force instead (exact impulse only) put the position off by up to Δu h² / (8 m) per
+  jump and disagreed with the exact driver by 2 % on an unstable H∞ run; the linear
+  force by 6.5e-6. The force is applied by the passive callback along the suspension
+  tendon's coefficients (the batch model has no tendons or motors: `_strip`);
 - the recorded accelerations are those at the sample instant with the force just after
   it, as the exact driver records them: MuJoCo's first RK4 stage gives them with the
-  step's mean force, and the difference M⁻¹ Jᵀ (u(t⁺) - ū) is added (``mj_solveM``);
+  step's initial linear force, and the difference M⁻¹ Jᵀ (u(t⁺) - α) is added
+  (``mj_solveM``);
 - a damper kink (d' = 0 inside a step) and a road or delay breakpoint inside a step are
   stepped across: RK4 loses its order there, as it does in the exact driver with
   ``locate_damper_kinks = false``.
