@@ -46,7 +46,7 @@ def _assert_identical(a, b):
 @pytest.mark.parametrize(("scenario", "controller"), [
     ("paper-2", "smc"), ("paper-2-uncertain", "hinf"), ("paper-2", "lqr"),
     ("paper-3", "skyhook"), ("paper-1", "passive"), ("half-bump", "smc"),
-    ("full-one-sided-bump", "lqr"),
+    ("full-one-sided-bump", "lqr"), ("full-one-sided-bump", "skyhook"),
 ])  # fmt: skip
 def test_the_compiled_path_is_the_python_driver_bit_for_bit(scenario, controller):
     python, native = _both(load_scenario(scenario), controller)
@@ -111,3 +111,26 @@ def test_parts_without_a_compiled_form_run_in_python():
     a = simulate(vehicle, bump, force, delay=delay, settings=settings)  # compiled callbacks
     b = simulate(vehicle, bump, force, delay=delay, settings=settings, callbacks_mode="python")
     _assert_identical(a, b)
+
+
+def test_a_subclass_of_a_controller_is_not_taken_for_its_array_law():
+    from qcar_mj.controllers.array_laws import UnsupportedControllerError, law_of
+    from qcar_mj.controllers.skyhook import SkyhookController
+    from qcar_mj.sim.batch import BatchRun, run_batch
+
+    class Halved(SkyhookController):
+        def __call__(self, measurement, history):
+            return 0.5 * super().__call__(measurement, history)
+
+    scenario = load_scenario("paper-1")
+    settings = dataclasses.replace(scenario.settings, duration_s=SHORT_S)
+    vehicle = scenario.plant()
+    halved = Halved.from_params(vehicle.params)
+    with pytest.raises(UnsupportedControllerError):
+        law_of(halved, 1, 1)
+    with pytest.raises(UnsupportedControllerError):
+        run_batch(scenario.model, [BatchRun(vehicle.params, scenario.corner_roads(),
+                                            scenario.delays, halved, settings)])  # fmt: skip
+    run = simulate(vehicle, scenario.tracks, halved, settings=settings)  # its own law ran
+    c_sky, c_ground = halved.c_sky_N_s_per_m, halved.c_ground_N_s_per_m
+    np.testing.assert_array_equal(run.u, 0.5 * (-c_sky * run.zs_dot - c_ground * run.zu_dot))

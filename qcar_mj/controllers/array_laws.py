@@ -15,8 +15,8 @@ same order (a test checks them bit for bit):
 - ``hinf``, ``lqr`` (`StateFeedback`): u = K x, x = [J⁺ (z_s - z_u), z_u - z_r, q̇, ż_u],
   summed from the first state on as the class does.
 
-A controller of another kind (a user's class, `OpenLoopForce`) has no array law
-(`UnsupportedControllerError`).
+A controller of another kind (a user's class, a subclass of these, `OpenLoopForce`) has
+no array law (`UnsupportedControllerError`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ import numba
 import numpy as np
 
 from qcar_mj.controllers.base import Controller
-from qcar_mj.controllers.linear_model import StateFeedback
+from qcar_mj.controllers.hinf import HInfinityController
+from qcar_mj.controllers.lqr import LQRController
 from qcar_mj.controllers.open_loop import PassiveController
 from qcar_mj.controllers.skyhook import SkyhookController
 from qcar_mj.controllers.smc import SlidingModeController, zero_reference
@@ -92,9 +93,11 @@ def law_of(controller: Controller, n_corners: int, n_dofs: int) -> LawParams:
     j_pinv = np.zeros((0, n_corners))
     estimates = None
     name = getattr(controller, "name", type(controller).__name__)
-    if isinstance(controller, PassiveController):
+    # exact classes only: a subclass may change the law (its own __call__)
+    kind_of = type(controller)
+    if kind_of is PassiveController:
         kind = LAW_PASSIVE
-    elif isinstance(controller, SlidingModeController):
+    elif kind_of is SlidingModeController:
         if controller.reference is not zero_reference:
             raise UnsupportedControllerError("an smc with a non-zero reference has no array law")
         kind = LAW_SMC
@@ -107,11 +110,11 @@ def law_of(controller: Controller, n_corners: int, n_dofs: int) -> LawParams:
             corner[:, SMC_LAYER] = 1.0
         corner[:, SMC_SIGN] = s.z4_zu_sign
         estimates = tuple(controller.delay_estimates)
-    elif isinstance(controller, SkyhookController):
+    elif kind_of is SkyhookController:
         kind = LAW_SKYHOOK
         corner[:, 0] = np.broadcast_to(controller.c_sky_N_s_per_m, (n_corners,))
         corner[:, 1] = np.broadcast_to(controller.c_ground_N_s_per_m, (n_corners,))
-    elif isinstance(controller, StateFeedback) and name in _KINDS:
+    elif kind_of in (LQRController, HInfinityController):
         kind = LAW_FEEDBACK
         gain = np.ascontiguousarray(controller.K, dtype=float).reshape(n_corners, -1)
         j_pinv = np.ascontiguousarray(controller.J_pinv, dtype=float).reshape(n_dofs, n_corners)

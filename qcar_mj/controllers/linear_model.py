@@ -261,10 +261,29 @@ def state_vector(zs: float, zs_dot: float, zu: float, zu_dot: float, zr: float) 
     return np.array([zs - zu, zu - zr, zs_dot, zu_dot])
 
 
+def ordered_product(matrix: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """matrix @ vector with each row summed from its first term on, in order.
+
+    numpy's matmul sums in an order of its own (BLAS kernels, which may differ between
+    machines); this fixed order is the one the compiled drivers repeat, so both give the
+    same numbers bit for bit. For one column it is the plain product.
+    """
+    rows, columns = matrix.tolist(), vector.tolist()
+    out = []
+    for row in rows:
+        total = row[0] * columns[0]
+        for a, b in zip(row[1:], columns[1:], strict=True):
+            total += a * b
+        out.append(total)
+    return np.array(out)
+
+
 def state_from_measurement(measurement: Measurement, J_pinv: np.ndarray) -> np.ndarray:
-    """x = [J⁺ (zs - zu), zu - zr, q_dot, zu_dot] (module docstring), shape (2 (D + C),)."""
+    """x = [J⁺ (zs - zu), zu - zr, q_dot, zu_dot] (module docstring), shape (2 (D + C),);
+    J⁺ (zs - zu) by `ordered_product`."""
     m = measurement
-    return np.concatenate([J_pinv @ (m.zs - m.zu), m.zu - m.zr, m.q_dot, m.zu_dot])
+    return np.concatenate([ordered_product(J_pinv, m.zs - m.zu), m.zu - m.zr, m.q_dot,
+                           m.zu_dot])  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)

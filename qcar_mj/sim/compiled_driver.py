@@ -15,7 +15,10 @@ operation for operation:
   number; the jump instants are `DelayedActuator.jump_times` and `simulate._events`,
   tolerances, arrival times and all;
 - the laws return the controller's internal signals as its class records them;
-- the rows are `simulate._RowLayout`'s, filled from the same ``mj_forward``.
+- the rows are `simulate._RowLayout`'s, filled from the same ``mj_forward``;
+- the lever-arm products z_s = J q (and the feedback laws' J⁺ (z_s - z_u)) are summed in
+  the order of `qcar_mj.controllers.linear_model.ordered_product`, which the Python
+  driver uses too (numpy's matmul has an order of its own).
 
 Tests run every bundled scenario with every controller both ways and compare the
 trajectories bit for bit; `simulate` falls back to Python for anything else.
@@ -253,12 +256,26 @@ def _law(kind, c, p, zs, zs_dot, zu, zu_dot, zr, q_dot, u_integral, gain, j_pinv
         return u1 + u2
     if kind == LAW_SKYHOOK:
         return -p[0] * zs_dot[c] - p[1] * zu_dot[c]
-    # state feedback (quarter car: x = [zs - zu, zu - zr, zs_dot, zu_dot], J+ = [[1]])
-    d = j_pinv[0, 0] * (zs[0] - zu[0])
-    u = gain[c, 0] * d
-    u = u + gain[c, 1] * (zu[0] - zr[0])
-    u = u + gain[c, 2] * q_dot[0]
-    u = u + gain[c, 3] * zu_dot[0]
+    # state feedback: x = [J+ (zs - zu), zu - zr, q_dot, zu_dot] (`ordered_product` for
+    # J+), u = K[c, 0] x[0] + K[c, 1] x[1] + ... in order (`StateFeedback.__call__`)
+    n_d, n_c = j_pinv.shape
+    j = 0
+    u = 0.0
+    for i in range(n_d):
+        x = j_pinv[i, 0] * (zs[0] - zu[0])
+        for m in range(1, n_c):
+            x += j_pinv[i, m] * (zs[m] - zu[m])
+        u = gain[c, j] * x if j == 0 else u + gain[c, j] * x
+        j += 1
+    for m in range(n_c):
+        u = u + gain[c, j] * (zu[m] - zr[m])
+        j += 1
+    for i in range(n_d):
+        u = u + gain[c, j] * q_dot[i]
+        j += 1
+    for m in range(n_c):
+        u = u + gain[c, j] * zu_dot[m]
+        j += 1
     return u
 
 
@@ -445,29 +462,22 @@ class ExactLoop:
 
 def prepare(vehicle, data, plant, stepper, controller, queues, delays, disturbance,
             settings, static_events: list[float]) -> ExactLoop | None:  # fmt: skip
-    """The compiled loop for this run, or None where it would not give the Python
-    driver's numbers bit for bit (then `simulate` runs its own loop).
-
-    Supported: a quarter car (one corner, heave; the lever-arm products of several
-    corners are numpy's own) with a controller that has an array law.
-    """
+    """The compiled loop for this run, or None where it has no compiled form (then
+    `simulate` runs its own loop): a controller without an array law, a delay profile
+    without an array form."""
     from qcar_mj.controllers.array_laws import UnsupportedControllerError, law_of
     from qcar_mj.inputs.delay_arrays import UnsupportedDelayError, delay_rows
     from qcar_mj.inputs.tracks import unique_roads
 
     params = vehicle.params
-    if params.n_corners != 1 or params.dofs != ("heave",):
-        return None
+    n_c, n_d = params.n_corners, len(params.dofs)
     try:
-        law = law_of(controller, 1, 1)
+        law = law_of(controller, n_c, n_d)
         estimates = law.estimates or delays
         table = delay_rows([*delays, *estimates])
     except (UnsupportedControllerError, UnsupportedDelayError):
         return None
-    if law.kind == LAW_FEEDBACK and law.gain.shape != (1, 4):
-        return None
     n = settings.n_periods + 1
-    queue = queues.queues[0]
     dist_kind, dist = compiled.disturbance_row(disturbance)
     _distinct, index = unique_roads(plant_roads(plant))
     limit = settings.force_limit_N
@@ -485,16 +495,18 @@ def prepare(vehicle, data, plant, stepper, controller, queues, delays, disturban
         road_floats=plant.tables.roads.floats, road_heap=plant.tables.roads.heap,
         road_index=np.array(index, dtype=np.int64), delay_ints=table.ints,
         delay_floats=table.floats, delay_heap=table.heap,
-        estimate_row=np.array([len(delays)], dtype=np.int64),
-        history=np.array([queue.history_s]), times=np.zeros((1, n)), values=np.zeros((1, n)),
-        cumulative=np.zeros((1, n)), length=np.zeros(1, dtype=np.int64),
-        prune_len=np.array([_MIN_PRUNE_LEN], dtype=np.int64),
-        pruned=np.zeros(1, dtype=np.int64), mirror_times=plant.times,
+        estimate_row=np.arange(len(delays), 2 * len(delays), dtype=np.int64),
+        history=np.array([q.history_s for q in queues.queues]), times=np.zeros((n_c, n)),
+        values=np.zeros((n_c, n)), cumulative=np.zeros((n_c, n)),
+        length=np.zeros(n_c, dtype=np.int64),
+        prune_len=np.full(n_c, _MIN_PRUNE_LEN, dtype=np.int64),
+        pruned=np.zeros(n_c, dtype=np.int64), mirror_times=plant.times,
         mirror_values=plant.values, mirror_count=plant.count, law_kind=law.kind,
         law_corner=np.ascontiguousarray(law.corner),
-        gain=np.ascontiguousarray(law.gain) if law.kind == LAW_FEEDBACK else np.zeros((1, 4)),
+        gain=np.ascontiguousarray(law.gain) if law.kind == LAW_FEEDBACK
+        else np.zeros((n_c, 2 * (n_d + n_c))),
         j_pinv=np.ascontiguousarray(law.j_pinv) if law.kind == LAW_FEEDBACK
-        else np.ones((1, 1)), dist_kind=dist_kind,
+        else np.ones((n_d, n_c)), dist_kind=dist_kind,
         dist_params=np.array([*dist, 0.0, 0.0, 0.0][:3]),
         bounds=np.array([settings.max_displacement_m, settings.max_velocity_m_per_s,
                          settings.max_force_N, math.nan if limit is None else limit]),

@@ -28,6 +28,7 @@ import numpy as np
 
 import qcar_mj
 from qcar_mj.controllers.base import Controller, Measurement
+from qcar_mj.controllers.linear_model import ordered_product
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile, NoDelay
 from qcar_mj.inputs.delay_queue import ActuatorQueues, DelayedActuator
@@ -358,7 +359,7 @@ def simulate(
                 q_dot = np.array([qvel[i] for i in chassis_v])
                 zu = np.array([qpos[i] for i in wheel_q])
                 zu_dot = np.array([qvel[i] for i in wheel_v])
-                zs, zs_dot = lever_arms @ q, lever_arms @ q_dot
+                zs, zs_dot = ordered_product(lever_arms, q), ordered_product(lever_arms, q_dot)
                 positions = (("zs", zs.tolist()), ("zu", zu.tolist()))
                 velocities = (("zs_dot", zs_dot.tolist()), ("zu_dot", zu_dot.tolist()))
                 bad = _divergence(positions, velocities, z_bound, v_bound, suffixes)
