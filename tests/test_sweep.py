@@ -99,6 +99,7 @@ def test_a_bad_axis_exits_2_naming_it_before_any_work(tmp_path, capsys, label, g
      'distribution = "cauchy"\nlow = 1.0\nhigh = 2.0\n', "cauchy"),
     ('[sweep]\nbase = "paper-1"\nmap = ["vehicle.m_s"]\n', "map"),
     ('[sweep]\nbase = "paper-1"\n[set]\n"controller.options.smc.k9" = 1.0\n', "k9"),
+    ('[sweep]\nbase = "paper-1"\nmetrics = ["itae_suspension_fl"]\n', "itae_suspension_fl"),
 ])  # fmt: skip
 def test_a_bad_sweep_file_exits_2_naming_the_input(tmp_path, capsys, text, named):
     code = main(["sweep", str(_write(tmp_path, text)), "--out", str(tmp_path / "o")])

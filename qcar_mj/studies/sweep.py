@@ -658,6 +658,16 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
                     sample=s if spec.random_axes else None,
                     axis_values=dict(assignments), scenario=scenario, built=built[key],
                 ))  # fmt: skip
+    from qcar_mj.analysis.metrics import metric_keys
+
+    known = set()
+    for run in runs:
+        params = run.scenario.model_params
+        known |= set(metric_keys(params.corner_names, params.dofs))
+    unknown_metrics = [m for m in spec.metrics if m not in known]
+    if unknown_metrics:
+        raise InputError(f"{where}: [sweep] metrics: unknown metric '{unknown_metrics[0]}' "
+                         f"(e.g. {', '.join(sorted(known)[:6])}, ...)")  # fmt: skip
     ids = [r.run_id for r in runs]
     if len(set(ids)) != len(ids):
         raise InputError(f"{where}: two combinations resolve to the same scenario "
@@ -911,7 +921,7 @@ class SweepResult:
     csv: Path
     report: Path
     elapsed_s: float
-    cpu_s: float
+    cpu_s: float  # this process's and the workers' CPU time spent on the runs (s)
     workers: int
     executor: str
 
