@@ -40,6 +40,7 @@ from qcar_mj.sim.trajectory import Trajectory
 from qcar_mj.vehicle import callbacks, compiled
 from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
 from qcar_mj.vehicle.model import INTEGRATORS, Vehicle
+from qcar_mj.vehicle.params import TYRE_LINEAR
 from qcar_mj.vehicle.plant import Plant
 
 #: Events closer than this are merged (s): far below any physics timestep.
@@ -59,6 +60,8 @@ class SimSettings:
         split_at_jumps: split steps at force, road and delay discontinuities.
         locate_damper_kinks: end a step where the suspension's relative velocity crosses
             zero and the damper switches between b_e and b_c (`qcar_mj.sim.stepping`).
+        locate_tyre_events: with a unilateral tyre (``VehicleParams.tyre``), end a step
+            where a wheel lifts off or touches down (the kink of its contact force).
         force_limit_N: actuator force limit |u| <= limit applied before the delay
             queue (None: unlimited).
         max_displacement_m, max_velocity_m_per_s: divergence bounds on |z_s|, |z_u| and
@@ -73,6 +76,7 @@ class SimSettings:
     integrator: str | None = None
     split_at_jumps: bool = True
     locate_damper_kinks: bool = True
+    locate_tyre_events: bool = True
     force_limit_N: float | None = None
     max_displacement_m: float = 10.0
     max_velocity_m_per_s: float = 1000.0
@@ -210,6 +214,7 @@ def simulate(
             every road, delay and disturbance has a compiled form and the Python ones
             otherwise (an ISO 8608 road's exact sum, a `CallableDelay`, a user's road);
             ``"python"`` always the Python callbacks; ``"compiled"`` refuses to fall back.
+            A unilateral tyre has no compiled form: ``"auto"`` runs it in Python.
 
     Returns:
         The trajectory at every control instant, t = 0 .. duration inclusive.
@@ -263,7 +268,8 @@ def simulate(
             model, data, plant, max_step_s, kink_dofs
         )
     else:
-        stepper = IntervalStepper(model, data, plant, max_step_s, kink_dofs)
+        stepper = IntervalStepper(model, data, plant, max_step_s, kink_dofs,
+                                  locate_tyre_events=settings.locate_tyre_events)  # fmt: skip
     metadata = _metadata(vehicle, roads, controller, delays, disturbance, settings, max_step_s)
 
     chassis_q, chassis_v = list(vehicle.chassis_qpos_adr), list(vehicle.chassis_dof_adr)
@@ -436,7 +442,10 @@ def simulate(
     if progress is not None:
         progress(1.0)
     result = partial("completed")
-    return dataclasses.replace(result, diagnostics={"damper_kinks_located": stepper.kinks_located})
+    diagnostics = {"damper_kinks_located": stepper.kinks_located}
+    if params.tyre != TYRE_LINEAR:
+        diagnostics["tyre_events_located"] = stepper.tyre_events_located
+    return dataclasses.replace(result, diagnostics=diagnostics)
 
 
 class _RowLayout:
@@ -542,6 +551,8 @@ def _metadata(
         "corners": list(vehicle.corner_names),
         "dofs": list(vehicle.params.dofs),
         "params": vehicle.params.flat_dict(),
+        "tyre": vehicle.params.tyre,
+        "static_tyre_loads_N": vehicle.params.static_tyre_loads_N().tolist(),
         "geometry": {c.name: {"x_m": c.x_m, "y_m": c.y_m} for c in vehicle.params.corners},
         "road": roads.describe(),
         "delay": delays[0].describe()

@@ -9,6 +9,14 @@ such a kink has a local error O(h^2) (b_e - b_c), which takes RK4 down to second
 back and finds, by safeguarded regula falsi (Illinois) on the step length, the step that
 ends where d' = 0, takes it, and carries on from there. Each located kink costs a few
 extra RK4 steps; with b_e = b_c there is no kink and nothing is located.
+
+A unilateral tyre (`qcar_mj.vehicle.params.VehicleParams.tyre`) adds a second kind of
+kink: its contact force max(0, W - F) has a kink where the margin W - F (N) changes sign,
+at lift-off and touch-down (F the linear tyre's dynamic force, which depends on the road
+at the step's end time). `IntervalStepper` locates these the same way, from the plant's
+`tyre_margins_N`; they are counted in ``tyre_events_located``. The compiled stepper does
+not know them: a unilateral tyre runs the Python callbacks and this stepper
+(`qcar_mj.vehicle.compiled.CompiledPlant` refuses it).
 """
 
 from __future__ import annotations
@@ -26,6 +34,9 @@ from qcar_mj.vehicle import compiled
 #: |d'| below this (m/s) counts as the kink itself: the crossing is located to about
 #: this / |d''| seconds, far below any physics timestep.
 KINK_RATE_TOLERANCE_M_PER_S = 1e-11
+#: |W - F| below this (N) counts as lift-off or touch-down itself: with dF/dt of order
+#: k_f |z_u'| ~ 1e5 N/s the instant is located to ~1e-12 s (like the damper's kink).
+TYRE_MARGIN_TOLERANCE_N = 1e-7
 #: Most regula-falsi iterations spent on one kink.
 KINK_MAX_ITERATIONS = 30
 #: Steps shorter than this are not taken (s).
@@ -41,6 +52,8 @@ class IntervalStepper:
         max_step_s: the longest step (s).
         kink_dofs: ((dof, coef), ...) with d' = sum(coef * qvel[dof]) for each suspension
             whose damper is asymmetric; empty to not locate kinks.
+        locate_tyre_events: also end steps at the lift-off and touch-down of a
+            unilateral tyre (the plant's ``tyre_margins_N``; nothing for a linear tyre).
     """
 
     def __init__(
@@ -50,18 +63,29 @@ class IntervalStepper:
         plant: object,
         max_step_s: float,
         kink_dofs: Sequence[Sequence[tuple[int, float]]] = (),
+        locate_tyre_events: bool = False,
     ) -> None:
         self.model, self.data, self.plant = model, data, plant
         self.max_step_s = max_step_s
         self.kink_dofs = tuple(tuple(c) for c in kink_dofs)
-        #: how many kinks were located (for diagnostics and tests)
+        loads = getattr(plant, "static_tyre_loads_N", None) if locate_tyre_events else None
+        self._n_tyre = 0 if loads is None else len(loads)
+        #: the event functions' tolerances: damper rates (m/s), then tyre margins (N)
+        self._tolerances = (KINK_RATE_TOLERANCE_M_PER_S,) * len(self.kink_dofs) + (
+            TYRE_MARGIN_TOLERANCE_N,) * self._n_tyre  # fmt: skip
+        #: how many damper kinks and tyre events were located (diagnostics and tests)
         self.kinks_located = 0
+        self.tyre_events_located = 0
 
-    def _rates(self, qvel: list[float] | None = None) -> list[float]:
-        """d' of each kinked corner (m/s), from ``qvel`` (default the data's)."""
+    def _rates(self, qvel: list[float] | None = None, t_s: float = 0.0) -> list[float]:
+        """d' of each kinked corner (m/s), from ``qvel`` (default the data's), then, with
+        tyre events, each corner's tyre margin W - F (N) at time ``t_s``."""
         if qvel is None:
             qvel = self.data.qvel.tolist()
-        return [sum(coef * qvel[dof] for dof, coef in corner) for corner in self.kink_dofs]
+        rates = [sum(coef * qvel[dof] for dof, coef in corner) for corner in self.kink_dofs]
+        if self._n_tyre:
+            rates += self.plant.tyre_margins_N(t_s, self.data.qpos.tolist(), qvel)
+        return rates
 
     def _step(self, t_s: float, h_s: float) -> None:
         self.model.opt.timestep = h_s
@@ -77,18 +101,19 @@ class IntervalStepper:
             h = (end_s - t) / n
             for i in range(n):
                 t_next = end_s if i == n - 1 else t + h
-                if not self.kink_dofs:
+                if not self._tolerances:
                     self._step(t, t_next - t)
                     t = t_next
                     continue
+                tol = self._tolerances
                 # Python lists: cheaper to take every step than array copies.
                 saved = (self.data.qpos.tolist(), self.data.qvel.tolist())
-                before = self._rates(saved[1])
+                before = self._rates(saved[1], t)
                 self._step(t, t_next - t)
-                after = self._rates()
+                after = self._rates(None, t_next)
                 crossing = next(
                     (j for j, (r0, r1) in enumerate(zip(before, after, strict=True))
-                     if r0 * r1 < 0.0 and abs(r0) > KINK_RATE_TOLERANCE_M_PER_S),
+                     if r0 * r1 < 0.0 and abs(r0) > tol[j]),
                     None,
                 )  # fmt: skip
                 if crossing is None:
@@ -100,16 +125,16 @@ class IntervalStepper:
                 # Another corner may have crossed earlier in the same step: locate it
                 # instead (stepping to the later kink would straddle the earlier one).
                 while True:
-                    rates = self._rates()
+                    rates = self._rates(None, t_kink)
                     earlier = next(
                         (j for j, (r0, r1) in enumerate(zip(before, rates, strict=True))
                          if j != crossing and r0 * r1 < 0.0
-                         and abs(r0) > KINK_RATE_TOLERANCE_M_PER_S),
+                         and abs(r0) > tol[j]),
                         None,
                     )  # fmt: skip
                     if earlier is None:
                         break
-                    self.kinks_located -= 1  # the later kink is located again from there
+                    self._count(crossing, -1)  # the later kink is located again from there
                     crossing = earlier
                     t_kink = self._locate(
                         t, t_kink - t, saved, before[crossing], rates[crossing], crossing
@@ -137,8 +162,8 @@ class IntervalStepper:
             self.data.qpos[:], self.data.qvel[:] = saved
             self.data.time = t0
             self._step(t0, s)
-            f = self._rates()[corner]
-            if abs(f) <= KINK_RATE_TOLERANCE_M_PER_S or hi - lo <= MIN_STEP_S:
+            f = self._rates(None, t0 + s)[corner]
+            if abs(f) <= self._tolerances[corner] or hi - lo <= MIN_STEP_S:
                 break
             if f * f_lo > 0.0:
                 lo, f_lo = s, f
@@ -150,8 +175,15 @@ class IntervalStepper:
                 if side == 1:
                     f_lo *= 0.5
                 side = 1
-        self.kinks_located += 1
+        self._count(corner, 1)
         return t0 + s
+
+    def _count(self, event: int, change: int) -> None:
+        """Count a located event: a damper kink, or (after them) a tyre event."""
+        if event < len(self.kink_dofs):
+            self.kinks_located += change
+        else:
+            self.tyre_events_located += change
 
 
 # ----------------------------------------------------------------------------- compiled

@@ -834,7 +834,9 @@ class CompiledPlant:
 
     Raises:
         CompiledUnavailableError: a road (an ISO 8608 sum, a user's road), a delay
-            profile or a disturbance without a compiled form, or an unverified layout.
+            profile or a disturbance without a compiled form, a unilateral tyre (its
+            clip and the lift-off events have no compiled form: `simulate` in ``auto``
+            mode runs it with the Python callbacks), or an unverified layout.
     """
 
     def __init__(self, vehicle, roads, actuators, disturbance, capacity: int) -> None:
@@ -842,7 +844,13 @@ class CompiledPlant:
         from qcar_mj.inputs.delay_arrays import delay_rows
         from qcar_mj.inputs.road_tables import road_rows
         from qcar_mj.inputs.tracks import unique_roads
+        from qcar_mj.vehicle.params import TYRE_LINEAR
         from qcar_mj.vehicle.plant import _anti_roll_handles
+
+        if vehicle.params.tyre != TYRE_LINEAR:
+            raise CompiledUnavailableError(
+                f"the {vehicle.params.tyre} tyre has no compiled form (Python callbacks)"
+            )
 
         self.roads = tuple(roads)
         distinct, index = unique_roads(roads)

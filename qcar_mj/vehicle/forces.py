@@ -35,6 +35,30 @@ def tyre_damper_force_N(z_u_dot_m_per_s: float, z_r_dot_m_per_s: float, b_f: flo
     return b_f * (z_u_dot_m_per_s - z_r_dot_m_per_s)
 
 
+def unilateral_tyre_force_N(
+    dynamic_force_N: float, static_load_N: float
+) -> float:
+    """The dynamic tyre force a unilateral tyre passes on, min(F, W) (N).
+
+    ``dynamic_force_N`` is F = F_t + F_b = k_f (z_u - z_r) + b_f (z_u' - z_r') of the
+    linear tyre (positive when the tyre extends beyond its static deflection: it then
+    pulls the wheel down with F), ``static_load_N`` the static load W > 0 the tyre
+    carries at equilibrium (`qcar_mj.vehicle.params.VehicleParams.static_tyre_loads_N`).
+    The total contact force W - F may not become a pull: it is max(0, W - F), so the
+    dynamic part acting on the wheel (-F for the linear tyre) is -min(F, W). Where
+    F >= W the wheel is airborne and the tyre passes W on: the dynamic force exactly
+    cancels the static load, the road pushes no more. The law is continuous in F (a
+    kink at F = W), so the drivers end a step at lift-off and touch-down as at a
+    damper kink (`qcar_mj.sim.stepping`).
+    """
+    return dynamic_force_N if dynamic_force_N < static_load_N else static_load_N
+
+
+def tyre_contact_force_N(dynamic_force_N: float, static_load_N: float) -> float:
+    """The total upward contact force of a unilateral tyre, max(0, W - F) (N)."""
+    return static_load_N - unilateral_tyre_force_N(dynamic_force_N, static_load_N)
+
+
 # --- the bounded disturbance F_l on the sprung mass (eq. (1), |F_l| <= d) ---------------
 
 

@@ -26,6 +26,8 @@ from qcar_mj.vehicle.description import VehicleDescription
 from qcar_mj.vehicle.params import (
     CHASSIS_DOFS,
     CORNER_COEFFICIENTS,
+    TYRE_LINEAR,
+    TYRE_UNILATERAL,
     AntiRollBar,
     CornerParams,
     VehicleParams,
@@ -42,6 +44,8 @@ _JOINT_TYPES = {
     "pitch": (mujoco.mjtJoint.mjJNT_HINGE, (0.0, 1.0, 0.0)),
     "roll": (mujoco.mjtJoint.mjJNT_HINGE, (1.0, 0.0, 0.0)),
 }
+#: The ``<custom><numeric>`` holding the tyre model: 1 unilateral, 0 (or absent) linear.
+TYRE_NUMERIC = "tyre_unilateral"
 #: Geometry read back from tendon coefficients is rounded to this (m) when compared.
 GEOMETRY_TOL_M = 1e-12
 
@@ -422,7 +426,19 @@ def _read_params(
     return VehicleParams(
         m_s=mass, corners=tuple(corner_params), dofs=dofs, i_roll=float(inertia[0]),
         i_pitch=float(inertia[1]), i_yaw=float(inertia[2]), anti_roll_bars=tuple(bars),
+        tyre=_read_tyre(model, path),
     )  # fmt: skip
+
+
+def _read_tyre(model: mujoco.MjModel, path: Path) -> str:
+    """The tyre model from the numeric `TYRE_NUMERIC` (absent: the paper's linear tyre)."""
+    numeric_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, TYRE_NUMERIC)
+    if numeric_id < 0:
+        return TYRE_LINEAR
+    value = float(model.numeric_data[model.numeric_adr[numeric_id]])
+    if model.numeric_size[numeric_id] != 1 or value not in (0.0, 1.0):
+        raise InputError(f"{path}: numeric '{TYRE_NUMERIC}' must be one value, 0 or 1")
+    return TYRE_UNILATERAL if value == 1.0 else TYRE_LINEAR
 
 
 def _apply_to_spec(spec: mujoco.MjSpec, path: Path, params: VehicleParams) -> None:
@@ -443,3 +459,9 @@ def _apply_to_spec(spec: mujoco.MjSpec, path: Path, params: VehicleParams) -> No
             element("numeric", f"{corner.name}_{key}").data = [getattr(corner, key)]
     for bar in params.anti_roll_bars:
         element("numeric", f"anti_roll_{bar.axle}_k").data = [bar.k_N_m_per_rad]
+    tyre = spec.numeric(TYRE_NUMERIC)
+    flag = 1.0 if params.tyre == TYRE_UNILATERAL else 0.0
+    if tyre is not None:
+        tyre.data = [flag]
+    elif flag:  # a linear tyre adds nothing: the bundled files stay as they are
+        spec.add_numeric(name=TYRE_NUMERIC, data=[flag])

@@ -37,6 +37,13 @@ and of the chassis: ``i_pitch``, ``i_roll``, ``i_yaw`` (kg m^2, principal inerti
 y, x, z through the centre of mass) and, per axle with an anti-roll bar, ``k_arb``
 (N m/rad, the bar's torsional stiffness against the twist (d_left - d_right) / track).
 
+The tyre model (``tyre``, one for every corner; `TYRE_MODELS`): ``"linear"`` (the
+paper's, the default) or ``"unilateral"`` (the wheel can leave the road; see
+`VehicleParams.static_tyre_loads_N` and `qcar_mj.vehicle.forces.tyre_contact_force_N`).
+It is stored in the MJCF as the numeric ``tyre_unilateral`` (1: unilateral; absent or 0:
+linear) and is a string key of `VehicleParams.replace`, not of `flat_dict` (whose values
+are numbers).
+
 Flat keys (`VehicleParams.flat_dict`, overrides): the chassis keys ``m_s``, ``i_pitch``,
 ``i_roll``, ``i_yaw`` (the inertias only for the rotations the vehicle has); corner keys
 bare for a one-corner vehicle, else with the corner as suffix (``k_s1_fl``); a bare corner
@@ -95,6 +102,10 @@ CORNER_COEFFICIENTS = ("k_s1", "k_n1", "b_e", "b_c", "k_f", "b_f")
 #: Per-corner keys of the flat parameter mapping, in order.
 CORNER_KEYS = ("m_u", *CORNER_COEFFICIENTS)
 _INERTIA_OF_DOF = {"pitch": "i_pitch", "roll": "i_roll"}
+#: The tyre models: the paper's linear tyre (it may pull the wheel down) and the
+#: unilateral tyre (the contact force never pulls: the wheel lifts off instead).
+TYRE_LINEAR, TYRE_UNILATERAL = "linear", "unilateral"
+TYRE_MODELS = (TYRE_LINEAR, TYRE_UNILATERAL)
 
 
 def _number(name: str, value: object, unit: str) -> float:
@@ -250,6 +261,7 @@ class VehicleParams:
             (i_yaw through the pitch inertia of a rolled body: see
             `qcar_mj.reference.multibody`); all must be > 0 for MuJoCo.
         anti_roll_bars: per axle, between a left and a right corner.
+        tyre: the tyre model of every corner, one of `TYRE_MODELS` (module docstring).
     """
 
     m_s: float
@@ -259,8 +271,13 @@ class VehicleParams:
     i_roll: float = 100.0
     i_yaw: float = 100.0
     anti_roll_bars: tuple[AntiRollBar, ...] = ()
+    tyre: str = TYRE_LINEAR
 
     def __post_init__(self) -> None:
+        if self.tyre not in TYRE_MODELS:
+            raise InputError(
+                f"parameter 'tyre' must be one of {', '.join(TYRE_MODELS)}, got {self.tyre!r}"
+            )
         object.__setattr__(self, "corners", tuple(self.corners))
         object.__setattr__(self, "dofs", tuple(self.dofs))
         object.__setattr__(self, "anti_roll_bars", tuple(self.anti_roll_bars))
@@ -363,6 +380,22 @@ class VehicleParams:
         deflection = self.lever_arms() @ x[:n_dof] - x[n_dof:]
         return -np.array([c.k_s1 for c in self.corners]) * deflection
 
+    def static_tyre_loads_N(self) -> np.ndarray:
+        """Static load each tyre carries (N), shape (C,): W_i = (s_i + m_u,i) g.
+
+        s_i is the corner's static share of the sprung mass (`static_sprung_shares_kg`),
+        g = `STANDARD_GRAVITY_M_PER_S2`; a quarter car gets (m_s + m_u) g (the bundled
+        one: (600 + 60) kg × 9.80665 m/s² = 6472.389 N). The model has gravity off and
+        its coordinates are deviations from the static equilibrium, where every tyre is
+        already compressed by W_i / k_f and pushes up with W_i; the tyre force in the
+        equations is the *dynamic* part only. The unilateral tyre bounds the total
+        contact force W_i - (k_f (z_u - z_r) + b_f (ż_u - ż_r)) below by 0, i.e. the
+        dynamic force may not pull the wheel down by more than W_i.
+        """
+        shares = self.static_sprung_shares_kg()
+        masses = np.array([c.m_u for c in self.corners])
+        return (shares + masses) * STANDARD_GRAVITY_M_PER_S2
+
     def static_sprung_shares_kg(self) -> np.ndarray:
         """Each corner's static share of the sprung mass (kg), shape (C,); sums to m_s.
 
@@ -443,10 +476,12 @@ class VehicleParams:
         for c in self.corners:
             keys += [f"{key}_{c.name}" for key in CORNER_KEYS]
         keys += [f"k_arb_{b.axle}" for b in self.anti_roll_bars]
+        keys.append("tyre")
         return tuple(dict.fromkeys(keys))
 
     def replace(self, **overrides: Any) -> VehicleParams:
-        """A copy with flat-key ``overrides`` (a bare corner key sets every corner).
+        """A copy with flat-key ``overrides`` (a bare corner key sets every corner);
+        ``tyre`` sets the tyre model (`TYRE_MODELS`).
 
         Raises:
             InputError: an unknown key (named, with the allowed keys) or a bad value.
@@ -457,7 +492,8 @@ class VehicleParams:
             raise InputError(
                 f"unknown vehicle parameter '{unknown[0]}' (allowed: {', '.join(allowed)})"
             )
-        chassis = {k: v for k, v in overrides.items() if k in ("m_s", "i_pitch", "i_roll", "i_yaw")}
+        chassis = {k: v for k, v in overrides.items()
+                   if k in ("m_s", "i_pitch", "i_roll", "i_yaw", "tyre")}  # fmt: skip
         corners = []
         for c in self.corners:
             values = {k: v for k, v in overrides.items() if k in CORNER_KEYS}

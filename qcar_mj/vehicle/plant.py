@@ -11,6 +11,8 @@ freezing them over a step) is what keeps RK4 fourth order (shared/MUJOCO_RERUN_F
 Eq. (1) in generalised forces, per corner i with deflection d_i and rate d_i':
     chassis dofs += J_i (F_l - F_s - F_d)     (J_i: the tendon's lever arms 1, -x_i, y_i)
     wheel i      += F_s + F_d - F_t - F_b
+(a unilateral tyre, ``VehicleParams.tyre``, passes min(F_t + F_b, W_i) on instead of
+F_t + F_b, W_i the corner's static tyre load: `qcar_mj.vehicle.forces.unilateral_tyre_force_N`)
 and the actuator adds +u_i along the tendon (J_i u_i on the chassis, -u_i on the wheel).
 An anti-roll bar on axle A with torsional stiffness k_arb (N m/rad) and track t adds the
 torque -k_arb (d_left - d_right) / t, i.e. the force -k_arb (d_left - d_right) / t² along
@@ -31,6 +33,7 @@ from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import unique_roads
 from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
 from qcar_mj.vehicle.model import Vehicle
+from qcar_mj.vehicle.params import TYRE_UNILATERAL
 
 
 class Plant:
@@ -82,6 +85,10 @@ class Plant:
         )
         self._actuator_ids = tuple(c.actuator_id for c in vehicle.corners)
         self._bars = tuple(_anti_roll_handles(vehicle))
+        #: the static tyre load W_i of each corner (N) when the tyre is unilateral, else None
+        self.static_tyre_loads_N: tuple[float, ...] | None = None
+        if vehicle.params.tyre == TYRE_UNILATERAL:
+            self.static_tyre_loads_N = tuple(vehicle.params.static_tyre_loads_N().tolist())
         #: start time (s) of the step being integrated; set by the driver before mj_step
         self.step_start_s = 0.0
 
@@ -95,6 +102,9 @@ class Plant:
         qvel = d.qvel.tolist()
         qfrc = d.qfrc_passive
         disturbance = self.disturbance
+        if self.static_tyre_loads_N is not None:
+            self._passive_unilateral(t, road_values, lengths, rates, qpos, qvel, qfrc)
+            return
         for tendon, wheel_q, wheel_v, sprung, road, k_s1, k_n1, b_e, b_c, k_f, b_f in self._corners:
             z_r, z_r_dot = road_values[road]
             deflection = lengths[tendon]
@@ -116,6 +126,48 @@ class Plant:
             force = -gain * lengths[tendon]
             for dof, coef in wraps:
                 qfrc[dof] += coef * force
+
+    def _passive_unilateral(self, t, road_values, lengths, rates, qpos, qvel, qfrc) -> None:
+        """`passive` with the unilateral tyre (a separate loop: the linear one keeps its
+        exact arithmetic)."""
+        disturbance = self.disturbance
+        for (tendon, wheel_q, wheel_v, sprung, road, k_s1, k_n1, b_e, b_c, k_f, b_f), load in zip(
+            self._corners, self.static_tyre_loads_N, strict=True
+        ):
+            z_r, z_r_dot = road_values[road]
+            deflection = lengths[tendon]
+            rate = rates[tendon]
+            suspension = (
+                k_s1 * deflection
+                + k_n1 * deflection * deflection * deflection
+                + (b_e if rate > 0.0 else b_c) * rate
+            )
+            sprung_force = -suspension
+            if self._has_disturbance:
+                sprung_force += disturbance(t, rate)
+            for dof, coef in sprung:
+                qfrc[dof] += coef * sprung_force
+            tyre = k_f * (qpos[wheel_q] - z_r) + b_f * (qvel[wheel_v] - z_r_dot)
+            qfrc[wheel_v] += suspension - (tyre if tyre < load else load)
+        for tendon, gain, wraps in self._bars:
+            force = -gain * lengths[tendon]
+            for dof, coef in wraps:
+                qfrc[dof] += coef * force
+
+    def tyre_margins_N(self, t: float, qpos: list[float], qvel: list[float]) -> list[float]:
+        """W_i - (F_t + F_b) of each corner at (t, qpos, qvel) (N): the unilateral tyre's
+        contact force before the clip; it changes sign at lift-off and touch-down.
+        Empty for the linear tyre."""
+        if self.static_tyre_loads_N is None:
+            return []
+        values = [road(t) for road in self._distinct_roads]
+        out = []
+        for (_, wheel_q, wheel_v, _, road, *_, k_f, b_f), load in zip(
+            self._corners, self.static_tyre_loads_N, strict=True
+        ):
+            z_r, z_r_dot = values[road]
+            out.append(load - (k_f * (qpos[wheel_q] - z_r) + b_f * (qvel[wheel_v] - z_r_dot)))
+        return out
 
     def control(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """MuJoCo control callback: ctrl_i = u_i(t - h_i(t)) from each corner's queue.
