@@ -7,6 +7,8 @@ compared with an independent solution sampled at the control instants:
   eq. (2), `qcar_mj.reference.quarter_car`;
 - half and full cars (cases (g)-(j), ``params`` a `VehicleParams`): the SciPy reference
   of the hand-derived multibody equations, `qcar_mj.reference.multibody`;
+- the unilateral tyre (case (l), ``tyre="unilateral"``): a quarter car whose wheel leaves
+  the road, against the reference's own unilateral law and lift-off events;
 - decoupling (case (k1), ``compare_with="quarter_cars"``): a half car of dynamic index 1
   against two quarter cars run by MuJoCo's quarter-car path; (case (k2),
   ``compare_with="half_car"``): a full car on identical tracks without anti-roll bars
@@ -49,7 +51,13 @@ from qcar_mj.sim.simulate import SimSettings, simulate
 from qcar_mj.sim.trajectory import Trajectory
 from qcar_mj.vehicle.description import half_car_of, load_description
 from qcar_mj.vehicle.model import build_vehicle, load_vehicle
-from qcar_mj.vehicle.params import DOF_UNITS, QuarterCarParams, VehicleParams
+from qcar_mj.vehicle.params import (
+    DOF_UNITS,
+    TYRE_LINEAR,
+    TYRE_UNILATERAL,
+    QuarterCarParams,
+    VehicleParams,
+)
 
 #: Pass threshold on the largest |MuJoCo - reference| at the default timestep (m).
 TOLERANCE_M = 1e-6
@@ -75,6 +83,11 @@ DECOUPLING_TOLERANCE_M = 1e-9
 #: the rear's 25.1 kN m/rad, so the bars carry a large share of the roll moment.
 CASE_H_K_ARB_FRONT_N_M_PER_RAD = 20_000.0
 CASE_H_K_ARB_REAR_N_M_PER_RAD = 10_000.0
+#: Road of case (l): the paper's scenario-3 road z_r = 0.2 sin(6 pi t) m (eq. 24), on
+#: which the passive default car's linear tyre pulls about 29 % of the time (our choice of
+#: a road that lifts the wheel off; the paper states no tyre law beyond the linear one).
+CASE_L_AMPLITUDE_M = 0.2
+CASE_L_FREQUENCY_HZ = 3.0
 #: What a case is compared with (`ValidationCase.compare_with`).
 COMPARE_REFERENCE = "reference"
 COMPARE_QUARTER_CARS = "quarter_cars"
@@ -147,6 +160,9 @@ class ValidationCase:
             refreshed. None: the model as loaded.
         compare_with: ``"reference"`` (the SciPy reference), ``"quarter_cars"`` (case
             k1) or ``"half_car"`` (case k2).
+        tyre: the tyre law of both sides, ``"linear"`` or ``"unilateral"`` (quarter
+            cars only: the multibody reference has the linear tyre only).
+        locate_tyre_events: of the MuJoCo runs (`SimSettings.locate_tyre_events`).
     """
 
     name: str
@@ -165,12 +181,17 @@ class ValidationCase:
     model: str = "quarter_car"
     model_edit: Callable[[mujoco.MjModel], None] | None = None
     compare_with: str = COMPARE_REFERENCE
+    tyre: str = TYRE_LINEAR
+    locate_tyre_events: bool = True
 
     def __post_init__(self) -> None:
         if self.compare_with not in _COMPARISONS:
             raise ValueError(
                 f"compare_with must be one of {_COMPARISONS}, got {self.compare_with!r}"
             )
+        if self.tyre != TYRE_LINEAR and not isinstance(self.params, QuarterCarParams):
+            raise ValueError(f"case '{self.name}': the {self.tyre} tyre is validated on "
+                             "quarter cars only")  # fmt: skip
 
     @property
     def default_timestep_s(self) -> float:
@@ -199,6 +220,10 @@ class CaseResult:
         kinks_mujoco, kinks_reference: damper kinks (zero crossings of ḋ with b_e != b_c)
             the MuJoCo run located at the default timestep and the multibody reference
             ended a piece at (None where not counted: the quarter-car reference, cases k).
+        tyre, tyre_events_mujoco, tyre_events_reference: the tyre law and, for a
+            unilateral tyre, the lift-offs and touch-downs the MuJoCo run located at the
+            default timestep and those the reference found (else None; the JSON has
+            these keys only for a unilateral case).
     """
 
     name: str
@@ -219,6 +244,9 @@ class CaseResult:
     compared_with: str = "SciPy reference (quarter_car.py)"
     kinks_mujoco: int | None = None
     kinks_reference: int | None = None
+    tyre: str = TYRE_LINEAR
+    tyre_events_mujoco: int | None = None
+    tyre_events_reference: int | None = None
 
     @property
     def max_error_zs(self) -> float:
@@ -271,6 +299,10 @@ class CaseResult:
             out[f"max_error_{key}_by_corner"] = dict(zip(self.corners, values, strict=True))
         for dof, value in self.max_error_dofs.items():
             out[f"max_error_{dof}"] = value
+        if self.tyre != TYRE_LINEAR:
+            out["tyre"] = self.tyre
+            out["tyre_events_mujoco"] = self.tyre_events_mujoco
+            out["tyre_events_reference"] = self.tyre_events_reference
         return out
 
 
@@ -377,7 +409,24 @@ def default_cases() -> tuple[ValidationCase, ...]:
             min_order=RK4_MIN_ORDER,
         ),
     )
-    return quarter + _vehicle_cases()
+    return quarter + _vehicle_cases() + _tyre_cases()
+
+
+def _tyre_cases() -> tuple[ValidationCase, ...]:
+    """Case (l): the unilateral tyre on a road that lifts the wheel off."""
+    return (
+        ValidationCase(
+            "l_unilateral_tyre_lift_off",
+            "default parameters, unilateral tyre (static load (m_s + m_u) g = 6472.4 N), "
+            "passive, on scenario 3's road 0.2 sin(6 pi t) m (eq. 24): the wheel leaves "
+            "the road and lands again every 1/3 s (12 events in 2 s)",
+            QuarterCarParams(),
+            SineRoad(amplitude_m=CASE_L_AMPLITUDE_M, frequency_hz=CASE_L_FREQUENCY_HZ),
+            2.0,
+            min_order=RK4_MIN_ORDER,
+            tyre=TYRE_UNILATERAL,
+        ),
+    )
 
 
 def _vehicle_cases() -> tuple[ValidationCase, ...]:
@@ -475,13 +524,17 @@ def _settings(case: ValidationCase, timestep_s: float) -> SimSettings:
         duration_s=case.duration_s, control_rate_hz=case.control_rate_hz,
         timestep_s=timestep_s, integrator=case.integrator,
         locate_damper_kinks=case.locate_damper_kinks,
+        locate_tyre_events=case.locate_tyre_events,
     )  # fmt: skip
 
 
 def _mujoco_run(case: ValidationCase, timestep_s: float, controller) -> Trajectory:
     """The MuJoCo side of ``case`` at one timestep."""
     if isinstance(case.params, QuarterCarParams):
-        vehicle = load_vehicle(overrides=case.params.as_dict())
+        overrides = case.params.as_dict()
+        if case.tyre != TYRE_LINEAR:
+            overrides["tyre"] = case.tyre
+        vehicle = load_vehicle(overrides=overrides)
     else:
         p = case.params
         # flat_dict leaves out the inertias of rotations the vehicle lacks; MuJoCo's body
@@ -527,7 +580,8 @@ def _reference(case: ValidationCase, run: Trajectory, rtol: float):
     """The SciPy reference replaying ``run``'s commands through ``case``'s delays."""
     if isinstance(case.params, QuarterCarParams):
         return replay(
-            run.t, run.u_limited[:, 0], case.params, case.road, delay=case.delay, rtol=rtol
+            run.t, run.u_limited[:, 0], case.params, case.road, delay=case.delay, rtol=rtol,
+            tyre=case.tyre,
         )
     return replay_multibody(
         run.t, run.u_limited, case.params, _reference_roads(case), delays=case.delay, rtol=rtol
@@ -611,7 +665,7 @@ def run_case(
         raise ValueError(f"case '{case.name}': the decoupling cases are passive")
     controller = OpenLoopForce(mj.force) if mj.force is not None else PassiveController()
     errors_zs, errors_zu, errors_q = [], [], []
-    corner_zs = corner_zu = kinks_mujoco = None
+    corner_zs = corner_zu = kinks_mujoco = tyre_events_mujoco = None
     reference = reference_check = None
     for timestep in case.timesteps_s:
         run = _mujoco_run(mj, timestep, controller)
@@ -626,6 +680,7 @@ def run_case(
             other = reference
         if timestep == case.default_timestep_s:
             kinks_mujoco = run.diagnostics.get("damper_kinks_located")
+            tyre_events_mujoco = run.diagnostics.get("tyre_events_located")
             if on_default_run is not None:
                 on_default_run(case, run, other)
         other_q = getattr(other, "q", None)
@@ -671,6 +726,10 @@ def run_case(
         compared_with=compared_with,
         kinks_mujoco=kinks_mujoco if isinstance(reference, MultibodySolution) else None,
         kinks_reference=reference.n_kinks if isinstance(reference, MultibodySolution) else None,
+        tyre=case.tyre,
+        tyre_events_mujoco=tyre_events_mujoco if case.tyre != TYRE_LINEAR else None,
+        tyre_events_reference=len(reference.tyre_events_s)
+        if case.tyre != TYRE_LINEAR and isinstance(reference, AnalyticSolution) else None,
     )
 
 
