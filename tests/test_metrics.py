@@ -28,7 +28,7 @@ CONTRACT_KEYS = {
 }  # fmt: skip
 EXTRA_KEYS = {
     "peak_sprung_acc", "rms_sprung_acc_wk", "peak_tyre_load_ratio",
-    "rms_control_command", "max_control_command", "duration_s",
+    "rms_control_command", "max_control_command", "airborne_time_fraction", "duration_s",
 }  # fmt: skip
 #: The quarter car's keys, in the order of `qcar-mj run --json` before the multi-corner
 #: metrics (the DESIGN contract: unchanged).
@@ -37,7 +37,7 @@ QUARTER_CAR_KEYS_IN_ORDER = (
     "ise_tyre", "itse_tyre", "iae_tyre", "itae_tyre",
     "rms_sprung_acc", "max_suspension_travel", "rms_control", "max_control",
     "peak_sprung_acc", "rms_sprung_acc_wk", "peak_tyre_load_ratio",
-    "rms_control_command", "max_control_command", "duration_s",
+    "rms_control_command", "max_control_command", "airborne_time_fraction", "duration_s",
 )  # fmt: skip
 
 DURATION_S = 2.0
@@ -542,6 +542,8 @@ def _expected_vehicle_metrics(params):
             "rms_sprung_acc_wk": _wk_magnitude(CORNER_ACC_HZ) * acc / math.sqrt(2),
             "peak_tyre_load_ratio": corner.k_f * y / ((shares[i] + corner.m_u) * G),
             "rms_control_command": 150.0 * c, "max_control_command": 150.0 * c,
+            # a constant tyre extension: airborne throughout where it exceeds the load
+            "airborne_time_fraction": float(corner.k_f * y > (shares[i] + corner.m_u) * G),
         }  # fmt: skip
         out.update({f"{key}_{corner.name}": value for key, value in values.items()})
     weighted = {}
@@ -893,8 +895,10 @@ def _old_quarter_car_metrics(trajectory, params, window, time_origin_s=0.0):
 
 
 def _bits(values):
-    """Keys and exact bit patterns, in order (NaN compares equal to NaN here)."""
-    return [(key, float(value).hex()) for key, value in values.items()]
+    """Keys and exact bit patterns, in order (NaN compares equal to NaN here); the
+    metric added after the old code (``airborne_time_fraction``) is left out."""
+    return [(key, float(value).hex()) for key, value in values.items()
+            if not key.startswith("airborne_time_fraction")]  # fmt: skip
 
 
 def test_wk_system_is_the_old_one_to_the_bit():

@@ -16,7 +16,9 @@ accumulator row per run, `accumulate` at every control instant, `finish` at the 
 - the W_k and W_e filters run over the whole record from rest at its first sample, with
   the matrices of ``lsim(..., interp=True)`` (the exact response to the linear
   interpolant of the samples), and their output's RMS is taken over the window;
-- the tyre load ratio (k_f (z_u - z_r) + b_f (ż_u - ż_r)) / ((s + m_u) g) per corner;
+- the tyre load ratio (k_f (z_u - z_r) + b_f (ż_u - ż_r)) / ((s + m_u) g) per corner,
+  and the airborne indicator (ratio > 1; NaN stays NaN) whose ∫ over the window's length
+  is ``airborne_time_fraction`` (the batch has the linear tyre only);
 - the growth ratio's two peaks (`qcar_mj.studies.reproduce.growth_ratio`: max over
   corners of |z_s - z_u| over the last fifth of the samples and over the fifth before).
 
@@ -62,9 +64,10 @@ __all__ = [
 
 # Per-corner signals accumulated: suspension deflection, tyre deflection, sprung
 # acceleration at the strut, applied force, command, W_k-weighted sprung acceleration,
-# tyre load ratio. Per chassis dof: its acceleration and the weighted acceleration.
-S_SUSPENSION, S_TYRE, S_ACC, S_APPLIED, S_COMMAND, S_WEIGHTED, S_LOAD = range(7)
-CORNER_SIGNALS = 7
+# tyre load ratio, airborne indicator. Per chassis dof: its acceleration and the weighted
+# acceleration.
+S_SUSPENSION, S_TYRE, S_ACC, S_APPLIED, S_COMMAND, S_WEIGHTED, S_LOAD, S_AIRBORNE = range(8)
+CORNER_SIGNALS = 8
 D_ACC, D_WEIGHTED = 0, 1
 DOF_SIGNALS = 2
 # Fields of a signal block: previous sample, last window point, ∫x², ∫t x², ∫|x|,
@@ -232,7 +235,7 @@ def accumulate(row: np.ndarray, k: int, t: float, n_total: int, n_corners: int, 
         dof_values: (D,) chassis accelerations (unused for a quarter car, D = 0).
         tyre: (C, 5) per corner: static share of m_s (kg), m_u (kg), k_f (N/m),
             b_f (N s/m), and g (m/s^2).
-        scratch: at least `FILTER_STATES` + 7 C + 2 D floats of work space.
+        scratch: at least `FILTER_STATES` + `CORNER_SIGNALS` C + 2 D floats of work space.
     """
     sig0 = HEADER_WIDTH
     filt0 = sig0 + SIGNAL_WIDTH * (CORNER_SIGNALS * n_corners + DOF_SIGNALS * n_dofs)
@@ -249,6 +252,8 @@ def accumulate(row: np.ndarray, k: int, t: float, n_total: int, n_corners: int, 
         x[b + S_LOAD] = (tyre[c, 2] * corner_values[c, 1] + tyre[c, 3] * corner_values[c, 5]) / (
             (tyre[c, 0] + tyre[c, 1]) * tyre[c, 4]
         )
+        load = x[b + S_LOAD]
+        x[b + S_AIRBORNE] = load if load != load else (1.0 if load > 1.0 else 0.0)
     for j in range(n_dofs):
         b = CORNER_SIGNALS * n_corners + DOF_SIGNALS * j
         x[b + D_ACC] = dof_values[j]
@@ -308,7 +313,7 @@ def accumulate(row: np.ndarray, k: int, t: float, n_total: int, n_corners: int, 
             o = sig0 + SIGNAL_WIDTH * i
             value = x[i] if add_current else _interpolated(t_prev, row[o + F_PREV], t, x[i], at)
             kind = i % CORNER_SIGNALS if i < CORNER_SIGNALS * n_corners else -1
-            full = kind == S_SUSPENSION or kind == S_TYRE
+            full = kind == S_SUSPENSION or kind == S_TYRE or kind == S_AIRBORNE
             _next_point(row, o, t_last, at, value, full)
         row[H_T_LAST] = at
         if end_at == end_at:
@@ -335,7 +340,7 @@ def _rms(row, o, length):
 @numba.njit(cache=True)
 def finish(row: np.ndarray, n_corners: int, n_dofs: int, out_corner: np.ndarray,
            out_chassis: np.ndarray) -> float:  # fmt: skip
-    """The (C, 17) corner metrics (`CORNER_METRIC_KEYS` order) and (D, 3) chassis metrics
+    """The (C, 18) corner metrics (`CORNER_METRIC_KEYS` order) and (D, 3) chassis metrics
     (RMS, peak, weighted RMS) of an accumulator row; returns the window length (s)."""
     sig0 = HEADER_WIDTH
     phase = int(row[H_PHASE])
@@ -366,6 +371,8 @@ def finish(row: np.ndarray, n_corners: int, n_dofs: int, out_corner: np.ndarray,
         out[14] = _peak(row, base + SIGNAL_WIDTH * S_LOAD)
         o = base + SIGNAL_WIDTH * S_COMMAND
         out[15], out[16] = _rms(row, o, length), _peak(row, o)
+        o = base + SIGNAL_WIDTH * S_AIRBORNE
+        out[17] = row[o + F_ABS] / length if length > 0.0 else math.nan
     for j in range(n_dofs):
         base = sig0 + SIGNAL_WIDTH * (CORNER_SIGNALS * n_corners + DOF_SIGNALS * j)
         out_chassis[j, 0] = _rms(row, base + SIGNAL_WIDTH * D_ACC, length)

@@ -11,7 +11,8 @@ Per corner (suspension deflection d = z_s − z_u, tyre deflection z_u − z_r, 
 ISE/ITSE/IAE/ITAE of both deflections, ``max_suspension_travel`` (peak |d|), sprung
 acceleration at the corner (``rms_sprung_acc``, ``peak_sprung_acc``,
 ``rms_sprung_acc_wk``), ``peak_tyre_load_ratio``, applied force (``rms_control``,
-``max_control``) and command (``rms_control_command``, ``max_control_command``). The
+``max_control``), command (``rms_control_command``, ``max_control_command``) and
+``airborne_time_fraction`` (the tyre section below). The
 **suffix rule** is that of `VehicleParams.flat_dict`: bare keys for a one-corner vehicle
 (the quarter car: exactly `CONTRACT_METRIC_KEYS` then `EXTRA_METRIC_KEYS`, in that order),
 else ``<key>_<corner>`` (``ise_suspension_fl``, ``max_suspension_travel_rr``). A vehicle
@@ -96,6 +97,16 @@ mass (`VehicleParams.static_sprung_shares_kg`: the static corner loads
 gets s = m_s exactly and the load (m_s + m_u) g). A value above 1 in extension means a
 real wheel would leave the ground; the paper's linear tyre cannot, it pulls the wheel
 down in tension instead, so the simulated motion past that point is that of a glued tyre.
+
+With the unilateral tyre (``VehicleParams.tyre = "unilateral"``, read from ``params`` or
+else ``trajectory.metadata["tyre"]``) the tyre passes min(F_t + F_b, W) on, so its
+`peak_tyre_load_ratio` is max |min(F_t + F_b, W)| / W (at most 1 in extension). For
+either tyre, ``airborne_time_fraction`` is the share of the window during which
+F_t + F_b > W, i.e. the total contact force W − (F_t + F_b) is negative (the linear
+tyre pulls the wheel down: a real wheel would be airborne) or zero with the wheel above
+its contact (the unilateral tyre: it is airborne): the integral over the window of the
+linear interpolant of the sampled indicator (1 airborne, 0 not), over the window's
+length; it is resolved to about one sample per lift-off and touch-down.
 """
 
 from __future__ import annotations
@@ -165,7 +176,7 @@ CONTRACT_METRIC_KEYS = (
 #: Further per-corner metrics qcar_mj reports, in order.
 CORNER_EXTRA_METRIC_KEYS = (
     "peak_sprung_acc", "rms_sprung_acc_wk", "peak_tyre_load_ratio",
-    "rms_control_command", "max_control_command",
+    "rms_control_command", "max_control_command", "airborne_time_fraction",
 )  # fmt: skip
 #: Every per-corner metric (bare keys), in order.
 CORNER_METRIC_KEYS = CONTRACT_METRIC_KEYS + CORNER_EXTRA_METRIC_KEYS
@@ -201,6 +212,7 @@ METRIC_UNITS: dict[str, str] = {
     "peak_tyre_load_ratio": "-",
     "rms_control_command": "N",
     "max_control_command": "N",
+    "airborne_time_fraction": "-",
     "duration_s": "s",
     "rms_heave_acc": "m/s^2",
     "peak_heave_acc": "m/s^2",
@@ -711,6 +723,19 @@ def tyre_load_ratio(trajectory: Trajectory, params: Any = None) -> np.ndarray:
     return out
 
 
+def airborne_indicator(signed_ratio: np.ndarray) -> np.ndarray:
+    """1 where the dynamic tyre force exceeds the static load (signed ratio > 1: the
+    wheel is, or with the linear tyre would be, off the road), else 0; NaN stays NaN."""
+    ratio = np.asarray(signed_ratio, dtype=float)
+    return np.where(np.isnan(ratio), np.nan, (ratio > 1.0).astype(float))
+
+
+def _tyre_law(trajectory: Trajectory, params: Any) -> str:
+    """The plant's tyre law: ``params.tyre`` if it has one, else the trajectory's."""
+    law = getattr(params, "tyre", None)
+    return law if law is not None else str(trajectory.metadata.get("tyre", "linear"))
+
+
 # --------------------------------------------------------------------------- the summary
 
 
@@ -802,6 +827,8 @@ def _corner_metrics(
     index: int,
     span: dict[str, float | None],
     time_origin_s: float,
+    unilateral: bool = False,
+    duration_s: float = math.nan,
 ) -> dict[str, float]:
     """The per-corner metrics of column ``index``, by bare key (`CORNER_METRIC_KEYS`)."""
     suspension = trajectory.suspension_deflection_m[:, index]
@@ -809,6 +836,10 @@ def _corner_metrics(
     sprung_acc = trajectory.zs_ddot[:, index]
     applied = trajectory.u_applied[:, index]
     command = trajectory.u[:, index]
+    ratio = tyre_ratio[:, index]
+    # the unilateral tyre passes min(F, W) on: its load ratio is that of the clipped force
+    transmitted = np.where(ratio > 1.0, 1.0, ratio) if unilateral else ratio
+    airborne = iae(t, airborne_indicator(ratio), **span)
     return {
         "ise_suspension": ise(t, suspension, **span),
         "itse_suspension": itse(t, suspension, **span, time_origin_s=time_origin_s),
@@ -824,9 +855,10 @@ def _corner_metrics(
         "max_control": peak(t, applied, **span),
         "peak_sprung_acc": peak(t, sprung_acc, **span),
         "rms_sprung_acc_wk": wk_weighted_rms(t, sprung_acc, **span),
-        "peak_tyre_load_ratio": peak(t, tyre_ratio[:, index], **span),
+        "peak_tyre_load_ratio": peak(t, transmitted, **span),
         "rms_control_command": rms(t, command, **span),
         "max_control_command": peak(t, command, **span),
+        "airborne_time_fraction": airborne / duration_s if duration_s > 0.0 else math.nan,
     }
 
 
@@ -879,16 +911,18 @@ def compute_metrics(
     corners, dofs = trajectory.corners, trajectory.dofs
     keys = metric_keys(corners, dofs)
     tyre_ratio = tyre_load_ratio(trajectory, params)
+    unilateral = _tyre_law(trajectory, params) == "unilateral"
+    duration = _window_duration_s(t, t_start_s, t_end_s)
     values: dict[str, float] = {}
     for index, corner in enumerate(corners):
         suffix = _suffix(corners, corner)
         for key, value in _corner_metrics(
-            t, trajectory, tyre_ratio, index, span, time_origin_s
+            t, trajectory, tyre_ratio, index, span, time_origin_s, unilateral, duration
         ).items():
             values[f"{key}{suffix}"] = value
     if not is_quarter_car(corners, dofs):
         values.update(_chassis_metrics(t, trajectory, span))
-    values["duration_s"] = _window_duration_s(t, t_start_s, t_end_s)
+    values["duration_s"] = duration
     return Metrics(tuple((key, values[key]) for key in keys), corners=corners, dofs=dofs)
 
 

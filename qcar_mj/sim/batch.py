@@ -62,6 +62,7 @@ import numba
 import numpy as np
 
 from qcar_mj.analysis.batch_metrics import (
+    CORNER_SIGNALS,
     MetricLayout,
     accumulate,
     growth_ratio_from_row,
@@ -99,7 +100,12 @@ from qcar_mj.vehicle.model import (
     load_vehicle,
     resolve_model_path,
 )
-from qcar_mj.vehicle.params import CORNER_COEFFICIENTS, STANDARD_GRAVITY_M_PER_S2, VehicleParams
+from qcar_mj.vehicle.params import (
+    CORNER_COEFFICIENTS,
+    STANDARD_GRAVITY_M_PER_S2,
+    TYRE_LINEAR,
+    VehicleParams,
+)
 
 __all__ = [
     "ATTACH_GROUP_SIZE",
@@ -408,7 +414,7 @@ def _run_periods(
     n_metric_dofs = 0 if (n_corners == 1 and n_dofs == 1) else n_dofs
     corner_values = np.empty((n_corners, 6))
     dof_values = np.empty(max(n_metric_dofs, 1))
-    metric_scratch = np.empty(16 + 7 * n_corners + 2 * n_dofs)
+    metric_scratch = np.empty(16 + CORNER_SIGNALS * n_corners + 2 * n_dofs)
     k = k_begin
     while k < k_end:
         t = k * period
@@ -623,8 +629,8 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
         One outcome per run, in order.
 
     Raises:
-        InputError: runs that cannot share a batch, or a road, delay, disturbance or
-            controller without an array form.
+        InputError: runs that cannot share a batch, a road, delay, disturbance or
+            controller without an array form, or a unilateral tyre (``tyre``).
         compiled.CompiledUnavailableError: the compiled callbacks cannot be used here.
     """
     if not runs:
@@ -638,6 +644,12 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
             done = list(pool.map(lambda part: run_batch(model, part), parts))
         return [outcome for part in done for outcome in part]
     settings = _check_same(runs)
+    unilateral = next((run for run in runs if run.params.tyre != TYRE_LINEAR), None)
+    if unilateral is not None:
+        raise InputError(
+            f"[vehicle] tyre = \"{unilateral.params.tyre}\": the batch engine has the "
+            "linear tyre only (its lift-off events need the exact driver: qcar-mj run)"
+        )
     n_rep = len(runs)
     model_obj, index = replica_model(model, [run.params for run in runs])
     base_params = runs[0].params
