@@ -56,7 +56,7 @@ def test_the_validation_passes_with_the_stated_targets(validation):
         )
         assert case["max_error_zs"] == max(case["max_error_zs_by_corner"].values())
     assert report["passed"] is True
-    assert [c["name"][0] for c in report["cases"]] == list("abcdefghijkk")
+    assert [c["name"][0] for c in report["cases"]] == list("abcdefghijkkl")
     for case in report["cases"]:
         assert {"name", "max_error_zs", "max_error_zu", "order", "passed"} <= set(case)
         assert case["passed"]
@@ -66,9 +66,13 @@ def test_the_validation_passes_with_the_stated_targets(validation):
             assert case[f"max_error_{dof}"] == case["errors_dofs"][dof][-1]
     orders = {c["name"].split("_")[0]: c["order"] for c in report["cases"]}
     assert orders["a"] >= RK4_MIN_ORDER and orders["b"] >= RK4_MIN_ORDER
-    for letter in "defghij":
+    for letter in "defghijl":
         assert orders[letter] >= RK4_MIN_ORDER
     by_name = {c["name"].split("_")[0]: c for c in report["cases"]}
+    # (l): the wheel really leaves the road, and both sides find the same events
+    assert by_name["l"]["tyre"] == "unilateral"
+    assert by_name["l"]["tyre_events_mujoco"] == by_name["l"]["tyre_events_reference"] >= 10
+    assert "tyre" not in by_name["a"]  # the linear cases' JSON is as before
     assert by_name["h"]["dofs"] == ["heave", "pitch", "roll"] and by_name["g"]["dofs"] == [
         "heave", "pitch"
     ]  # fmt: skip

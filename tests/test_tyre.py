@@ -1,0 +1,294 @@
+"""The unilateral tyre: its law, its static load, its lift-off events in the exact
+driver, the reference and the validation case (with teeth), the metrics, and the
+engines that refuse it."""
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from qcar_mj.analysis import metrics
+from qcar_mj.analysis.batch_metrics import metrics_of_trajectory
+from qcar_mj.controllers.open_loop import PassiveController
+from qcar_mj.errors import InputError
+from qcar_mj.experiment import build_controller, run_scenario
+from qcar_mj.inputs.roads import BumpRoad, SineRoad
+from qcar_mj.inputs.tracks import Tracks
+from qcar_mj.reference import quarter_car
+from qcar_mj.reference.quarter_car import integrate_reference
+from qcar_mj.reference.validate import RK4_MIN_ORDER, TOLERANCE_M, default_cases, run_case
+from qcar_mj.scenarios import load_scenario, parse_scenario
+from qcar_mj.sim.batch import BatchRun, run_batch
+from qcar_mj.sim.simulate import SimSettings, simulate
+from qcar_mj.studies.tyre import compare_tyres, with_tyre
+from qcar_mj.vehicle import compiled
+from qcar_mj.vehicle.forces import tyre_contact_force_N, unilateral_tyre_force_N
+from qcar_mj.vehicle.model import TYRE_NUMERIC, load_vehicle
+from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
+from qcar_mj.vehicle.plant import Plant
+
+G = 9.80665  # m/s^2, written out again here
+#: Scenario 3's road, on which the default passive car's wheel leaves the road.
+LIFT_OFF_ROAD = SineRoad(amplitude_m=0.2, frequency_hz=3.0)
+CASE_L = next(c for c in default_cases() if c.name.startswith("l_"))
+
+
+def _short(**kwargs):
+    return SimSettings(duration_s=2.0, control_rate_hz=250.0, timestep_s=1e-3, **kwargs)
+
+
+# --- the law and the static load ---------------------------------------------------------
+
+
+def test_the_law_by_hand():
+    assert unilateral_tyre_force_N(-300.0, 1000.0) == -300.0  # compressed: linear
+    assert unilateral_tyre_force_N(700.0, 1000.0) == 700.0  # unloading, still in contact
+    assert unilateral_tyre_force_N(2500.0, 1000.0) == 1000.0  # airborne: W passed on
+    assert tyre_contact_force_N(700.0, 1000.0) == 300.0
+    assert tyre_contact_force_N(2500.0, 1000.0) == 0.0  # never a pull
+    assert tyre_contact_force_N(-300.0, 1000.0) == 1300.0
+
+
+def test_static_tyre_loads_from_the_masses():
+    quarter = load_vehicle("quarter_car").params
+    assert quarter.static_tyre_loads_N() == pytest.approx([(600.0 + 60.0) * G], rel=1e-15)
+    assert quarter.static_tyre_loads_N()[0] == pytest.approx(6472.389, abs=1e-3)
+    for name in ("half_car", "full_car"):
+        p = load_vehicle(name).params
+        loads = p.static_tyre_loads_N()
+        total = (p.m_s + sum(c.m_u for c in p.corners)) * G
+        assert loads.sum() == pytest.approx(total, rel=1e-12)
+        shares = p.static_sprung_shares_kg()
+        for load, share, c in zip(loads, shares, p.corners, strict=True):
+            assert load == pytest.approx((share + c.m_u) * G, rel=1e-15)
+
+
+def test_half_car_loads_follow_the_lever_rule():
+    p = load_vehicle("half_car").params
+    front, rear = p.corners
+    a, b = front.x_m, -rear.x_m
+    loads = p.static_tyre_loads_N()
+    # a rigid beam on two supports is statically determinate: the lever rule
+    assert loads[0] == pytest.approx((p.m_s * b / (a + b) + front.m_u) * G, rel=1e-9)
+    assert loads[1] == pytest.approx((p.m_s * a / (a + b) + rear.m_u) * G, rel=1e-9)
+
+
+# --- the option ----------------------------------------------------------------------
+
+
+def test_the_option_lives_in_the_model_file_and_reads_back():
+    linear = load_vehicle("quarter_car")
+    assert linear.params.tyre == "linear"
+    assert linear.numeric(TYRE_NUMERIC) is None  # the bundled file has no such numeric
+    unilateral = load_vehicle("quarter_car", {"tyre": "unilateral"})
+    assert unilateral.params.tyre == "unilateral"
+    assert unilateral.numeric(TYRE_NUMERIC) == 1.0
+    assert "tyre" not in unilateral.params.flat_dict()  # the flat mapping stays numeric
+    full = load_vehicle("full_car", {"tyre": "unilateral", "m_s": 1300.0})
+    assert full.params.tyre == "unilateral" and full.params.m_s == 1300.0
+
+
+def test_a_bad_tyre_is_an_input_error_naming_it():
+    with pytest.raises(InputError, match="tyre"):
+        load_vehicle("quarter_car", {"tyre": "bouncy"})
+    with pytest.raises(InputError, match="tyre"):
+        parse_scenario({"vehicle": {"tyre": 1.0}})
+
+
+def test_a_scenario_file_sets_the_tyre():
+    scenario = parse_scenario({"vehicle": {"model": "half_car", "tyre": "unilateral"}})
+    assert scenario.plant().params.tyre == "unilateral"
+    assert with_tyre(load_scenario("paper-3"), "unilateral").plant().params.tyre == "unilateral"
+    assert load_scenario("paper-3").plant().params.tyre == "linear"
+
+
+# --- the MuJoCo plant ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("tyre", ["linear", "unilateral"])
+def test_the_passive_callback_clips_by_hand(tyre):
+    vehicle = load_vehicle("quarter_car", {"tyre": tyre})
+    p = QuarterCarParams()
+    model, data = vehicle.model, mujoco.MjData(vehicle.model)
+    corner = vehicle.corners[0]
+    road = BumpRoad()
+    plant = Plant(vehicle, road, [_Queue()])
+    zs, zu, zu_dot = 0.01, 0.05, 0.4  # the wheel 5 cm above its rest on a flat stretch
+    data.qpos[vehicle.chassis_qpos_adr[0]], data.qpos[corner.wheel_qpos_adr] = zs, zu
+    data.qvel[corner.wheel_dof_adr] = zu_dot
+    mujoco.mj_forward(model, data)  # tendon length and rate (no callback installed)
+    data.qfrc_passive[:] = 0.0
+    plant.passive(model, data)
+    d, d_dot = zs - zu, -zu_dot
+    suspension = p.k_s1 * d + p.k_n1 * d**3 + p.b_c * d_dot
+    z_r, z_r_dot = road(0.0)
+    dynamic = p.k_f * (zu - z_r) + p.b_f * (zu_dot - z_r_dot)
+    load = (p.m_s + p.m_u) * G
+    assert dynamic > load  # the state is one where a real wheel is in the air
+    expected = suspension - (load if tyre == "unilateral" else dynamic)
+    assert data.qfrc_passive[corner.wheel_dof_adr] == pytest.approx(expected, rel=1e-12)
+
+
+class _Queue:
+    def applied_at_stage(self, t, start):
+        return 0.0
+
+
+def test_no_lift_off_means_the_linear_run():
+    vehicle = load_vehicle("quarter_car", {"tyre": "unilateral"})
+    run = simulate(vehicle, BumpRoad(), PassiveController(), settings=_short())
+    linear = simulate(load_vehicle("quarter_car"), BumpRoad(), PassiveController(),
+                      settings=_short())  # fmt: skip
+    assert run.diagnostics["tyre_events_located"] == 0
+    np.testing.assert_allclose(run.zu, linear.zu, rtol=0.0, atol=1e-14)
+
+
+def test_the_wheel_lifts_off_and_every_event_is_located():
+    vehicle = load_vehicle("quarter_car", {"tyre": "unilateral"})
+    run = simulate(vehicle, LIFT_OFF_ROAD, PassiveController(), settings=_short())
+    linear = simulate(load_vehicle("quarter_car"), LIFT_OFF_ROAD, PassiveController(),
+                      settings=_short())  # fmt: skip
+    reference = integrate_reference(QuarterCarParams(), LIFT_OFF_ROAD, run.t, tyre="unilateral")
+    assert run.diagnostics["tyre_events_located"] == len(reference.tyre_events_s) == 12
+    assert np.max(np.abs(run.zu - linear.zu)) > 0.05  # the law changes the motion
+    assert run.metadata["tyre"] == "unilateral"
+    assert run.metadata["static_tyre_loads_N"] == pytest.approx([6472.389], abs=1e-3)
+
+
+def test_the_compiled_path_refuses_and_auto_falls_back():
+    vehicle = load_vehicle("quarter_car", {"tyre": "unilateral"})
+    with pytest.raises(compiled.CompiledUnavailableError, match="tyre"):
+        simulate(vehicle, LIFT_OFF_ROAD, PassiveController(), settings=_short(),
+                 callbacks_mode="compiled")  # fmt: skip
+    auto = simulate(vehicle, LIFT_OFF_ROAD, PassiveController(), settings=_short())
+    python = simulate(vehicle, LIFT_OFF_ROAD, PassiveController(), settings=_short(),
+                      callbacks_mode="python")  # fmt: skip
+    np.testing.assert_array_equal(auto.zu, python.zu)
+
+
+def test_the_batch_engine_refuses_the_unilateral_tyre():
+    scenario = with_tyre(load_scenario("paper-3"), "unilateral")
+    run = BatchRun(scenario.plant().params, scenario.corner_roads(), scenario.delays,
+                   build_controller(scenario, "passive"), scenario.settings)  # fmt: skip
+    with pytest.raises(InputError, match='tyre = "unilateral"'):
+        run_batch(scenario.model, [run])
+
+
+def test_half_and_full_cars_take_the_option():
+    road = Tracks(LIFT_OFF_ROAD, speed_m_per_s=20.0)  # the rear meets it wheelbase / 20 later
+    settings = SimSettings(duration_s=1.0, timestep_s=1e-3)
+    for model in ("half_car", "full_car"):
+        vehicle = load_vehicle(model, {"tyre": "unilateral"})
+        linear = load_vehicle(model)
+        run = simulate(vehicle, road, PassiveController(), settings=settings)
+        run_linear = simulate(linear, road, PassiveController(), settings=settings)
+        assert run.diagnostics["tyre_events_located"] >= 2 * vehicle.params.n_corners
+        m = metrics.compute_metrics(run, vehicle.params)
+        m_linear = metrics.compute_metrics(run_linear, linear.params)
+        for c in vehicle.corner_names:
+            assert m[f"airborne_time_fraction_{c}"] > 0.0
+            assert m_linear[f"airborne_time_fraction_{c}"] > 0.0
+        assert np.max(np.abs(run.zu - run_linear.zu)) > 0.01
+
+
+# --- the validation case and its teeth -------------------------------------------------
+
+
+def test_case_l_passes_at_fourth_order():
+    result = run_case(CASE_L)
+    assert result.passed
+    assert max(result.max_error_zs, result.max_error_zu) < 1e-7  # measured 7.9e-9 m
+    assert result.order >= RK4_MIN_ORDER
+    assert result.tyre_events_mujoco == result.tyre_events_reference == 12
+
+
+def test_a_linear_tyre_in_mujoco_fails_case_l():
+    result = run_case(CASE_L, dataclasses.replace(CASE_L, tyre="linear"))
+    assert not result.passed and result.max_error_zu > 1e-2
+
+
+def test_a_wrong_static_load_in_mujoco_fails_case_l(monkeypatch):
+    true = VehicleParams.static_tyre_loads_N
+    monkeypatch.setattr(VehicleParams, "static_tyre_loads_N", lambda self: 0.95 * true(self))
+    result = run_case(CASE_L)
+    assert not result.passed and result.max_error_zu > 100 * TOLERANCE_M
+
+
+def test_a_wrong_static_load_in_the_reference_fails_case_l(monkeypatch):
+    monkeypatch.setattr(quarter_car, "G_N_M_PER_S2", 0.95 * G)
+    result = run_case(CASE_L)
+    assert not result.passed and result.max_error_zu > 100 * TOLERANCE_M
+
+
+def test_without_locating_lift_off_case_l_loses_its_order():
+    result = run_case(CASE_L, dataclasses.replace(CASE_L, locate_tyre_events=False))
+    assert not result.passed  # measured: 3.4e-6 m at 1 ms, order 2.2
+    assert result.order < 3.0
+
+
+# --- metrics ---------------------------------------------------------------------------
+
+
+def test_airborne_fraction_and_load_ratio_by_hand():
+    run = simulate(load_vehicle("quarter_car"), LIFT_OFF_ROAD, PassiveController(),
+                   settings=_short())  # fmt: skip
+    p = load_vehicle("quarter_car").params
+    ratio = metrics.tyre_load_ratio(run, p)[:, 0]
+    # the linear interpolant of the indicator, integrated by hand
+    flag = (ratio > 1.0).astype(float)
+    expected = np.sum(np.diff(run.t) * (flag[1:] + flag[:-1]) / 2.0) / (run.t[-1] - run.t[0])
+    m = metrics.compute_metrics(run, p)
+    assert m.airborne_time_fraction == pytest.approx(expected, rel=1e-12)
+    assert 0.2 < m.airborne_time_fraction < 0.4  # measured 0.288
+    assert m.peak_tyre_load_ratio == pytest.approx(np.max(np.abs(ratio)), rel=1e-15)
+    unilateral = dataclasses.replace(p, tyre="unilateral")
+    clipped = metrics.compute_metrics(run, unilateral)
+    assert clipped.peak_tyre_load_ratio == pytest.approx(
+        np.max(np.abs(np.minimum(ratio, 1.0))), rel=1e-15)  # fmt: skip
+    assert clipped.airborne_time_fraction == m.airborne_time_fraction
+
+
+def test_airborne_fraction_over_a_window_with_interpolated_edges():
+    t = np.linspace(0.0, 1.0, 11)
+    zu = np.where((t > 0.25) & (t < 0.75), 1.0, 0.0)  # 1 m of tyre extension: airborne
+    trajectory = dataclasses.replace(
+        simulate(load_vehicle("quarter_car"), BumpRoad(), PassiveController(),
+                 settings=SimSettings(duration_s=1.0, control_rate_hz=10.0)),
+        zu=zu[:, None],
+    )  # fmt: skip
+    # samples 0.3 .. 0.7 airborne; the interpolant ramps over 0.2-0.3 and 0.7-0.8
+    assert metrics.compute_metrics(trajectory).airborne_time_fraction == pytest.approx(0.5)
+    value = metrics.compute_metrics(trajectory, window=(0.25, 0.5)).airborne_time_fraction
+    assert value == pytest.approx((0.05 * 0.75 + 0.2) / 0.25)
+
+
+def test_the_batch_accumulates_the_airborne_fraction_as_compute_metrics():
+    scenario = load_scenario("paper-3")
+    short = dataclasses.replace(scenario.settings, duration_s=2.0)
+    outcome = run_scenario(dataclasses.replace(scenario, settings=short), "lqr")
+    for window in (None, (0.37, 1.5)):
+        expected = metrics.compute_metrics(outcome.trajectory, outcome.plant_params, window)
+        got, _ = metrics_of_trajectory(outcome.trajectory, outcome.plant_params, window)
+        assert expected.airborne_time_fraction > 0.0
+        assert got.airborne_time_fraction == pytest.approx(
+            expected.airborne_time_fraction, rel=1e-12)  # fmt: skip
+    batch = run_batch(scenario.model, [BatchRun(
+        outcome.plant_params, scenario.corner_roads(), scenario.delays,
+        build_controller(scenario, "lqr"), short)])[0]  # fmt: skip
+    assert batch.metrics.airborne_time_fraction == pytest.approx(
+        outcome.metrics.airborne_time_fraction, abs=0.01)  # fmt: skip
+
+
+def test_compare_tyres_flags_scenario_3_and_not_scenario_1():
+    settings = SimSettings(duration_s=2.0, timestep_s=1e-3)
+    three = dataclasses.replace(load_scenario("paper-3"), settings=settings)
+    one = dataclasses.replace(load_scenario("paper-1"), settings=settings)
+    (c3,) = compare_tyres(three, ["passive"])
+    (c1,) = compare_tyres(one, ["passive"])
+    assert c3.outside_linear_validity and not c1.outside_linear_validity
+    assert c3.unilateral.tyre_events > 0 and c3.linear.tyre_events is None
+    assert c3.linear.peak_tyre_load_ratio["fl"] > 1.0
+    assert c3.static_tyre_loads_N["fl"] == pytest.approx(6472.389, abs=1e-3)
+    assert math.isfinite(c3.as_json()["unilateral"]["metrics"]["ise_suspension"])
