@@ -15,6 +15,8 @@ and full cars. Tables and keys::
     m_s = 700.0                      # parameter overrides (qcar_mj.vehicle.params): m_s,
                                      # i_pitch, i_roll, i_yaw, k_arb_<axle>; m_u k_s1 k_n1
                                      # b_e b_c k_f b_f for every corner, or k_s1_fl = ...
+    tyre = "linear"                  # or "unilateral": the wheel can leave the road
+                                     # (qcar_mj.vehicle.params, VehicleParams.tyre)
     [vehicle.fl]                     # ... or per corner in a table: k_s1 = 20000.0
     [vehicle.disturbance]            # optional F_l on the sprung mass
     type = "none" | "sinusoidal" (amplitude_N, frequency_hz, phase_rad)
