@@ -49,6 +49,21 @@ The audit counts those switches and also gives max |ω_i| between them.
 Also reported: the measured time after which V (eq. (6)) stays below a threshold, the
 fraction of control periods with V non-increasing, and the bound T_r of eq. (22) with
 w_i = the observed max |ω_i| (None, with the reason, whenever some k_i <= w_i).
+
+Why (14) can never hold, for any gains (`StructuralBound`). ω_2 contains u_2 / m̂_s with
+u_2 = m̂_u (z_3 + k_4 sgn z_4): at every sign change of z_4 it jumps by 2 (m̂_u/m̂_s) k_4
+while no other term of ω_2 depends on sgn z_4, so w_2 >= (m̂_u/m̂_s) k_4. Likewise ω_4
+contains -u_1 / m̂_u with u_1 = m̂_s (-z_1 - k_2 sgn z_2), so w_4 >= (m̂_s/m̂_u) k_2. Then
+(14) asks k_4 > w_4 >= (m̂_s/m̂_u) k_2 > (m̂_s/m̂_u) w_2 >= k_4: a contradiction. The audit
+shows the two lower bounds beside the measured max |u_2/m̂_s| and |u_1/m̂_u|.
+
+Why V = 0 is not invariant under road input. V = 0 means z_s = z_u = 0 and ż_s = ż_u = 0
+(α = 0 there). Staying there needs z̈_s = 0, i.e. u_h = 0, and z̈_u = 0, i.e.
+u_h = k_f z_r + b_f ż_r, both at once: impossible while k_f z_r + b_f ż_r ≠ 0. The audit
+reports the largest road forcing (k_f z_r + b_f ż_r) / m_u and the share of the window
+in which it is not zero. (14) is only sufficient: its failure does not by itself prove
+that V cannot reach zero; that is measured separately (V, and a boundary-layer variant
+in the reproduction, which converges although (14) fails).
 """
 
 from __future__ import annotations
@@ -72,6 +87,10 @@ DEFAULT_V_THRESHOLD = 1e-6
 #: A change of α_i by more than this fraction of its gain k within one control period
 #: counts as a switch (a sgn flip changes α by 2 k, a flip to or from 0 by k).
 ALPHA_JUMP_FRACTION = 0.5
+#: Road forcing below this (N) counts as "the road is still" (our choice: 1 mN).
+ROAD_FORCE_TOL_N = 1e-3
+#: The final stretch of a run over which the residual |z_s| amplitude is measured (s).
+RESIDUAL_WINDOW_S = 1.0
 #: Keys of a profile's describe() that are derived, not parameters of the profile.
 _DERIVED_DELAY_KEYS = ("max_delay_s", "max_rate")
 
@@ -118,6 +137,27 @@ class ReachingBound:
         return {"time_s": self.time_s, "reason": self.reason}
 
 
+@dataclasses.dataclass(frozen=True)
+class StructuralBound:
+    """The lower bounds on w_2, w_4 that make (14) infeasible for any gains (module doc).
+
+    Attributes:
+        w2_lower: (m̂_u/m̂_s) k_4 (m/s^2); u2_over_ms_max: measured max |u_2 / m̂_s|.
+        w4_lower: (m̂_s/m̂_u) k_2 (m/s^2); u1_over_mu_max: measured max |u_1 / m̂_u|.
+        contradiction: the chain k_4 > w_4 >= (m̂_s/m̂_u) k_2 > (m̂_s/m̂_u) w_2 >= k_4
+            (always true: the ratio of the two bounds is 1).
+    """
+
+    w2_lower: float
+    u2_over_ms_max: float
+    w4_lower: float
+    u1_over_mu_max: float
+    contradiction: bool = True
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class LyapunovAudit:
     """What the trajectory says about the assumptions of eq. (8)-(22).
@@ -160,6 +200,12 @@ class LyapunovAudit:
     settings: SmcSettings
     delay: DelayProfile
     delay_estimate: DelayProfile
+    structural: StructuralBound | None = None
+    road_forcing_max_m_per_s2: float = math.nan
+    road_active_fraction: float = math.nan
+    residual_zs_amplitude_m: float = math.nan
+    final_v_velocity_share: float = math.nan
+    residual_abs_z2_m_per_s: float = math.nan
 
     @property
     def condition_14_holds(self) -> bool:
@@ -189,6 +235,12 @@ class LyapunovAudit:
             "v_nonincreasing_fraction": self.v_nonincreasing_fraction,
             "reaching_bound_eq22": self.reaching_bound.as_dict(),
             "reaching_bound_eq22_effective": self.reaching_bound_effective.as_dict(),
+            "structural_bound": None if self.structural is None else self.structural.as_dict(),
+            "road_forcing_max_m_per_s2": self.road_forcing_max_m_per_s2,
+            "road_active_fraction": self.road_active_fraction,
+            "residual_zs_amplitude_m": self.residual_zs_amplitude_m,
+            "final_v_velocity_share": self.final_v_velocity_share,
+            "residual_abs_z2_m_per_s": self.residual_abs_z2_m_per_s,
         }
 
     def format_markdown(self) -> str:
@@ -247,6 +299,31 @@ class LyapunovAudit:
             + _bound_text(self.reaching_bound_effective)
             + ".",
         ]
+        if self.structural is not None:
+            b = self.structural
+            lines += [
+                "",
+                "**(14) is infeasible for any gains.** ω_2 holds u_2/m̂_s and ω_4 holds "
+                "−u_1/m̂_u, which jump with sgn z_4 and sgn z_2, so w_2 ≥ (m̂_u/m̂_s) k_4 = "
+                f"{b.w2_lower:.4g} m/s² (measured max abs u_2/m̂_s = {b.u2_over_ms_max:.4g}) and "
+                f"w_4 ≥ (m̂_s/m̂_u) k_2 = {b.w4_lower:.4g} m/s² (measured max abs u_1/m̂_u = "
+                f"{b.u1_over_mu_max:.4g}); then k_4 > w_4 ≥ (m̂_s/m̂_u) k_2 > (m̂_s/m̂_u) w_2 "
+                "≥ k_4, a contradiction.",
+            ]
+        if math.isfinite(self.road_forcing_max_m_per_s2):
+            lines += [
+                "",
+                "**V = 0 is not invariant while the road moves**: it needs u_h = 0 and "
+                "u_h = k_f z_r + b_f ż_r at once; here (k_f z_r + b_f ż_r)/m_u reaches "
+                f"{self.road_forcing_max_m_per_s2:.4g} m/s² and is non-zero in "
+                f"{100 * self.road_active_fraction:.1f} % of the window.",
+                "",
+                f"Residual motion over the last {RESIDUAL_WINDOW_S:g} s: max abs z_s = "
+                f"{1e3 * self.residual_zs_amplitude_m:.3g} mm, mean abs z_2 = "
+                f"{self.residual_abs_z2_m_per_s:.3g} m/s (k_1 = {k[0]:g} m/s); the velocity "
+                f"terms ½z_2² + ½z_4² are {100 * self.final_v_velocity_share:.1f} % of the "
+                "final V (V is mostly the relay's velocity error, not displacement).",
+            ]
         return "\n".join(lines) + "\n"
 
 
@@ -488,6 +565,21 @@ def audit(
         settle = float(t[above[-1] + 1])
     nonincreasing = float(np.mean(np.diff(V) <= 0.0))
 
+    ms_over_mu = ms_hat / mu_hat
+    k2, k4 = settings.gains[1], settings.gains[3]
+    structural = StructuralBound(
+        w2_lower=k4 / ms_over_mu,
+        u2_over_ms_max=float(np.max(np.abs(u2[window] / ms_hat))),
+        w4_lower=ms_over_mu * k2,
+        u1_over_mu_max=float(np.max(np.abs(u1[window] / mu_hat))),
+    )
+    road_force = p.k_f * tr.zr + p.b_f * tr.zr_dot
+    road_w = np.abs(road_force[window])
+    last = t >= t[-1] - RESIDUAL_WINDOW_S
+    z = np.column_stack([internal[f"z{i}"][window] for i in range(1, 5)])
+    v_end = 0.5 * float(np.sum(z[-1] ** 2))
+    velocity_share = 0.5 * float(z[-1, 1] ** 2 + z[-1, 3] ** 2) / v_end if v_end > 0 else 0.0
+
     omega_terms = {
         "omega2": {name: float(np.max(np.abs(v[window]))) for name, v in terms2.items()},
         "omega4": {name: float(np.max(np.abs(v[window]))) for name, v in terms4.items()},
@@ -513,4 +605,10 @@ def audit(
         settings=settings,
         delay=delay,
         delay_estimate=delay_estimate,
+        structural=structural,
+        road_forcing_max_m_per_s2=float(np.max(road_w)) / p.m_u,
+        road_active_fraction=float(np.mean(road_w > ROAD_FORCE_TOL_N)),
+        residual_zs_amplitude_m=float(np.max(np.abs(tr.zs[window][last]))),
+        final_v_velocity_share=velocity_share,
+        residual_abs_z2_m_per_s=float(np.mean(np.abs(z[last, 1]))),
     )
