@@ -241,7 +241,7 @@ def variant_outcomes(runs: RangeRuns, variant: tuple[float, float, float]
     The sliding-mode controller's runs are those of the same plant m_s (nominal spring
     and damper) from the uncertainty sweep.
     """
-    ratio, b_f, m_s = variant
+    _ratio, _b_f, m_s = variant
     out: dict[tuple[str, str], RunSummary] = {}
     for scenario, rows in runs.hinf.items():
         row = next(r for r in rows if (r["controller.options.hinf.suboptimality"],
