@@ -202,6 +202,11 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         return stream.on_block
 
     def progress(scenario: str, controller: str, outcome) -> None:
+        if (scenario, controller) not in streams:  # a variant run, not recorded
+            elapsed = time.perf_counter() - started
+            print(f"  {scenario:<20} {controller:<24} {outcome.status[:50]}  ({elapsed:.1f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+            return
         streams.pop((scenario, controller)).close(outcome.status)
         recording.record_metrics(f"{scenario}/{controller}", outcome.metrics.as_dict())
         print(f"  {scenario:<20} {controller:<8} {outcome.status[:70]}  "
@@ -210,7 +215,15 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     print(f"reproducing Tables 1-2: 6 scenarios x {len(CONTROLLERS)} controllers",
           file=sys.stderr)  # fmt: skip
     try:
-        reproduction = reproduce(progress=progress, on_run=on_run)
+        if args.quick:
+            from qcar_mj.studies.ranges import QUICK
+
+            reproduction = reproduce(progress=progress, on_run=on_run, window_s=2.0,
+                                     short_window_s=1.0, ranges_dir=str(out_dir / "sweeps"),
+                                     range_settings=QUICK)  # fmt: skip
+        else:
+            reproduction = reproduce(progress=progress, on_run=on_run,
+                                     ranges_dir=str(out_dir / "sweeps"))  # fmt: skip
     except BaseException as exc:
         for stream in streams.values():
             stream.fail(f"{type(exc).__name__}: {exc}")
@@ -353,6 +366,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--rrd", metavar="FILE", help="recording path (default DIR/paper.rrd)")
     rep.add_argument("--spawn", action="store_true", help="also stream to a live viewer")
     rep.add_argument("--json", action="store_true", help="print one JSON object")
+    rep.add_argument("--quick", action="store_true", help="smoke test of the machinery: 2 s "
+                     "windows and the smallest range grids (numbers not comparable)")  # fmt: skip
     rep.set_defaults(func=_cmd_reproduce)
 
     sweep = sub.add_parser("sweep", help="run a sweep or Monte Carlo study (one row per run)")

@@ -25,6 +25,7 @@ second `reproduce` into the same folder resumes instead of rerunning.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -82,6 +83,13 @@ class RangeSettings:
     parameter_set_b: bool = True
     workers: int | None = None
     executor: str = "process"
+
+
+#: The smallest grids (a smoke test of the machinery, ``qcar-mj reproduce --quick``).
+QUICK = RangeSettings(
+    duration_s=2.0, gamma_ratios=(1.05, 1.2), design_b_f=(1000.0,), plant_m_s=(600.0,),
+    uncertain_m_s=(600.0, 700.0), uncertain_scales=(1.0,), constant_delays_s=(0.0, 0.005),
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -252,6 +260,7 @@ def variant_outcomes(runs: RangeRuns, variant: tuple[float, float, float]
     return out
 
 
+@functools.cache
 def hinf_delay_margin_s(ratio: float, b_f: float, nominal_m_s: float = 600.0) -> float | None:
     """The delay-free H∞ design's linear delay margin (s) for γ/γ_opt and design b_f."""
     from qcar_mj.controllers.registry import make_controller

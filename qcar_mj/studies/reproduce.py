@@ -766,4 +766,42 @@ def as_json(reproduction: Reproduction) -> dict:
         "claims": [c.as_json() for c in reproduction.claims],
         "runs": [o.as_json() for o in reproduction.outcomes.values()],
         "lyapunov": {s: a.as_json() for s, a in reproduction.audits.items()},
+        "window_s": reproduction.window_s,
+        "window_bounds_from_paper": window_bounds(),
+        "short_window_s": reproduction.short_window_s,
+        "tables_short_window": short_tables(reproduction),
+        "claims_short_window": [c.as_json() for c in reproduction.short_claims],
+        "claims_z4_zu_sign_minus_1": [c.as_json() for c in reproduction.z4_claims],
+        "smc_variants_lyapunov": {label: {s: a.as_json() for s, a in audits.items()}
+                                  for label, audits in reproduction.variant_audits.items()},
+        "claims_parameter_set_b": [c.as_json() for c in reproduction.set_b_claims],
+        "parameter_set_b": {"values": rng.PARAMETER_SET_B, "source": rng.PARAMETER_SET_B_SOURCE},
+        "ranges": None if reproduction.ranges is None else ranges_json(reproduction),
+        "hinf_variants": list(reproduction.hinf_variants),
+        "notes": list(reproduction.notes),
+    }  # fmt: skip
+
+
+def short_tables(reproduction: Reproduction) -> dict:
+    """Tables 1 and 2 over the short window (empty without one)."""
+    out: dict = {d: {} for d in DEFLECTIONS}
+    for (scenario, controller), metrics in reproduction.short_metrics.items():
+        for d in DEFLECTIONS:
+            out[d].setdefault(scenario, {})[controller] = {
+                c: metrics[f"{c}_{d}"] for c in CRITERIA}
+    return out
+
+
+def ranges_json(reproduction: Reproduction) -> dict:
+    runs = reproduction.ranges
+    scenarios = [s for s in reproduction.scenarios if not s.endswith(UNCERTAIN_SUFFIX)]
+    effect = delay_effect(runs)
+    return {
+        "settings": dataclasses.asdict(runs.settings),
+        "hinf_variants": hinf_variant_table(runs, scenarios),
+        "delay_effect": {"noise_floor": effect["noise_floor"],
+                         "constant_delay": {f"{h:g}": v for h, v in
+                                            effect["constant_delay"].items()}},
+        "uncertainty_spread": {s: rng.spread_table(runs.uncertain[s], CONTROLLERS)
+                               for s in scenarios},
     }
