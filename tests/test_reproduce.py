@@ -99,6 +99,34 @@ def test_growth_ratio():
     assert growth_ratio(_outcome(diverged=True)) == np.inf
 
 
+def test_window_bounds_from_the_paper_tables():
+    from qcar_mj.studies.reproduce import window_bounds
+
+    bounds = {(b["deflection"], b["controller"], b["scenario"]): b for b in window_bounds()}
+    assert bounds[("suspension", "hinf", "paper-1")]["IAE²/ISE"] == pytest.approx(8.10, abs=0.01)
+    assert bounds[("suspension", "hinf", "paper-2")]["ITSE/ISE"] == pytest.approx(7.45, abs=0.01)
+
+
+def test_effort_is_partly_held_when_only_the_peak_is_lower():
+    outcomes = _paper_like()
+    for s in SCENARIOS:
+        m = outcomes[(s, "smc")].metrics
+        outcomes[(s, "smc")].metrics = m.replace(rms_control=500.0, max_control=50.0)
+        h = outcomes[(s, "hinf")].metrics
+        outcomes[(s, "hinf")].metrics = h.replace(max_control=1000.0)
+    claim = _claims(outcomes)["smc_less_control_effort"]
+    assert claim.verdict == "partly held" and not claim.held
+
+
+def test_claims_against_several_hinf_variants():
+    outcomes = _paper_like()
+    for s in SCENARIOS:
+        outcomes[(s, "hinf-x")] = _outcome(scale=0.5, control=300.0)
+    claims = {c.key: c for c in check_claims(outcomes, SCENARIOS, hinf_variants=("hinf", "hinf-x"))}
+    assert claims["smc_lower_errors_than_hinf"].held
+    assert not claims["smc_lower_errors_than_hinf_vs_hinf-x"].held
+
+
 def test_paper_tables_are_transcribed():
     assert PAPER_TABLES["suspension"][("hinf", "paper-3")] == (136.72, 1.11e3, 26.796, 186.67)
     assert PAPER_TABLES["tyre"][("smc", "paper-3")] == (0.0633, 0.2411, 0.6790, 3.0848)
@@ -124,7 +152,7 @@ def test_reproduce_end_to_end(tmp_path, capsys, monkeypatch):
     # Without matplotlib the report says how to get the figures (drawing is tested above).
     monkeypatch.setattr(figures, "figures_available", lambda: False)
     out = tmp_path / "rep"
-    assert main(["reproduce", "--out", str(out), "--json"]) == 0
+    assert main(["reproduce", "--out", str(out), "--json", "--quick"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result["tables"]) == {"suspension", "tyre"}
     for deflection in ("suspension", "tyre"):
@@ -135,7 +163,17 @@ def test_reproduce_end_to_end(tmp_path, capsys, monkeypatch):
     assert {"smc_lower_errors_than_hinf", "hinf_unstable_under_delay", "smc_less_control_effort",
             "smc_unchanged_by_delay", "smc_finite_time_stability"} <= keys  # fmt: skip
     assert all(isinstance(c["held"], bool) for c in result["claims"])
+    assert all(c["verdict"] in ("held", "not held", "partly held") for c in result["claims"])
+    assert all(c["flips"] in (True, False, None) and c["range"] for c in result["claims"])
+    assert "smc_more_robust_than_baselines" in keys
+    assert result["window_s"] == 2.0 and result["tables_short_window"]["suspension"]
+    assert {c["key"] for c in result["claims_z4_zu_sign_minus_1"]} >= {"smc_finite_time_stability"}
+    assert result["claims_parameter_set_b"] and result["ranges"]["hinf_variants"]
+    assert any("hinf-delay" in n for n in result["notes"])
     report = (out / "report.md").read_text()
     assert "Table 1" in report and "Table 2" in report and "NOT held" in report
+    for section in ("Why 10 s windows", "Verdict ranges", "Both z_4 signs",
+                    "A second parameter set", "Scenario 3 and the linear tyre", "Automatika"):
+        assert section in report
     assert 'pip install "qcar_mj[plots]"' in report
     assert (out / "paper.rrd").stat().st_size > 1e6

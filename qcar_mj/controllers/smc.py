@@ -38,8 +38,10 @@ Conventions and units.
   (m/s^2: u_1 / m̂_s, u_2 / m̂_u). The z_1 and z_3 terms of u_1, u_2 carry an implied unit
   gain of 1 s^-2. The paper's gains are k_1 = k_2 = k_3 = k_4 = 1, so u_1 switches by
   ±m̂_s k_2 (±600 N with the default 600 kg) and u_2 by ±m̂_u k_4 (±60 N) at every sign
-  change of z_2, z_4: a relay (on the paper's scenarios it switches a few times per
-  second, in a limit cycle; see the report).
+  change of z_2, z_4: a relay. It does not chatter at the control rate: on the paper's
+  scenarios it settles into a limit cycle of about 3 Hz in scenario 1 (α_1 switches
+  about 6 times per second, 62 times in 10 s) and about 2 Hz in scenario 2 (40 times in
+  10 s); the report's Lyapunov audit counts the switches of each run.
 - Boundary layer (off by default): sgn(z_i) replaced by sat(z_i / φ_i), φ_i in the unit
   of z_i (m for z_1, z_3; m/s for z_2, z_4); one φ for all four or four values.
 - ``z4_zu_sign`` (default +1, eq. (5) as printed). The paper's own derivation does not

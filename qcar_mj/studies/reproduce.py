@@ -646,6 +646,13 @@ def attach_ranges(claims, runs, scenarios, outcomes, smc_variants, variant_audit
             extra.append(f"noise floor {100 * floor:.2g} % (" + ", ".join(
                 f"{k} {100 * max(v.values()):.2g} %" for k, v in effect["noise_floor"].items())
                 + f"), tolerance {100 * UNCHANGED_RELATIVE_TOLERANCE:g} %")  # fmt: skip
+            floors = {k: max(v[k] for v in effect["noise_floor"].values())
+                      for k in next(iter(effect["noise_floor"].values()))}  # fmt: skip
+            nominal_changes = delay_changes(tables_of(outcomes), scenarios[0], scenarios[1])
+            above = [k for k, v in nominal_changes.items()
+                     if v > max(UNCHANGED_RELATIVE_TOLERANCE, floors.get(k, 0.0))]  # fmt: skip
+            extra.append(f"{len(above)} of {len(nominal_changes)} criteria change by more than "
+                         "both the tolerance and their own noise floor")  # fmt: skip
             extra.append("constant known delay, largest change: " + ", ".join(
                 f"{1e3 * h:g} ms {100 * max(v.values()):.3g} %"
                 for h, v in effect["constant_delay"].items()))  # fmt: skip
