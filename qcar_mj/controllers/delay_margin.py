@@ -23,6 +23,13 @@ interval, like a tangency, are not seen.
 `delayed_closed_loop_poles` is the independent cross-check: the delay of every input
 replaced by a Padé approximant of order n and the eigenvalues of the resulting
 finite-dimensional closed loop.
+
+Dynamic controllers. `dynamic_delay_margin` is the same computation for a dynamic state
+feedback ξ̇ = A_c ξ + B_c x, u = C_c ξ + D_c x (`DynamicStateFeedback`, e.g. the
+delay-aware H∞ design of `qcar_mj.controllers.hinf_delay`, whose ξ are Padé states
+driven by its own command), with L(s) = -(C_c (sI - A_c)^-1 B_c + D_c) (sI - A)^-1 B;
+`delayed_dynamic_closed_loop_poles` is its Padé cross-check. The static
+`delay_margin` runs the same search (`_margin_of_loop`) on the same numbers as before.
 """
 
 from __future__ import annotations
@@ -127,13 +134,82 @@ def delay_margin(A: np.ndarray, B: np.ndarray, K: np.ndarray) -> DelayMargin:
     (module docstring); B (n, m), K (m, n)."""
     A, B, K = _as_loop(A, B, K)
     stable = is_hurwitz(A + B @ K)
+    return _margin_of_loop(lambda w: loop_eigenvalues(A, B, K, w), stable)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DynamicStateFeedback:
+    """A dynamic state feedback from the plant state x to the command u (SI)::
+
+        ξ̇ = A_c ξ + B_c x,      u = C_c ξ + D_c x
+
+    A_c (k, k), B_c (k, n), C_c (m, k), D_c (m, n); k = 0 is the static gain u = D_c x.
+    Its transfer from x to u is C(s) = C_c (sI - A_c)^-1 B_c + D_c.
+    """
+
+    A_c: np.ndarray
+    B_c: np.ndarray
+    C_c: np.ndarray
+    D_c: np.ndarray
+
+    def transfer(self, omega_rad_s) -> np.ndarray:
+        """C(jω) at each ω (rad/s), shape (len(ω), m, n)."""
+        omega = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
+        k = self.A_c.shape[0]
+        out = np.empty((omega.size, *self.D_c.shape), dtype=complex)
+        eye = np.eye(k)
+        for i, w in enumerate(omega):
+            dynamic = self.C_c @ np.linalg.solve(1j * w * eye - self.A_c, self.B_c) if k else 0.0
+            out[i] = dynamic + self.D_c
+        return out
+
+
+def closed_loop_matrix(
+    A: np.ndarray, B: np.ndarray, controller: DynamicStateFeedback
+) -> np.ndarray:
+    """The undelayed closed loop of ``controller`` on ẋ = A x + B u, on [x, ξ]
+    ((n + k) x (n + k), 1/s)."""
+    c = controller
+    return np.block([[A + B @ c.D_c, B @ c.C_c], [c.B_c, c.A_c]])
+
+
+def dynamic_delay_margin(
+    A: np.ndarray, B: np.ndarray, controller: DynamicStateFeedback
+) -> DelayMargin:
+    """The delay margin of a dynamic state feedback on ẋ = A x + B u(t - τ), the same τ
+    on every input and none inside the controller (it knows its own command).
+
+    The loop broken at the plant inputs is L(s) = -C(s) (sI - A)^-1 B, strictly proper
+    because (sI - A)^-1 B is, so the crossover argument of the module docstring holds
+    as it is: stable at τ = 0 (`closed_loop_matrix` Hurwitz), the first imaginary-axis
+    crossing as τ grows is at a crossover of an eigenvalue of L(jω) through |λ| = 1.
+    """
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    B = B.reshape(-1, 1) if B.ndim == 1 else B
+    eye = np.eye(A.shape[0])
+    stable = is_hurwitz(closed_loop_matrix(A, B, controller))
+
+    def eigenvalues(omega_rad_s) -> np.ndarray:
+        omega = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
+        gains = controller.transfer(omega)
+        loops = np.stack(
+            [-g @ np.linalg.solve(1j * w * eye - A, B) for g, w in zip(gains, omega, strict=True)]
+        )
+        return np.linalg.eigvals(loops)
+
+    return _margin_of_loop(eigenvalues, stable)
+
+
+def _margin_of_loop(eigenvalues_of, stable: bool) -> DelayMargin:
+    """The delay margin from ``eigenvalues_of(ω)`` (eigenvalues of L(jω), shape
+    (len(ω), m)) and whether the undelayed loop is stable (module docstring)."""
     lo, hi = CROSSOVER_SEARCH_RAD_S
     log_grid = np.linspace(math.log(lo), math.log(hi), CROSSOVER_GRID_POINTS)
 
     def magnitudes(log_w: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Eigenvalues of L at exp(log_w), by descending magnitude, and the magnitudes."""
         w = np.exp(log_w) if isinstance(log_w, np.ndarray) else math.exp(log_w)
-        eigenvalues = loop_eigenvalues(A, B, K, w)
+        eigenvalues = eigenvalues_of(w)
         order = np.argsort(-np.abs(eigenvalues), axis=-1, kind="stable")
         eigenvalues = np.take_along_axis(eigenvalues, order, axis=-1)
         return eigenvalues, np.abs(eigenvalues)
@@ -218,3 +294,27 @@ def delayed_closed_loop_poles(
     top = np.hstack([A + B @ D_d @ k, B @ C_d])
     bottom = np.hstack([B_d @ k, A_d])
     return np.linalg.eigvals(np.vstack([top, bottom]))
+
+
+def delayed_dynamic_closed_loop_poles(
+    A: np.ndarray, B: np.ndarray, controller: DynamicStateFeedback, delay_s: float,
+    order: int = 8,
+) -> np.ndarray:
+    """Eigenvalues (1/s) of ẋ = A x + B u(t - τ) under a `DynamicStateFeedback` (which
+    sees its own undelayed u), the delay of each of the m inputs by its own Padé
+    approximant of ``order``: the independent check of `dynamic_delay_margin`."""
+    A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+    B = B.reshape(-1, 1) if B.ndim == 1 else B
+    if delay_s == 0.0:
+        return np.linalg.eigvals(closed_loop_matrix(A, B, controller))
+    c = controller
+    n, k = A.shape[0], c.A_c.shape[0]
+    A_p, B_p, C_p, D_p = pade_delay(delay_s, order)
+    eye = np.eye(B.shape[1])
+    A_d, B_d, C_d, D_d = (np.kron(eye, M) for M in (A_p, B_p, C_p, D_p))
+    # states [x, ξ, η]: u = D_c x + C_c ξ, applied force C_d η + D_d u
+    u_of = np.hstack([c.D_c, c.C_c, np.zeros((B.shape[1], A_d.shape[0]))])
+    rows_x = np.hstack([A, np.zeros((n, k)), B @ C_d]) + B @ D_d @ u_of
+    rows_xi = np.hstack([c.B_c, c.A_c, np.zeros((k, A_d.shape[0]))])
+    rows_eta = np.hstack([np.zeros((A_d.shape[0], n + k)), A_d]) + B_d @ u_of
+    return np.linalg.eigvals(np.vstack([rows_x, rows_xi, rows_eta]))

@@ -262,6 +262,31 @@ def design_outputs(
     return C_e, D_e, scales, why
 
 
+def optimal_gamma(
+    A: np.ndarray, B_u: np.ndarray, B_w: np.ndarray, C_e: np.ndarray, D_e: np.ndarray
+) -> float:
+    """γ_opt of the state-feedback problem (A, B_u, B_w, C_e, D_e) by bisection (module
+    docstring, step 4): the upper end of the final bracket, relative width
+    `GAMMA_BISECTION_RTOL`, started from the closed-loop norm of the γ = ∞ (H2 / LQR)
+    gain. B_u (n, m), B_w (n, q), C_e (p, n), D_e (p, m) with D_e' D_e > 0."""
+    # Upper bound on γ_opt: the closed-loop norm of the γ = ∞ (H2 / LQR) gain.
+    R = D_e.T @ D_e
+    S = C_e.T @ D_e
+    X2 = solve_continuous_are(A, B_u, C_e.T @ C_e, R, s=S)
+    K2 = -np.linalg.solve(R, B_u.T @ X2 + S.T)
+    hi = hinf_norm(A + B_u @ K2, B_w, C_e + D_e @ K2) * (1.0 + 1e-3)
+    while not solve_hinf_riccati(A, B_u, B_w, C_e, D_e, hi).admissible:
+        hi *= 2.0
+    lo = 0.0
+    while hi - lo > GAMMA_BISECTION_RTOL * hi:
+        mid = 0.5 * (lo + hi)
+        if solve_hinf_riccati(A, B_u, B_w, C_e, D_e, mid).admissible:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
 def design_hinf(
     nominal: VehicleParams | QuarterCarParams,
     limits: DesignLimits | None = None,
@@ -274,23 +299,7 @@ def design_hinf(
     model = linear_vehicle(nominal)
     C_e, D_e, scales, why = design_outputs(model, limits)
     A, B_u, B_w = model.A, model.B_u, model.B_w
-
-    # Upper bound on γ_opt: the closed-loop norm of the γ = ∞ (H2 / LQR) gain.
-    R = D_e.T @ D_e
-    S = C_e.T @ D_e
-    X2 = solve_continuous_are(A, B_u, C_e.T @ C_e, R, s=S)
-    K2 = -np.linalg.solve(R, B_u.T @ X2 + S.T)
-    hi = hinf_norm(*closed_loop(model, C_e, D_e, K2)) * (1.0 + 1e-3)
-    while not solve_hinf_riccati(A, B_u, B_w, C_e, D_e, hi).admissible:
-        hi *= 2.0
-    lo = 0.0
-    while hi - lo > GAMMA_BISECTION_RTOL * hi:
-        mid = 0.5 * (lo + hi)
-        if solve_hinf_riccati(A, B_u, B_w, C_e, D_e, mid).admissible:
-            hi = mid
-        else:
-            lo = mid
-    gamma_opt = hi
+    gamma_opt = optimal_gamma(A, B_u, B_w, C_e, D_e)
     gamma = suboptimality * gamma_opt
     sol = solve_hinf_riccati(A, B_u, B_w, C_e, D_e, gamma)
     assert sol.admissible and sol.K is not None and sol.X is not None, sol.reason
