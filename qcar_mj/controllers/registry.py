@@ -14,13 +14,19 @@ Names and their options (a ``[controller]`` table of a scenario file, without ``
     [z_s - z_u, z_u - z_r, ż_s, ż_u] for a quarter car; for C corners and D chassis dofs
     C rows of 2 (D + C) numbers, on the state of `qcar_mj.controllers.linear_model`),
     ``suboptimality`` (design γ / γ_opt, default 1.05), and the limits below.
+``hinf-delay`` (`qcar_mj.controllers.hinf_delay.DelayAwareHInfinityController`)
+    the H∞ design of ``hinf`` on the plant with a Padé model of an input delay h_max:
+    ``h_max_s`` (s, >= 0; default the largest declared bound ``max_delay_s`` of
+    ``delay_estimate``, i.e. the scenario's peak delay with ``delay_estimate = "true"``;
+    0 gives the delay-free ``hinf`` design), ``pade_order`` (an integer 1-6, default 2),
+    ``suboptimality`` (default 1.05, as ``hinf``), and the limits below.
 ``lqr`` (`qcar_mj.controllers.lqr.LQRController`)
     the limits below.
 ``skyhook`` (`qcar_mj.controllers.skyhook.SkyhookController`)
     ``c_sky_N_s_per_m`` (instead of the derived one), ``damping_ratio`` (default 1/√2),
     ``c_ground_N_s_per_m`` (default 0).
 
-Limits for ``hinf`` and ``lqr`` (`qcar_mj.controllers.linear_model.DesignLimits`):
+Limits for ``hinf``, ``hinf-delay`` and ``lqr`` (`qcar_mj.controllers.linear_model.DesignLimits`):
 ``acceleration_limit_m_per_s2``, ``travel_limit_m``, ``tyre_deflection_limit_m``,
 ``force_ref_N``.
 
@@ -30,9 +36,9 @@ x = [J⁺ (zs - zu), zu - zr, q_dot, zu_dot] built from the `Measurement` (J the
 arms, J⁺ their least-squares inverse; for a quarter car x = [z_s - z_u, z_u - z_r, ż_s,
 ż_u]).
 
-Only ``smc`` uses ``delay_estimate``; the linear baselines and skyhook are designed
-without delay (their delay margins are reported by their designs). An unknown name,
-an unknown option or a bad value raises `qcar_mj.errors.InputError` naming it.
+Only ``smc`` and ``hinf-delay`` use ``delay_estimate``; the other linear baselines and
+skyhook are designed without delay (their delay margins are reported by their designs).
+An unknown name, an unknown option or a bad value raises `qcar_mj.errors.InputError` naming it.
 """
 
 from __future__ import annotations
@@ -43,6 +49,12 @@ from typing import Any
 
 from qcar_mj.controllers.base import Controller
 from qcar_mj.controllers.hinf import GAMMA_SUBOPTIMALITY, HInfinityController
+from qcar_mj.controllers.hinf_delay import (
+    MAX_PADE_ORDER,
+    PADE_ORDER,
+    DelayAwareHInfinityController,
+    peak_delay_s,
+)
 from qcar_mj.controllers.linear_model import DesignLimits
 from qcar_mj.controllers.lqr import LQRController
 from qcar_mj.controllers.open_loop import PassiveController
@@ -64,6 +76,7 @@ OPTIONS: dict[str, tuple[str, ...]] = {
     "passive": (),
     "smc": ("k1", "k2", "k3", "k4", "boundary_layer", "delay_estimate_s", "z4_zu_sign"),
     "hinf": ("gain", "suboptimality", *_LIMIT_OPTIONS),
+    "hinf-delay": ("h_max_s", "pade_order", "suboptimality", *_LIMIT_OPTIONS),
     "lqr": tuple(_LIMIT_OPTIONS),
     "skyhook": ("c_sky_N_s_per_m", "damping_ratio", "c_ground_N_s_per_m"),
 }
@@ -138,11 +151,12 @@ def make_controller(
     """A controller by ``name`` from the nominal parameters (module docstring).
 
     Args:
-        name: ``"smc"``, ``"hinf"``, ``"lqr"``, ``"skyhook"`` or ``"passive"``.
+        name: ``"smc"``, ``"hinf"``, ``"hinf-delay"``, ``"lqr"``, ``"skyhook"`` or
+            ``"passive"``.
         nominal: the controller's nominal vehicle (not necessarily the plant's); a
             `QuarterCarParams` is the one-corner vehicle.
         delay_estimate: the controller's delay estimate ĥ, one for every corner or one
-            per corner (used by ``smc``).
+            per corner (used by ``smc``; its peak is ``hinf-delay``'s default h_max).
         options: per-controller options (module docstring).
 
     Raises:
@@ -177,6 +191,8 @@ def make_controller(
                 _limits(name, options),
                 _number(name, "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY)),
             )
+        if name == "hinf-delay":
+            return _make_hinf_delay(nominal, delay_estimate, options)
         if name == "lqr":
             return LQRController(nominal, _limits(name, options))
         # skyhook
@@ -225,3 +241,30 @@ def _make_smc(
     return SlidingModeController(
         nominal, delay_estimate, boundary_layer=layer, z4_zu_sign=sign, **gains
     )
+
+
+def _make_hinf_delay(
+    nominal: VehicleParams,
+    delay_estimate: DelayProfile | Sequence[DelayProfile],
+    options: Mapping[str, Any],
+) -> DelayAwareHInfinityController:
+    name = "hinf-delay"
+    if "h_max_s" in options:
+        h_max = _number(name, "h_max_s", options["h_max_s"])
+        if h_max < 0.0:
+            raise InputError(f"controller '{name}': option 'h_max_s' must be >= 0 s, got {h_max}")
+    else:
+        h_max = peak_delay_s(delay_estimate)
+    order = options.get("pade_order", PADE_ORDER)
+    if (isinstance(order, bool) or not isinstance(order, int)
+            or not 1 <= order <= MAX_PADE_ORDER):  # fmt: skip
+        raise InputError(
+            f"controller '{name}': option 'pade_order' must be an integer from 1 to "
+            f"{MAX_PADE_ORDER}, got {order!r}"
+        )
+    ratio = _number(name, "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY))
+    if not ratio > 1.0:
+        raise InputError(
+            f"controller '{name}': option 'suboptimality' must be > 1, got {ratio}"
+        )
+    return DelayAwareHInfinityController(nominal, h_max, _limits(name, options), ratio, order)
