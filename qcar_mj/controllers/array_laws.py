@@ -15,8 +15,10 @@ same order (a test checks them bit for bit):
 - ``hinf``, ``lqr`` (`StateFeedback`): u = K x, x = [J⁺ (z_s - z_u), z_u - z_r, q̇, ż_u],
   summed from the first state on as the class does.
 
-A controller of another kind (a user's class, a subclass of these, `OpenLoopForce`) has
-no array law (`UnsupportedControllerError`).
+A controller of another kind (a user's class, a subclass of these, `OpenLoopForce`, the
+dynamic ``hinf-delay`` law, whose Padé states are memory these laws do not carry) has no
+array law (`UnsupportedControllerError`): the exact single-car driver then runs its own
+Python loop, and sweeps refuse it before any run.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 from qcar_mj.controllers.base import Controller
 from qcar_mj.controllers.hinf import HInfinityController
+from qcar_mj.controllers.hinf_delay import DelayAwareHInfinityController
 from qcar_mj.controllers.lqr import LQRController
 from qcar_mj.controllers.open_loop import PassiveController
 from qcar_mj.controllers.skyhook import SkyhookController
@@ -118,6 +121,12 @@ def law_of(controller: Controller, n_corners: int, n_dofs: int) -> LawParams:
         kind = LAW_FEEDBACK
         gain = np.ascontiguousarray(controller.K, dtype=float).reshape(n_corners, -1)
         j_pinv = np.ascontiguousarray(controller.J_pinv, dtype=float).reshape(n_dofs, n_corners)
+    elif kind_of is DelayAwareHInfinityController:
+        raise UnsupportedControllerError(
+            f"controller '{name}' has no array law: it is a dynamic law (its Padé states "
+            "are memory the array laws do not carry); run it with the exact driver "
+            f"(qcar-mj run; supported here: {', '.join(_KINDS)})"
+        )
     else:
         raise UnsupportedControllerError(
             f"controller '{name}' has no array law (supported: {', '.join(_KINDS)})"

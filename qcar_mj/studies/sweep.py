@@ -678,12 +678,21 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
 
 def _check_batchable(runs: Sequence[PlannedRun], where: str) -> None:
     """Refuse, before any work, what the batch engine cannot run."""
+    from qcar_mj.controllers.array_laws import law_of
     from qcar_mj.inputs.delay_arrays import delay_rows
     from qcar_mj.inputs.road_tables import check_compilable
     from qcar_mj.vehicle.compiled import CompiledUnavailableError, disturbance_row
 
     seen: set[int] = set()
+    seen_controllers: set[int] = set()
     for run in runs:
+        if id(run.built) not in seen_controllers:  # a law without an array form (hinf-delay)
+            seen_controllers.add(id(run.built))
+            params = run.scenario.nominal_params()
+            try:
+                law_of(run.built, params.n_corners, len(params.dofs))
+            except InputError as exc:
+                raise InputError(f"{where}: the batch engine cannot run this: {exc}") from None
         scenario = run.scenario
         if id(scenario) in seen:
             continue
