@@ -15,6 +15,7 @@ from qcar_mj.controllers import (
     SlidingModeController,
     make_controller,
 )
+from qcar_mj.controllers.hinf_delay import DelayAwareHInfinityController
 from qcar_mj.controllers.skyhook import skyhook_coefficient_N_s_per_m
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import ConstantDelay, SinusoidalDelay
@@ -30,6 +31,7 @@ DELAY = SinusoidalDelay(0.015, 0.010, 0.5)
         ("passive", PassiveController),
         ("smc", SlidingModeController),
         ("hinf", HInfinityController),
+        ("hinf-delay", DelayAwareHInfinityController),
         ("lqr", LQRController),
         ("skyhook", SkyhookController),
     ],
@@ -40,7 +42,7 @@ def test_each_name_builds_its_controller(name, cls):
     assert c.name == name
     assert c.describe()["name"] == name
     json.dumps(c.describe())  # provenance goes into trajectory metadata as JSON
-    assert set(CONTROLLER_NAMES) == {"passive", "smc", "hinf", "lqr", "skyhook"}
+    assert set(CONTROLLER_NAMES) == {"passive", "smc", "hinf", "hinf-delay", "lqr", "skyhook"}
 
 
 def test_smc_options_reach_the_controller():
