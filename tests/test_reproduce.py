@@ -167,7 +167,7 @@ def test_reproduce_end_to_end(tmp_path, capsys, monkeypatch):
     for deflection in ("suspension", "tyre"):
         for scenario in SCENARIOS:
             assert set(result["tables"][deflection][scenario]) == {
-                "smc", "hinf", "lqr", "skyhook", "passive"}  # fmt: skip
+                "smc", "hinf", "hinf-delay", "lqr", "skyhook", "passive"}  # fmt: skip
     keys = {c["key"] for c in result["claims"]}
     assert {"smc_lower_errors_than_hinf", "hinf_unstable_under_delay", "smc_less_control_effort",
             "smc_unchanged_by_delay", "smc_finite_time_stability"} <= keys  # fmt: skip
@@ -178,7 +178,8 @@ def test_reproduce_end_to_end(tmp_path, capsys, monkeypatch):
     assert result["window_s"] == 2.0 and result["tables_short_window"]["suspension"]
     assert {c["key"] for c in result["claims_z4_zu_sign_minus_1"]} >= {"smc_finite_time_stability"}
     assert result["claims_parameter_set_b"] and result["ranges"]["hinf_variants"]
-    assert any("hinf-delay" in n for n in result["notes"])
+    assert {"smc_lower_errors_than_hinf_vs_hinf-delay",
+            "hinf_unstable_under_delay_vs_hinf-delay"} <= keys  # the delay-aware design too
     report = (out / "report.md").read_text()
     assert "Table 1" in report and "Table 2" in report and "NOT held" in report
     for section in ("Why 10 s windows", "Verdict ranges", "Both z_4 signs",
