@@ -416,8 +416,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
               f"{result.elapsed_s:.1f} s: {result.table}, {result.csv}, "
               f"{result.report}")  # fmt: skip
     if result.interrupted:
-        print("qcar-mj: interrupted; the finished runs are in the table", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        terminated = _received["signal"] == signal.SIGTERM
+        print(f"qcar-mj: {'terminated (SIGTERM)' if terminated else 'interrupted'}; the "
+              "finished runs are in the table", file=sys.stderr)  # fmt: skip
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     return EXIT_FAILED if result.failed else EXIT_OK
 
 

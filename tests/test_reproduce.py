@@ -178,6 +178,10 @@ def test_reproduce_end_to_end(tmp_path, capsys, monkeypatch):
     assert result["window_s"] == 2.0 and result["tables_short_window"]["suspension"]
     assert {c["key"] for c in result["claims_z4_zu_sign_minus_1"]} >= {"smc_finite_time_stability"}
     assert result["claims_parameter_set_b"] and result["ranges"]["hinf_variants"]
+    tyres = {c["controller"]: c for c in result["unilateral_tyre"]}
+    assert set(tyres) == {"smc", "hinf", "hinf-delay", "lqr", "skyhook", "passive"}
+    assert all(c["scenario"] == "paper-3" and c["unilateral"]["tyre"] == "unilateral"
+               for c in tyres.values())  # fmt: skip
     assert {"smc_lower_errors_than_hinf_vs_hinf-delay",
             "hinf_unstable_under_delay_vs_hinf-delay"} <= keys  # the delay-aware design too
     report = (out / "report.md").read_text()
@@ -185,6 +189,7 @@ def test_reproduce_end_to_end(tmp_path, capsys, monkeypatch):
     for section in ("Why 10 s windows", "Verdict ranges", "Both z_4 signs",
                     "A second parameter set", "Scenario 3 and the linear tyre", "Automatika"):
         assert section in report
+    assert "| paper-3 | smc | " in report and "not available" not in report  # the tyres
     assert 'pip install "qcar_mj[plots]"' in report
     rrd = out / "paper.rrd"
     assert 1e6 < rrd.stat().st_size < 20e6  # issue #8: 60 MB loaded for minutes

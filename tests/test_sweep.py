@@ -248,7 +248,7 @@ def test_sigterm_keeps_the_finished_rows_and_a_rerun_completes(tmp_path):
         time.sleep(0.2)
     process.send_signal(signal.SIGTERM)
     stdout, _ = process.communicate(timeout=120)
-    assert process.returncode == 130
+    assert process.returncode == 143  # SIGTERM, as for every command
     result = json.loads(stdout)
     assert result["interrupted"] and 2 <= result["completed"] < 8
     rows = _table(out).to_pylist()

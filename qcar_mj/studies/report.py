@@ -45,16 +45,10 @@ CITATION = (
 
 
 def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
-    """Scenario 3 with a unilateral tyre (issue 11 item 6), if this build has the option.
+    """Scenario 3: why it is outside the linear tyre's validity (the peak tyre load ratio
+    and travel), then its runs with the unilateral tyre (`qcar_mj.studies.tyre`)."""
+    from qcar_mj.studies.tyre import unilateral_tyre_report
 
-    The hook: a function ``qcar_mj.studies.tyre.unilateral_tyre_report(reproduction)``
-    returning Markdown lines. Without it the section says "not available" and gives the
-    linear tyre's own validity indicator (the peak tyre load ratio).
-    """
-    try:
-        from qcar_mj.studies.tyre import unilateral_tyre_report  # type: ignore[import-not-found]
-    except ImportError:
-        unilateral_tyre_report = None
     lines = []
     ratios = {c: o.metrics.as_dict().get("peak_tyre_load_ratio")
               for (s, c), o in reproduction.outcomes.items() if s == "paper-3"}  # fmt: skip
@@ -70,12 +64,7 @@ def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
             + ".",
             "",
         ]
-    if unilateral_tyre_report is None:
-        lines.append("Results with a unilateral tyre: **not available** in this build (the "
-                     "option of issue 11 item 6 is developed separately).")
-    else:
-        lines += list(unilateral_tyre_report(reproduction))
-    return lines
+    return lines + unilateral_tyre_report(reproduction)
 
 
 def ratio_lines(reproduction: Reproduction) -> list[str]:

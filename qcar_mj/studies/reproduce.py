@@ -28,6 +28,7 @@ from qcar_mj.experiment import RunOutcome, run_scenario
 from qcar_mj.scenarios import PAPER_SCENARIOS, Scenario, load_scenario
 from qcar_mj.studies import ranges as rng
 from qcar_mj.studies.ranges import RangeRuns, RangeSettings, RunSummary
+from qcar_mj.studies.tyre import TyreComparison, compare_tyres
 
 CONTROLLERS = ("smc", "hinf", "lqr", "skyhook", "passive")
 #: H∞ designs the claims compare the sliding-mode controller against, in order; the first
@@ -129,6 +130,9 @@ class Reproduction:
     set_b_claims: tuple[Claim, ...] = ()
     hinf_variants: tuple[str, ...] = ("hinf",)
     notes: tuple[str, ...] = ()
+    #: the last scenario (paper-3) with each controller under the linear and the
+    #: unilateral tyre (`qcar_mj.studies.tyre`); empty when not run
+    tyre_comparisons: tuple[TyreComparison, ...] = ()
 
     @property
     def scenarios(self) -> tuple[str, ...]:
@@ -430,13 +434,14 @@ def reproduce(
     *,
     uncertain: bool = True,
     progress: Callable[[str, str, RunOutcome], None] | None = None,
-    on_run: Callable[[str, str], Callable | None] | None = None,
+    on_run: Callable[[Scenario, str], Callable | None] | None = None,
     window_s: float = WINDOW_S,
     short_window_s: float | None = SHORT_WINDOW_S,
     hinf_variants: Sequence[str] = HINF_VARIANTS,
     variants: bool = True,
     ranges_dir: str | None = None,
     range_settings: RangeSettings | None = None,
+    tyres: bool = True,
 ) -> Reproduction:
     """Run every scenario (and its uncertain variant) with every controller.
 
@@ -449,6 +454,8 @@ def reproduce(
             boundary layers `BOUNDARY_LAYERS` (audited).
         ranges_dir: where the range sweeps go (`qcar_mj.studies.ranges`); None: no ranges.
         range_settings: their grids (default `RangeSettings` with ``window_s``).
+        tyres: also run the last scenario (paper-3, whose wheel would leave the road) with
+            every controller under the unilateral tyre beside the linear one.
     """
     hinf_names, notes = available_hinf_variants(hinf_variants)
     controllers = tuple(controllers) + tuple(n for n in hinf_names if n not in controllers)
@@ -503,7 +510,15 @@ def reproduce(
             rows = {(s, r["controller"]): RunSummary.from_row(r)
                     for s, rs in range_runs.set_b.items() for r in rs}  # fmt: skip
             set_b_claims = check_claims(rows, scenarios)
+    tyre_comparisons: tuple[TyreComparison, ...] = ()
+    if tyres and scenarios:
+        scenario = with_duration(load_scenario(scenarios[-1]), window_s)
+        tyre_comparisons = compare_tyres(scenario, controllers)
+        if progress is not None:
+            for c in tyre_comparisons:
+                progress(scenarios[-1], f"{c.controller} (unilateral tyre)", c.unilateral)
     return Reproduction(
+        tyre_comparisons=tyre_comparisons,
         outcomes=outcomes, claims=claims, audits=audits, window_s=window_s,
         short_window_s=short_window_s if short_metrics else None,
         short_metrics=short_metrics, short_claims=short_claims, variants=smc_variants,
@@ -888,6 +903,7 @@ def as_json(reproduction: Reproduction) -> dict:
         "ranges": None if reproduction.ranges is None else ranges_json(reproduction),
         "hinf_variants": list(reproduction.hinf_variants),
         "notes": list(reproduction.notes),
+        "unilateral_tyre": [c.as_json() for c in reproduction.tyre_comparisons],
     }  # fmt: skip
 
 

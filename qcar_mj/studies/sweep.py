@@ -999,8 +999,10 @@ def read_rows(out_dir: Path) -> list[dict[str, Any]]:
 
 @contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM raises KeyboardInterrupt in the main thread, so finished rows are kept."""
-    if threading.current_thread() is not threading.main_thread():
+    """SIGTERM raises KeyboardInterrupt in the main thread, so finished rows are kept
+    (unless a handler is already installed, e.g. the CLI's, which does the same)."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, None)):
         yield
         return
 

@@ -139,3 +139,36 @@ def format_tyre_table(comparisons: Sequence[TyreComparison],
                 cells.append(f"{value:.4g}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def unilateral_tyre_report(reproduction) -> list[str]:
+    """The report's lines on the reproduction's unilateral-tyre runs (Markdown): the
+    static load, the table of `format_tyre_table` and what changes.
+
+    Args:
+        reproduction: a `qcar_mj.studies.reproduce.Reproduction`.
+    """
+    comparisons = reproduction.tyre_comparisons
+    if not comparisons:
+        return ["Results with a unilateral tyre: not run (`reproduce(tyres=False)`)."]
+    loads = comparisons[0].static_tyre_loads_N
+    outside = [c.controller for c in comparisons if c.outside_linear_validity]
+    worse = [c.controller for c in comparisons
+             if c.unilateral.metrics.get("ise_suspension", 0.0)
+             > c.linear.metrics.get("ise_suspension", 0.0)]  # fmt: skip
+    return [
+        f"The same scenario with the unilateral tyre (`[vehicle] tyre = \"unilateral\"`: the "
+        f"tyre cannot pull, the wheel lifts off when the dynamic tyre force exceeds the static "
+        f"load W = (s + m_u) g = {', '.join(f'{v:.0f} N' for v in loads.values())}). The "
+        f"linear tyre pulls at some instant with {len(outside)} of {len(comparisons)} "
+        f"controllers ({', '.join(outside) or 'none'}); with the unilateral tyre the "
+        f"suspension ISE is larger for {', '.join(worse) or 'none'}. Airborne: the share of "
+        "the metrics window with the wheel off the road (linear: the tyre would pull); peak "
+        "load ratio: max |F| / W (worst corner).",
+        "",
+        format_tyre_table(comparisons),
+        "",
+        "The linear columns are the paper's model (Tables 1 and 2: a wheel that cannot leave "
+        "the road); the unilateral ones are a wheel that can. Where they differ, scenario 3's "
+        "figures describe the model, not a car.",
+    ]
