@@ -7,6 +7,8 @@ Each returns the value as a Python float or raises `InputError` with a message
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -69,3 +71,23 @@ def choice(owner: str, name: str, value: object, allowed: tuple[str, ...]) -> st
             f"{owner}: unknown {name} {value!r} (allowed: {', '.join(allowed)})"
         )
     return value
+
+
+def subtable(table: Mapping[str, Any], key: str) -> Mapping[str, Any]:
+    """``table[key]`` (empty when absent), which must be a TOML table ``[key]``."""
+    value = table.get(key, {})
+    if not isinstance(value, Mapping):
+        raise InputError(f"[{key}] must be a table")
+    return value
+
+
+def check_keys(where: str, table: Mapping[str, Any], allowed: set[str]) -> None:
+    """``table`` is a table whose keys are all in ``allowed`` (an error names the first
+    other key and lists the allowed ones)."""
+    if not isinstance(table, Mapping):
+        raise InputError(f"{where} must be a table")
+    for key in table:
+        if key not in allowed:
+            raise InputError(
+                f"{where}: unknown key '{key}' (allowed: {', '.join(sorted(allowed))})"
+            )

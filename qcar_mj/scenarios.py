@@ -59,7 +59,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from qcar_mj.checks import finite, text
+from qcar_mj.checks import check_keys, finite, subtable, text
 from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS, make_controller
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile, NoDelay, delay_from_config
@@ -180,11 +180,11 @@ def parse_scenario(
             "the scenario is empty: it needs at least one table, e.g. [road] or [sim] "
             "(the bundled paper-1 is a complete example)"
         )
-    _check_keys("scenario", table, _TABLES)
+    check_keys("scenario", table, _TABLES)
     name = text("scenario", "name", table.get("name", default_name), non_empty=True)
     description = text("scenario", "description", table.get("description", ""))
     base_dir = base_dir or Path.cwd()
-    vehicle = dict(_table(table, "vehicle"))
+    vehicle = dict(subtable(table, "vehicle"))
     model = text("[vehicle]", "model", vehicle.pop("model", "quarter_car"), non_empty=True)
     if model.endswith(".xml") and not Path(model).is_absolute():
         model = str(base_dir / model)
@@ -198,12 +198,12 @@ def parse_scenario(
     model_params.replace(**plant_overrides)  # names the bad key early
     corners = model_params.corner_names
 
-    tracks = tracks_from_config(_table(table, "road") or {"type": "flat"}, base_dir=base_dir)
+    tracks = tracks_from_config(subtable(table, "road") or {"type": "flat"}, base_dir=base_dir)
     corner_roads(tracks, model_params.corners)  # a trailing axle without a speed fails here
-    delays = _delays("[delay]", _table(table, "delay"), corners)
+    delays = _delays("[delay]", subtable(table, "delay"), corners)
 
-    controller = dict(_table(table, "controller"))
-    _check_keys("[controller]", controller, _CONTROLLER_KEYS)
+    controller = dict(subtable(table, "controller"))
+    check_keys("[controller]", controller, _CONTROLLER_KEYS)
     controller_name = controller.get("name", "smc")
     if not isinstance(controller_name, str) or controller_name not in CONTROLLER_NAMES:
         raise InputError(
@@ -248,8 +248,8 @@ def parse_scenario(
         except InputError as exc:
             raise InputError(f"[controller.options.{key}] {exc}") from None
 
-    sim = dict(_table(table, "sim"))
-    _check_keys("[sim]", sim, _SIM_KEYS)
+    sim = dict(subtable(table, "sim"))
+    check_keys("[sim]", sim, _SIM_KEYS)
     window = sim.pop("metrics_window_s", None)
     settings = SimSettings(**sim)
     settings.check_steps(settings.timestep_s or float(model_vehicle.model.opt.timestep))
@@ -320,17 +320,3 @@ def _delays(
             raise InputError(f"{where}.{corner}: {exc}") from None
     return tuple(out)
 
-
-def _table(table: Mapping[str, Any], key: str) -> Mapping[str, Any]:
-    value = table.get(key, {})
-    if not isinstance(value, Mapping):
-        raise InputError(f"[{key}] must be a table")
-    return value
-
-
-def _check_keys(where: str, table: Mapping[str, Any], allowed: set[str]) -> None:
-    for key in table:
-        if key not in allowed:
-            raise InputError(
-                f"{where}: unknown key '{key}' (allowed: {', '.join(sorted(allowed))})"
-            )

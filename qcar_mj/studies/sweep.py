@@ -79,6 +79,7 @@ from typing import Any
 import numpy as np
 
 import qcar_mj
+from qcar_mj.checks import check_keys
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.files import bundled_or_path, read_toml
 from qcar_mj.scenarios import Scenario, bundled_dir, parse_scenario
@@ -200,15 +201,6 @@ def _number(where: str, value: Any) -> float:
     return float(value)
 
 
-def _check_keys(where: str, table: Mapping[str, Any], allowed: set[str]) -> None:
-    if not isinstance(table, Mapping):
-        raise InputError(f"{where} must be a table")
-    for key in table:
-        if key not in allowed:
-            raise InputError(
-                f"{where}: unknown key '{key}' (allowed: {', '.join(sorted(allowed))})"
-            )
-
 
 def _dotted(where: str, key: Any) -> str:
     if not isinstance(key, str) or not key or any(not part for part in key.split(".")):
@@ -223,7 +215,7 @@ def _dotted(where: str, key: Any) -> str:
 
 
 def _range_values(where: str, spec: Any) -> list[float]:
-    _check_keys(where, spec, {"start", "stop", "num", "step"})
+    check_keys(where, spec, {"start", "stop", "num", "step"})
     start = _number(f"{where} start", spec.get("start"))
     stop = _number(f"{where} stop", spec.get("stop"))
     if ("num" in spec) == ("step" in spec):
@@ -241,7 +233,7 @@ def _range_values(where: str, spec: Any) -> list[float]:
 
 
 def _parse_grid(where: str, table: Any) -> GridAxis:
-    _check_keys(where, table, _GRID_KEYS)
+    check_keys(where, table, _GRID_KEYS)
     if ("key" in table) == ("keys" in table):
         raise InputError(f"{where}: give exactly one of 'key' and 'keys'")
     if ("values" in table) == ("range" in table):
@@ -271,7 +263,7 @@ def _parse_grid(where: str, table: Any) -> GridAxis:
 
 
 def _parse_random_axis(where: str, table: Any) -> RandomAxis:
-    _check_keys(where, table, _AXIS_KEYS)
+    check_keys(where, table, _AXIS_KEYS)
     key = _dotted(where, table.get("key"))
     distribution = table.get("distribution", "uniform")
     if distribution not in _DISTRIBUTIONS:
@@ -318,11 +310,11 @@ def load_sweep(name_or_path: str | Path) -> SweepSpec:
 
 
 def _parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
-    _check_keys("sweep file", table, _TOP_KEYS)
+    check_keys("sweep file", table, _TOP_KEYS)
     head = table.get("sweep")
     if not isinstance(head, Mapping):
         raise InputError("[sweep] table missing")
-    _check_keys("[sweep]", head, _SWEEP_KEYS)
+    check_keys("[sweep]", head, _SWEEP_KEYS)
     base = head.get("base")
     if not isinstance(base, str) or not base:
         raise InputError("[sweep] base must name a scenario (bundled or a .toml path)")
@@ -340,7 +332,7 @@ def _parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
             raise InputError("[sweep] controllers: a name is given twice")
         controllers = tuple(str(c) for c in controllers)
     fixed = table.get("set", {})
-    _check_keys("[set]", fixed, set(fixed) if isinstance(fixed, Mapping) else set())
+    check_keys("[set]", fixed, set(fixed) if isinstance(fixed, Mapping) else set())
     fixed = {_dotted("[set]", k): v for k, v in fixed.items()}
     grid_tables = table.get("grid", [])
     if not isinstance(grid_tables, list):
@@ -350,7 +342,7 @@ def _parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
     samples, seed, method = 0, None, "independent"
     if "random" in table:
         rand = table["random"]
-        _check_keys("[random]", rand, _RANDOM_KEYS)
+        check_keys("[random]", rand, _RANDOM_KEYS)
         samples = rand.get("samples")
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
             raise InputError(f"[random] samples must be an integer >= 1, got {samples!r}")

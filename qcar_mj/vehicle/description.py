@@ -52,6 +52,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from qcar_mj.checks import check_keys, subtable
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.files import bundled_or_path, read_toml
 from qcar_mj.vehicle.params import (
@@ -135,12 +136,12 @@ def parse_description(
     table: Mapping[str, Any], default_name: str = "vehicle"
 ) -> VehicleDescription:
     """Build a `VehicleDescription` from a parsed TOML mapping (module docstring)."""
-    _check_keys("description", table, _TOP_KEYS)
+    check_keys("description", table, _TOP_KEYS)
     name = table.get("name", default_name)
     if not isinstance(name, str) or not _NAME.match(name):
         raise InputError(f"name must be letters, digits, '_' or '-', got {name!r}")
-    chassis = _table(table, "chassis")
-    _check_keys("[chassis]", chassis, _CHASSIS_KEYS)
+    chassis = subtable(table, "chassis")
+    check_keys("[chassis]", chassis, _CHASSIS_KEYS)
     if "m_s" not in chassis:
         raise InputError("[chassis] needs m_s (kg)")
     dofs = chassis.get("dofs", ["heave"])
@@ -159,26 +160,26 @@ def parse_description(
         inertias["i_yaw"] = _plain_number("[chassis] i_pitch", inertias["i_pitch"]) + (
             _plain_number("[chassis] i_roll", inertias["i_roll"])
         )
-    defaults = _table(table, "corner_defaults")
-    _check_keys("[corner_defaults]", defaults, _CORNER_KEYS - {"x_m", "y_m"})
-    corner_tables = _table(table, "corners")
+    defaults = subtable(table, "corner_defaults")
+    check_keys("[corner_defaults]", defaults, _CORNER_KEYS - {"x_m", "y_m"})
+    corner_tables = subtable(table, "corners")
     if not corner_tables:
         raise InputError("needs at least one [corners.<name>] table")
     corners = []
     for corner_name, corner in corner_tables.items():
         if not isinstance(corner, Mapping):
             raise InputError(f"[corners.{corner_name}] must be a table")
-        _check_keys(f"[corners.{corner_name}]", corner, _CORNER_KEYS)
+        check_keys(f"[corners.{corner_name}]", corner, _CORNER_KEYS)
         values = {**defaults, **corner}
         missing = [k for k in CORNER_KEYS if k not in values]
         if missing:
             raise InputError(f"[corners.{corner_name}] needs {missing[0]}")
         corners.append(CornerParams(corner_name, **values))
     bars = []
-    for axle, bar in _table(table, "anti_roll_bars").items():
+    for axle, bar in subtable(table, "anti_roll_bars").items():
         if not isinstance(bar, Mapping):
             raise InputError(f"[anti_roll_bars.{axle}] must be a table")
-        _check_keys(f"[anti_roll_bars.{axle}]", bar, _BAR_KEYS)
+        check_keys(f"[anti_roll_bars.{axle}]", bar, _BAR_KEYS)
         for key in ("left", "right"):
             if not isinstance(bar.get(key), str):
                 raise InputError(f"[anti_roll_bars.{axle}] needs {key} (a corner name)")
@@ -201,11 +202,11 @@ def parse_description(
                 f"[chassis] needs 0 < m_s_min <= m_s <= m_s_max, got {lo}, {params.m_s}, {hi}"
             )
         m_range = (lo, hi)
-    drawing = _table(table, "drawing")
+    drawing = subtable(table, "drawing")
     allowed_drawing = {f.name for f in dataclasses.fields(Drawing)}
-    _check_keys("[drawing]", drawing, allowed_drawing)
-    sim = _table(table, "sim")
-    _check_keys("[sim]", sim, {"timestep_s", "integrator"})
+    check_keys("[drawing]", drawing, allowed_drawing)
+    sim = subtable(table, "sim")
+    check_keys("[sim]", sim, {"timestep_s", "integrator"})
     timestep = _plain_number("[sim] timestep_s", sim.get("timestep_s", 0.001))
     if not (math.isfinite(timestep) and timestep > 0):
         raise InputError(f"[sim] timestep_s must be a finite number > 0, got {timestep}")
@@ -260,17 +261,3 @@ def _plain_number(where: str, value: object) -> float:
         raise InputError(f"{where} must be a number, got {value!r}")
     return float(value)
 
-
-def _table(table: Mapping[str, Any], key: str) -> Mapping[str, Any]:
-    value = table.get(key, {})
-    if not isinstance(value, Mapping):
-        raise InputError(f"[{key}] must be a table")
-    return value
-
-
-def _check_keys(where: str, table: Mapping[str, Any], allowed: set[str]) -> None:
-    for key in table:
-        if key not in allowed:
-            raise InputError(
-                f"{where}: unknown key '{key}' (allowed: {', '.join(sorted(allowed))})"
-            )
