@@ -1128,7 +1128,15 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
 
     def submit(job: BatchJob) -> None:
         attempts[job.number] += 1
-        pending[pool.submit(job)] = job
+        try:
+            pending[pool.submit(job)] = job
+        except cf.process.BrokenProcessPool as exc:
+            # a worker died since the last wait: the pool refuses new jobs at once. This
+            # one never ran (not an attempt); it is handled with the jobs the pool lost.
+            attempts[job.number] -= 1
+            refused: cf.Future = cf.Future()
+            refused.set_exception(exc)
+            pending[refused] = job
 
     def fail(job: BatchJob, error: str) -> None:
         for index in job.indices:
