@@ -303,8 +303,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from qcar_mj.studies.report import write_report
     from qcar_mj.studies.reproduce import (
         CONTROLLERS,
+        HINF_VARIANTS,
         as_json,
         audit_markdown,
+        available_hinf_variants,
         claims_markdown,
         format_claims,
         format_tables,
@@ -347,7 +349,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(f"  {scenario:<20} {controller:<8} {outcome.status[:70]}  "
               f"({time.perf_counter() - started:.1f} s)", file=sys.stderr, flush=True)  # fmt: skip
 
-    print(f"reproducing Tables 1-2: 6 scenarios x {len(CONTROLLERS)} controllers",
+    controllers = [*CONTROLLERS, *(n for n in available_hinf_variants(HINF_VARIANTS)[0]
+                                   if n not in CONTROLLERS)]  # fmt: skip
+    print(f"reproducing Tables 1-2: 6 scenarios x {len(controllers)} controllers "
+          f"({', '.join(controllers)}), then the variants and the range sweeps",
           file=sys.stderr)  # fmt: skip
     try:
         if args.quick:
