@@ -187,7 +187,8 @@ def test_reproduce_end_to_end(tmp_path, capsys, monkeypatch):
     report = (out / "report.md").read_text()
     assert "Table 1" in report and "Table 2" in report and "NOT held" in report
     for section in ("Why 10 s windows", "Verdict ranges", "Both z_4 signs",
-                    "A second parameter set", "Scenario 3 and the linear tyre", "Automatika"):
+                    "A second parameter set", "Scenario 3 and the linear tyre", "Automatika",
+                    "The delay-aware H∞ baseline (`hinf-delay`)"):
         assert section in report
     assert "| paper-3 | smc | " in report and "not available" not in report  # the tyres
     assert 'pip install "qcar_mj[plots]"' in report

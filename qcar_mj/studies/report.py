@@ -44,6 +44,37 @@ CITATION = (
 )
 
 
+def _hinf_delay_lines(reproduction: Reproduction) -> list[str]:
+    """The delay-aware H∞ (`hinf-delay`) as designed for each delayed scenario."""
+    rows = []
+    for (scenario, name), outcome in reproduction.outcomes.items():
+        design = getattr(outcome.controller, "design", None)
+        if name != "hinf-delay" or design is None or not design.h_max_s:
+            continue
+        margin = design.delay_margin.delay_s
+        rows.append(f"| {scenario} | {1e3 * design.h_max_s:.3g} | {design.pade_order} | "
+                    f"{design.gamma_optimal:.4g} / {design.gamma_design:.4g} | "
+                    f"{1e3 * margin:.3g} |")  # fmt: skip
+    if not rows:
+        return []
+    return [
+        "## The delay-aware H∞ baseline (`hinf-delay`)",
+        "",
+        "In the spirit of ref. [35], which is delay-dependent: the same H∞ problem (outputs, "
+        "normalisation, γ = 1.05 γ_opt) on the plant with each actuator's delay replaced by "
+        "a Padé approximant of h_max (order 2, our choice: within 1 % of order 3's margin), "
+        "h_max the peak of the scenario's delay estimate; the controller runs the Padé model "
+        "on the commands it sent, so it needs the same measurements as `hinf`. Without a "
+        "delay (scenario 1) it is the `hinf` design. The margin is that of the linear loop "
+        "with a constant true delay (necessary, not sufficient, for the time-varying h(t)).",
+        "",
+        "| scenario | h_max (ms) | Padé order | γ_opt / γ | delay margin (ms) |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
 def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
     """Scenario 3: why it is outside the linear tyre's validity (the peak tyre load ratio
     and travel), then its runs with the unilateral tyre (`qcar_mj.studies.tyre`)."""
@@ -119,7 +150,8 @@ def write_report(
         "run's start.",
         "- The paper's controller exactly as eq. (5), (9), (11) print it, gains k_1..k_4 = 1. "
         "H∞ state feedback (standing in for the paper's ref. [35], which is a delay-dependent "
-        "design; ours is delay-free), LQR and skyhook are designed on the linearised model; "
+        "design; `hinf` is delay-free, `hinf-delay` below models the delay), LQR and skyhook "
+        "are designed on the linearised model; "
         "nothing is tuned to the paper's numbers. The H∞ design's γ = 1.05 γ_opt is a "
         "convention, not a tuned value, but the scenario-2 verdict depends on it: the ranges "
         "below vary it.",
@@ -147,6 +179,7 @@ def write_report(
     hinf = next((o.controller for (s, c), o in reproduction.outcomes.items() if c == "hinf"), None)
     if isinstance(hinf, HInfinityController):
         lines += ["## The H∞ baseline", "", *_hinf_lines(hinf.describe()), ""]
+    lines += _hinf_delay_lines(reproduction)
     lines += [
         f"## Tables 1 and 2 ({reproduction.window_s:g} s windows)",
         "",
