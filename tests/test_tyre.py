@@ -14,11 +14,22 @@ from qcar_mj.analysis.batch_metrics import metrics_of_trajectory
 from qcar_mj.controllers.open_loop import PassiveController
 from qcar_mj.errors import InputError
 from qcar_mj.experiment import build_controller, run_scenario
-from qcar_mj.inputs.roads import BumpRoad, SineRoad
+from qcar_mj.inputs.roads import BumpRoad, FlatRoad, SineRoad
 from qcar_mj.inputs.tracks import Tracks
 from qcar_mj.reference import quarter_car
+from qcar_mj.reference.multibody import (
+    MultibodySystem,
+    corner_road_inputs,
+    integrate_multibody,
+)
 from qcar_mj.reference.quarter_car import integrate_reference
-from qcar_mj.reference.validate import RK4_MIN_ORDER, TOLERANCE_M, default_cases, run_case
+from qcar_mj.reference.validate import (
+    RK4_MIN_ORDER,
+    TOLERANCE_M,
+    ValidationCase,
+    default_cases,
+    run_case,
+)
 from qcar_mj.scenarios import load_scenario, parse_scenario
 from qcar_mj.sim.batch import BatchRun, run_batch
 from qcar_mj.sim.simulate import SimSettings, simulate
@@ -26,13 +37,18 @@ from qcar_mj.studies.tyre import compare_tyres, with_tyre
 from qcar_mj.vehicle import compiled
 from qcar_mj.vehicle.forces import tyre_contact_force_N, unilateral_tyre_force_N
 from qcar_mj.vehicle.model import TYRE_NUMERIC, load_vehicle
-from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
+from qcar_mj.vehicle.params import AntiRollBar, CornerParams, QuarterCarParams, VehicleParams
 from qcar_mj.vehicle.plant import Plant
 
 G = 9.80665  # m/s^2, written out again here
 #: Scenario 3's road, on which the default passive car's wheel leaves the road.
 LIFT_OFF_ROAD = SineRoad(amplitude_m=0.2, frequency_hz=3.0)
 CASE_L = next(c for c in default_cases() if c.name.startswith("l_"))
+CASE_M = next(c for c in default_cases() if c.name.startswith("m_"))
+#: The multibody and the quarter-car references on a one-corner, heave-only car with the
+#: unilateral tyre: the same equations and events by DOP853 at rtol 1e-12 (measured 1.6e-15
+#: m); the lift-off instants to 1e-12 s.
+REFERENCES_AGREEMENT = 1e-12
 
 
 def _short(**kwargs):
@@ -73,6 +89,79 @@ def test_half_car_loads_follow_the_lever_rule():
     # a rigid beam on two supports is statically determinate: the lever rule
     assert loads[0] == pytest.approx((p.m_s * b / (a + b) + front.m_u) * G, rel=1e-9)
     assert loads[1] == pytest.approx((p.m_s * a / (a + b) + rear.m_u) * G, rel=1e-9)
+
+
+def _loads_by_the_reference(params: VehicleParams) -> np.ndarray:
+    system = MultibodySystem(params, [FlatRoad()] * params.n_corners, tyre="unilateral")
+    return system.static_loads
+
+
+def test_the_multibody_reference_computes_the_plants_static_loads():
+    full = load_vehicle("full_car").params
+    cars = [load_vehicle(name).params for name in ("quarter_car", "half_car")]
+    cars += [full, CASE_M.params]  # the full car without and with (case m's) anti-roll bars
+    for p in cars:
+        mine = _loads_by_the_reference(p)
+        assert mine == pytest.approx(p.static_tyre_loads_N(), rel=1e-12)
+    # the bundled full car, by hand: each axle's lever-rule load, split evenly left/right
+    front, _, rear, _ = full.corners
+    a, b = front.x_m, -rear.x_m
+    expected = [(full.m_s * b / (a + b) / 2 + front.m_u) * G] * 2 + [
+        (full.m_s * a / (a + b) / 2 + rear.m_u) * G] * 2  # fmt: skip
+    assert _loads_by_the_reference(full) == pytest.approx(expected, rel=1e-12)
+    assert _loads_by_the_reference(full)[0] == pytest.approx(3254.862, abs=1e-3)
+
+
+def test_the_reference_static_loads_balance_an_asymmetric_car():
+    # Four supports are statically indeterminate, but the loads must still balance the
+    # weights: the sum, and the pitch and roll moments about the centre of mass.
+    p = VehicleParams(
+        m_s=1100.0, dofs=("heave", "pitch", "roll"), i_pitch=900.0, i_roll=400.0,
+        i_yaw=1250.0,
+        corners=tuple(CornerParams(name, x_m=x, y_m=y, m_u=m, k_s1=k, k_n1=0.0, b_e=1500.0,
+                                   b_c=1500.0, k_f=kf, b_f=0.0)
+                      for name, x, y, m, k, kf in (
+                          ("fl", 1.1, 0.7, 30.0, 28e3, 2.0e5), ("fr", 1.1, -0.6, 35.0, 35e3, 1.7e5),
+                          ("rl", -1.3, 0.65, 50.0, 31e3, 1.9e5),
+                          ("rr", -1.2, -0.6, 45.0, 36e3, 2.1e5))),
+        anti_roll_bars=(AntiRollBar("f", "fl", "fr", 2e4), AntiRollBar("r", "rl", "rr", 1e4)),
+    )  # fmt: skip
+    loads = _loads_by_the_reference(p)
+    m_u = np.array([c.m_u for c in p.corners])
+    x = np.array([c.x_m for c in p.corners])
+    y = np.array([c.y_m for c in p.corners])
+    assert loads.sum() == pytest.approx((p.m_s + m_u.sum()) * G, rel=1e-12)
+    assert loads @ x == pytest.approx(G * m_u @ x, abs=1e-9 * loads.sum())
+    assert loads @ y == pytest.approx(G * m_u @ y, abs=1e-9 * loads.sum())
+    assert np.all(loads > 0.0) and np.ptp(loads) > 100.0  # the corners carry different loads
+
+
+def test_one_corner_unilateral_multibody_is_the_quarter_car_reference():
+    t = np.linspace(0.0, 2.0, 501)
+    a = integrate_reference(QuarterCarParams(), LIFT_OFF_ROAD, t, tyre="unilateral")
+    b = integrate_multibody(QuarterCarParams().vehicle(), [LIFT_OFF_ROAD], t, tyre="unilateral")
+    for name in ("zs", "zu", "zs_dot", "zu_dot"):
+        difference = np.max(np.abs(getattr(a, name) - getattr(b, name)[:, 0]))
+        assert difference <= REFERENCES_AGREEMENT, (name, difference)
+    assert len(b.tyre_events_s) == len(a.tyre_events_s) == 12
+    assert b.tyre_events_s == pytest.approx(a.tyre_events_s, abs=REFERENCES_AGREEMENT)
+    assert set(b.tyre_event_corners) == {"fl"}
+    linear = integrate_multibody(QuarterCarParams().vehicle(), [LIFT_OFF_ROAD], t)
+    assert linear.tyre_events_s == () and np.max(np.abs(linear.zu - b.zu)) > 0.05
+
+
+@pytest.mark.parametrize("model", ["half_car", "full_car"])
+def test_unilateral_half_and_full_cars_match_the_multibody_reference(model):
+    # Scenario 3's road on both tracks at 20 m/s: every wheel leaves the road three times
+    # in 1 s (a full car's left and right wheels together: one event each time).
+    case = ValidationCase(
+        model, "", load_vehicle(model).params, Tracks(LIFT_OFF_ROAD, speed_m_per_s=20.0),
+        1.0, timesteps_s=(1e-3,), model=model, tyre="unilateral",
+    )  # fmt: skip
+    result = run_case(case)
+    assert max(result.max_error_zs, result.max_error_zu) <= TOLERANCE_M  # measured 4.6e-8 m
+    assert result.tyre_events_mujoco == result.tyre_events_reference == 12
+    assert result.kinks_mujoco == result.kinks_reference
 
 
 # --- the option ----------------------------------------------------------------------
@@ -220,6 +309,20 @@ def test_a_wrong_static_load_in_the_reference_fails_case_l(monkeypatch):
     monkeypatch.setattr(quarter_car, "G_N_M_PER_S2", 0.95 * G)
     result = run_case(CASE_L)
     assert not result.passed and result.max_error_zu > 100 * TOLERANCE_M
+
+
+def test_case_m_lifts_both_left_wheels_and_passes():
+    result = run_case(CASE_M)
+    assert result.passed and result.order >= RK4_MIN_ORDER  # measured 3.87
+    assert max(result.max_error_zs, result.max_error_zu) < 1e-7  # measured 4.1e-8 m
+    assert result.tyre_events_mujoco == result.tyre_events_reference == 4
+    road = CASE_M.road
+    roads = corner_road_inputs(road.left, road.right, road.speed_m_per_s, CASE_M.params)
+    t = np.linspace(0.0, CASE_M.duration_s, 501)
+    reference = integrate_multibody(CASE_M.params, roads, t, tyre="unilateral")
+    assert reference.tyre_event_corners == ("fl", "fl", "rl", "rl")  # off, on; off, on
+    linear = integrate_multibody(CASE_M.params, roads, t, tyre="linear")
+    assert np.max(np.abs(linear.zu - reference.zu)) > 1e-2  # the law changes the motion
 
 
 def test_without_locating_lift_off_case_l_loses_its_order():

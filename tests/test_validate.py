@@ -11,6 +11,7 @@ import pytest
 from qcar_mj.cli import main
 from qcar_mj.inputs.delay import ConstantDelay, SinusoidalDelay, StepDelay
 from qcar_mj.inputs.tracks import CornerRoads, Tracks
+from qcar_mj.reference.multibody import MultibodySystem
 from qcar_mj.reference.quarter_car import integrate_reference
 from qcar_mj.reference.validate import (
     DECOUPLING_TOLERANCE_M,
@@ -22,6 +23,7 @@ from qcar_mj.reference.validate import (
     observed_order,
     run_case,
 )
+from qcar_mj.vehicle.params import VehicleParams
 
 CASES = {case.name.split("_")[0]: case for case in default_cases()}
 
@@ -53,7 +55,7 @@ def test_the_validation_passes_with_the_stated_targets(validation):
         assert np.max(np.abs(zs_difference)) == pytest.approx(case["max_error_zs"], rel=1e-12)
         assert case["max_error_zs"] == max(case["max_error_zs_by_corner"].values())
     assert report["passed"] is True
-    assert [c["name"][0] for c in report["cases"]] == list("abcdefghijkkl")
+    assert [c["name"][0] for c in report["cases"]] == list("abcdefghijkklm")
     for case in report["cases"]:
         assert {"name", "max_error_zs", "max_error_zu", "order", "passed"} <= set(case)
         assert case["passed"]
@@ -63,13 +65,17 @@ def test_the_validation_passes_with_the_stated_targets(validation):
             assert case[f"max_error_{dof}"] == case["errors_dofs"][dof][-1]
     orders = {c["name"].split("_")[0]: c["order"] for c in report["cases"]}
     assert orders["a"] >= RK4_MIN_ORDER and orders["b"] >= RK4_MIN_ORDER
-    for letter in "defghijl":
+    for letter in "defghijlm":
         assert orders[letter] >= RK4_MIN_ORDER
     by_name = {c["name"].split("_")[0]: c for c in report["cases"]}
     # (l): the wheel really leaves the road, and both sides find the same events
     assert by_name["l"]["tyre"] == "unilateral"
     assert by_name["l"]["tyre_events_mujoco"] == by_name["l"]["tyre_events_reference"] >= 10
-    assert "tyre" not in by_name["a"]  # the linear cases' JSON is as before
+    # (m): a full car's left wheels leave the road, and the multibody reference agrees
+    assert by_name["m"]["tyre"] == "unilateral"
+    assert by_name["m"]["tyre_events_mujoco"] == by_name["m"]["tyre_events_reference"] == 4
+    assert by_name["m"]["dofs"] == ["heave", "pitch", "roll"]
+    assert "tyre" not in by_name["a"] and "tyre" not in by_name["h"]  # linear: as before
     assert by_name["h"]["dofs"] == ["heave", "pitch", "roll"] and by_name["g"]["dofs"] == [
         "heave", "pitch"
     ]  # fmt: skip
@@ -83,7 +89,7 @@ def test_mujoco_locates_every_damper_kink_of_every_corner(validation):
     # the reference ends a piece at each (also those within one of its steps).
     _, report, _ = validation
     counted = [c for c in report["cases"] if c["damper_kinks_reference"] is not None]
-    assert {c["name"][0] for c in counted} == set("ghij")
+    assert {c["name"][0] for c in counted} == set("ghijm")
     for case in counted:
         assert case["damper_kinks_mujoco"] == case["damper_kinks_reference"], case["name"]
     assert sum(c["damper_kinks_reference"] for c in counted) > 100
@@ -150,9 +156,9 @@ def test_locating_the_damper_kinks_is_what_keeps_rk4_fourth_order():
 
 # -- the multi-corner cases have teeth: breaking the MuJoCo side alone fails them ------------
 
-#: A broken MuJoCo side must miss the other side by more than this factor times the case's
+#: A broken side must miss the other side by more than this factor times the case's
 #: tolerance: far beyond the discretisation error of the unbroken case (below 1e-8 m at
-#: 1 ms, a hundredth of the tolerance).
+#: 1 ms, a hundredth of the tolerance; 4.1e-8 m in case m, whose 1 m bump is short).
 BROKEN_FACTOR = 100
 
 
@@ -225,6 +231,43 @@ def test_the_decoupling_cases_fail_when_the_mujoco_side_couples(validation):
     result, worst = _broken(k2, lopsided)
     assert _passed_in_validation(validation, k2.name) and worst > BROKEN_FACTOR * k2.tolerance_m
     assert result.max_error_dofs["roll"] > BROKEN_FACTOR * k2.tolerance_m  # it rolls
+
+
+# -- case (m): the full car's unilateral tyres, with teeth on either side ----------------
+
+
+def test_a_linear_tyre_in_mujoco_fails_case_m(validation):
+    case = CASES["m"]
+    result, _ = _broken(case, dataclasses.replace(case, tyre="linear"))
+    assert _passed_in_validation(validation, case.name)
+    # the linear tyre holds the wheels down: measured 0.10 m in z_u at 1 ms
+    assert not result.passed and result.max_error_zu > 1e-2
+
+
+def test_a_wrong_static_load_in_the_multibody_reference_fails_case_m(validation, monkeypatch):
+    true = MultibodySystem.static_tyre_loads_N
+    monkeypatch.setattr(MultibodySystem, "static_tyre_loads_N", lambda self: 0.95 * true(self))
+    case = CASES["m"]
+    result, worst = _broken(case, case)
+    assert _passed_in_validation(validation, case.name)
+    assert not result.passed and worst > BROKEN_FACTOR * case.tolerance_m  # measured 4.9e-3 m
+
+
+def test_a_wrong_static_load_in_mujoco_fails_case_m(validation, monkeypatch):
+    # VehicleParams.static_tyre_loads_N feeds the plant only: the reference computes its own.
+    true = VehicleParams.static_tyre_loads_N
+    monkeypatch.setattr(VehicleParams, "static_tyre_loads_N", lambda self: 0.95 * true(self))
+    case = CASES["m"]
+    result, worst = _broken(case, case)
+    assert _passed_in_validation(validation, case.name)
+    assert not result.passed and worst > BROKEN_FACTOR * case.tolerance_m  # measured 4.9e-3 m
+
+
+def test_without_locating_lift_off_case_m_loses_its_order():
+    case = CASES["m"]
+    result = run_case(case, dataclasses.replace(case, locate_tyre_events=False))
+    assert not result.passed  # measured: 6.1e-6 m at 1 ms, order 1.89
+    assert result.order < 3.0
 
 
 def test_per_corner_delays_are_each_corners_own():

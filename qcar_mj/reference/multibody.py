@@ -59,12 +59,28 @@ b(ḋ) = b_e if ḋ > 0 else b_c:
 
     f_i  = -(k_s1 d_i + k_n1 d_i³ + b(ḋ_i) ḋ_i) + u_i + f_arb,i     along suspension i
     Q_chassis += J_iᵀ (f_i + F_l,i)     (the disturbance F_l acts on the sprung body only)
-    Q_u,i     += -f_i - k_f (z_u,i - z_r,i) - b_f (ż_u,i - ż_r,i)
+    Q_u,i     += -f_i - T_i,   T_i = F_i = k_f (z_u,i - z_r,i) + b_f (ż_u,i - ż_r,i)
 
-with u_i the applied (delayed) actuator force. An anti-roll bar between a left corner l
-and a right corner r with torsional stiffness k_arb (N m/rad) and track t = y_l - y_r
+with u_i the applied (delayed) actuator force and T_i the dynamic tyre force (N) (the
+linear tyre's; the unilateral one below). An anti-roll bar between a left corner l and a
+right corner r with torsional stiffness k_arb (N m/rad) and track t = y_l - y_r
 stores ½ k_arb ((d_l - d_r) / t)²; it pushes along the two suspensions with
 f_arb,l = -k_arb (d_l - d_r) / t² and f_arb,r = +k_arb (d_l - d_r) / t².
+
+*The unilateral tyre* (``tyre="unilateral"``). Gravity is left out and p is the deviation
+from the static equilibrium, where tyre i is already compressed and pushes up with its
+static load W_i; its total contact force is W_i - F_i and may not become a pull. So the
+wheel receives T_i = min(F_i, W_i): while F_i > W_i the wheel is in the air and the tyre
+passes on W_i (the static load it no longer carries), else F_i. W_i is computed here,
+`MultibodySystem.static_tyre_loads_N`, from the masses, the geometry and the linear
+stiffnesses: the rigid chassis at rest under gravity (m_s g at the centre of mass, m_u,i g
+at each wheel) on the linear springs (k_s1), anti-roll bars and tyres of this module's
+own force laws, W_i = -k_f z_u,i at that equilibrium; i.e. W_i = (s_i + m_u,i) g with s_i
+the sprung mass corner i carries (through its spring and, if twisted at rest, its bar).
+For a half car it is the lever rule, for a left-right symmetric full car the lever rule
+split evenly per axle. The instants where a margin W_i - F_i changes sign (lift-off,
+touch-down) are terminal solve_ivp events, one per corner, like the damper's kinks, so
+each piece has one tyre law per corner and stays smooth.
 
 Exactness
 ---------
@@ -74,13 +90,16 @@ piecewise, between the jump instants of EVERY corner's applied force (computed h
 corner's delay profile, independently of the delay queue) and every corner road's
 breakpoints; within a piece the damper of each corner with b_e != b_c is frozen on one
 side and its kink ḋ_i = 0 is a terminal solve_ivp event (one event per such corner), so
-each piece has a smooth right-hand side. solve_ivp tests an event's sign only at its
-step ends, so a crossing of ḋ_i = 0 and back within one solver step (a graze, several
-per second on a rough road) would go unseen; the dense output is therefore also sampled
-within each step (`SUBSTEP_SAMPLES`) and a piece ends at the first such crossing too.
+each piece has a smooth right-hand side; with the unilateral tyre each corner's tyre law
+is frozen on one side too and its lift-off/touch-down W_i - F_i = 0 is another terminal
+event. solve_ivp tests an event's sign only at its step ends, so a crossing of ḋ_i = 0
+(or of a tyre margin) and back within one solver step (a graze, several per second on a
+rough road) would go unseen; the dense output is therefore also sampled within each step
+(`SUBSTEP_SAMPLES`) and a piece ends at the first such crossing too.
 A corner whose ḋ_i = 0 and stays there (a car at rest) would fire its event at once; it
 is then integrated with the damper chosen by sign for ``STALL_ESCAPE_S`` without an
-event, as in the quarter-car reference. The road under each corner is mapped from the
+event, as in the quarter-car reference (a tyre margin likewise, with the tyre law
+chosen by sign). The road under each corner is mapped from the
 left and right tracks by this module's own `corner_road_inputs` (the rear axle on
 `LaggedRoad`), not by `qcar_mj.inputs.tracks`.
 
@@ -106,11 +125,15 @@ from scipy.optimize import brentq
 
 from qcar_mj.inputs.delay import DelayProfile, NoDelay
 from qcar_mj.inputs.roads import FlatRoad, Road
+from qcar_mj.reference import quarter_car
 from qcar_mj.reference.quarter_car import (
     REFERENCE_ATOL,
     REFERENCE_RTOL,
     STALL_ESCAPE_S,
     STALL_S,
+    TYRE_LAWS,
+    TYRE_MARGIN_ATOL_N,
+    TYRE_PROBE_S,
     ForceSchedule,
     applied_force_schedule,
 )
@@ -149,6 +172,8 @@ class MultibodySolution:
             derivatives.
         n_pieces: how many smooth pieces solve_ivp integrated.
         n_kinks: how many zero crossings of a corner's ḋ (with b_e != b_c) ended a piece.
+        tyre_events_s: the lift-off and touch-down instants (s) of a unilateral tyre, in
+            order (empty for the linear tyre); tyre_event_corners: the corner of each.
     """
 
     t: np.ndarray
@@ -165,6 +190,8 @@ class MultibodySolution:
     zs_ddot: np.ndarray
     n_pieces: int
     n_kinks: int
+    tyre_events_s: tuple[float, ...] = ()
+    tyre_event_corners: tuple[str, ...] = ()
 
 
 class MultibodySystem:
@@ -176,6 +203,8 @@ class MultibodySystem:
         params: the vehicle.
         roads: the road under each corner, in corner order.
         disturbance: F_l on the sprung body at each corner, a function of (t, ḋ_i).
+        tyre: ``"linear"`` (the paper's) or ``"unilateral"`` (module docstring); None
+            takes ``params.tyre``.
     """
 
     def __init__(
@@ -183,10 +212,15 @@ class MultibodySystem:
         params: VehicleParams,
         roads: Sequence[Road],
         disturbance: Disturbance | None = None,
+        tyre: str | None = None,
     ) -> None:
         roads = tuple(roads)
         if len(roads) != params.n_corners:
             raise ValueError(f"{params.n_corners} corners need as many roads, got {len(roads)}")
+        tyre = params.tyre if tyre is None else tyre
+        if tyre not in TYRE_LAWS:
+            raise ValueError(f"tyre must be one of {TYRE_LAWS}, got {tyre!r}")
+        self.tyre = tyre
         self.params = params
         self.n_dofs = len(params.dofs)
         self.n_corners = params.n_corners
@@ -229,6 +263,44 @@ class MultibodySystem:
         self.has_roll = "roll" in params.dofs
         self.m_s = params.m_s
         self.i_xx, self.i_yy, self.i_zz = params.i_roll, params.i_pitch, params.i_yaw
+        #: W_i of each corner (N), shape (C,), for the unilateral tyre; None: linear
+        self.static_loads: np.ndarray | None = (
+            self.static_tyre_loads_N() if tyre == "unilateral" else None
+        )
+
+    # -- the static load of the unilateral tyre -----------------------------------------
+
+    def elastic_forces(self, p: np.ndarray) -> np.ndarray:
+        """Q of the linear springs (k_s1), anti-roll bars and tyres at displacement p, at
+        rest on a flat road (N, N m, N m, then N per wheel), shape (D + C,)."""
+        D = self.n_dofs
+        d = self.J @ p[:D] - p[D:]
+        f = -self.k_s1 * d
+        for left, right, gain in self.bars:
+            twist_force = gain * (d[left] - d[right])
+            f[left] -= twist_force
+            f[right] += twist_force
+        return np.concatenate([self.J.T @ f, -f - self.k_f * p[D:]])
+
+    def static_tyre_loads_N(self) -> np.ndarray:
+        """W_i (N), shape (C,): what each tyre carries with the car at rest under gravity.
+
+        The chassis and wheels under gravity (-m_s g on the heave, the centre of mass
+        being on the joints; -m_u,i g on wheel i; g = 9.80665 m/s²) settle where the
+        linear elastic forces balance it, K p = g_vec with K = -∂Q/∂p assembled here
+        column by column from `elastic_forces`; the tyre then pushes up with
+        W_i = -k_f z_u,i = (s_i + m_u,i) g. The loads sum to (m_s + Σ m_u,i) g.
+        """
+        n, D = self.n, self.n_dofs
+        if "heave" not in self.params.dofs:
+            raise ValueError("the static tyre loads need a heave dof")
+        stiffness = np.column_stack([-self.elastic_forces(e) for e in np.eye(n)])
+        g = quarter_car.G_N_M_PER_S2  # read at call time (a test scales it)
+        weight = np.zeros(n)
+        weight[self.params.dofs.index("heave")] = -self.m_s * g
+        weight[D:] = -self.m_u * g
+        p_static = np.linalg.solve(stiffness, weight)
+        return -self.k_f * p_static[D:]
 
     # -- the inertial side --------------------------------------------------------------
 
@@ -275,13 +347,30 @@ class MultibodySystem:
         """The damper coefficient chosen by the sign of ḋ (N s/m), shape (C,)."""
         return np.where(d_dot > 0.0, self.b_e, self.b_c)
 
+    def tyre_margins_N(self, t: float, x: np.ndarray) -> np.ndarray:
+        """W_i - F_i of each corner (N), shape (C,): the unilateral tyre's total contact
+        force before the clip; negative while the wheel is in the air."""
+        D, n = self.n_dofs, self.n
+        if self.static_loads is None:
+            raise ValueError("the linear tyre has no static load")
+        z_r, z_r_dot = self.road_inputs(t)
+        tyre = self.k_f * (x[D:n] - z_r) + self.b_f * (x[n + D :] - z_r_dot)
+        return self.static_loads - tyre
+
     def generalized_forces(
-        self, t: float, x: np.ndarray, u: np.ndarray, damping: np.ndarray | None = None
+        self,
+        t: float,
+        x: np.ndarray,
+        u: np.ndarray,
+        damping: np.ndarray | None = None,
+        airborne: np.ndarray | None = None,
     ) -> np.ndarray:
         """Q(t, x), shape (D + C,) (N, N m, N m, then N per wheel; module docstring).
 
         ``u``: the applied actuator force of each corner (N), shape (C,). ``damping``: the
         damper coefficient of each corner (N s/m), shape (C,); None chooses it by sign.
+        ``airborne``: with the unilateral tyre, which wheels pass W_i on (bool, shape
+        (C,)); None chooses by sign (airborne where F_i > W_i). Ignored for the linear tyre.
         """
         D, n = self.n_dofs, self.n
         d, d_dot = self.deflections(x)
@@ -295,17 +384,29 @@ class MultibodySystem:
         if self._has_disturbance:
             sprung = f + np.array([self.disturbance(t, float(r)) for r in d_dot])
         z_r, z_r_dot = self.road_inputs(t)
-        q_wheel = -f - self.k_f * (x[D:n] - z_r) - self.b_f * (x[n + D :] - z_r_dot)
-        return np.concatenate([self.J.T @ sprung, q_wheel])
+        if self.static_loads is None:
+            q_wheel = -f - self.k_f * (x[D:n] - z_r) - self.b_f * (x[n + D :] - z_r_dot)
+            return np.concatenate([self.J.T @ sprung, q_wheel])
+        tyre = self.k_f * (x[D:n] - z_r) + self.b_f * (x[n + D :] - z_r_dot)
+        if airborne is None:
+            airborne = tyre > self.static_loads
+        # off the road: the contact force W - F would be a pull; the tyre passes W on
+        tyre = np.where(airborne, self.static_loads, tyre)
+        return np.concatenate([self.J.T @ sprung, -f - tyre])
 
     # -- the equations of motion --------------------------------------------------------
 
     def accelerations(
-        self, t: float, x: np.ndarray, u: np.ndarray, damping: np.ndarray | None = None
+        self,
+        t: float,
+        x: np.ndarray,
+        u: np.ndarray,
+        damping: np.ndarray | None = None,
+        airborne: np.ndarray | None = None,
     ) -> np.ndarray:
         """p̈ = M(p)⁻¹ (Q - c(p, ṗ)), shape (D + C,), written out for the diagonal M."""
         n = self.n
-        Q = self.generalized_forces(t, x, u, damping)
+        Q = self.generalized_forces(t, x, u, damping, airborne)
         acc = np.empty(n)
         acc[0] = Q[0] / self.m_s
         if self.has_roll:
@@ -322,10 +423,15 @@ class MultibodySystem:
         return acc
 
     def rhs(
-        self, t: float, x: np.ndarray, u: np.ndarray, damping: np.ndarray | None = None
+        self,
+        t: float,
+        x: np.ndarray,
+        u: np.ndarray,
+        damping: np.ndarray | None = None,
+        airborne: np.ndarray | None = None,
     ) -> np.ndarray:
         """ẋ = [ṗ, p̈], shape (2 (D + C),)."""
-        return np.concatenate([x[self.n :], self.accelerations(t, x, u, damping)])
+        return np.concatenate([x[self.n :], self.accelerations(t, x, u, damping, airborne)])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -400,6 +506,20 @@ def _side_of(
     return float(system.b_c[corner]), 1.0
 
 
+def _tyre_side_of(
+    system: MultibodySystem, t: float, x: np.ndarray, u: np.ndarray, corner: int
+) -> tuple[bool, float]:
+    """Airborne or not, and the margin's crossing direction, of ``corner``'s tyre for a
+    piece from (t, x): by the sign of W - F, or just after t where it is 0 (within
+    ``TYRE_MARGIN_ATOL_N``, at lift-off or touch-down: the state extrapolated along the
+    rhs by ``TYRE_PROBE_S``)."""
+    margin = float(system.tyre_margins_N(t, x)[corner])
+    if abs(margin) <= TYRE_MARGIN_ATOL_N:
+        ahead = x + TYRE_PROBE_S * system.rhs(t, x, u)
+        margin = float(system.tyre_margins_N(t + TYRE_PROBE_S, ahead)[corner])
+    return (True, 1.0) if margin < 0.0 else (False, -1.0)
+
+
 def integrate_multibody(
     params: VehicleParams,
     roads: Sequence[Road],
@@ -410,6 +530,7 @@ def integrate_multibody(
     initial_state: Sequence[float] | None = None,
     rtol: float = REFERENCE_RTOL,
     atol: float = REFERENCE_ATOL,
+    tyre: str | None = None,
 ) -> MultibodySolution:
     """Integrate the vehicle's equations of motion and sample them at ``sample_times_s``.
 
@@ -422,8 +543,10 @@ def integrate_multibody(
         disturbance: F_l at each corner (default none).
         initial_state: x = [p, ṗ] at t = 0, shape (2 (D + C),) (default rest).
         rtol, atol: solve_ivp tolerances.
+        tyre: ``"linear"`` or ``"unilateral"`` (module docstring), with the static loads
+            W_i computed here; None takes ``params.tyre``.
     """
-    system = MultibodySystem(params, roads, disturbance)
+    system = MultibodySystem(params, roads, disturbance, tyre)
     C, D, n = system.n_corners, system.n_dofs, system.n
     samples = np.asarray(sample_times_s, dtype=float)
     end = float(samples[-1])
@@ -447,6 +570,10 @@ def integrate_multibody(
     acc = np.empty((len(samples), n))
     n_pieces = n_kinks = 0
     escape_until = dict.fromkeys(system.kinked, -math.inf)
+    #: the corners whose tyre is unilateral (all or none), and their stall escapes
+    tyred = tuple(range(C)) if system.static_loads is not None else ()
+    tyre_escape_until = dict.fromkeys(tyred, -math.inf)
+    tyre_events: list[tuple[float, int]] = []
 
     def sample_forces(t: float) -> np.ndarray:
         return np.array([schedule.at(t) for schedule in forces])
@@ -457,27 +584,44 @@ def integrate_multibody(
         while t0 < b:
             free = [i for i in system.kinked if escape_until[i] > t0]
             watched = [i for i in system.kinked if escape_until[i] <= t0]
+            tyre_free = [i for i in tyred if tyre_escape_until[i] > t0]
+            tyre_watched = [i for i in tyred if tyre_escape_until[i] <= t0]
             damping = system.b_e.copy()  # the symmetric corners: b_e == b_c
             events, directions = [], []
             for i in watched:
                 damping[i], direction = _side_of(system, t0, state, u, i, atol)
                 events.append(_rate_event(system, i, direction))
                 directions.append(direction)
-            t_end = min([b, *(escape_until[i] for i in free)])
-            if free:
-                # A stalled corner's damper is chosen by sign, the others stay frozen.
+            airborne = None
+            if tyred:
+                airborne = np.zeros(C, dtype=bool)
+                for i in tyre_watched:
+                    airborne[i], direction = _tyre_side_of(system, t0, state, u, i)
+                    events.append(_margin_event(system, i, direction))
+                    directions.append(direction)
+            t_end = min([b, *(escape_until[i] for i in free),
+                         *(tyre_escape_until[i] for i in tyre_free)])  # fmt: skip
+            if free or tyre_free:
+                # A stalled corner's damper (tyre law) is chosen by sign, the others stay
+                # frozen.
                 fixed = damping.copy()
                 free_mask = np.zeros(C, dtype=bool)
                 free_mask[free] = True
+                tyre_mask = np.zeros(C, dtype=bool)
+                tyre_mask[tyre_free] = True
 
-                def rhs(t, x, u=u, fixed=fixed, free_mask=free_mask):
+                def rhs(t, x, u=u, fixed=fixed, free_mask=free_mask, airborne=airborne,
+                        tyre_mask=tyre_mask):  # fmt: skip
                     _, d_dot = system.deflections(x)
                     coefficients = np.where(free_mask, system.damping(d_dot), fixed)
-                    return system.rhs(t, x, u, coefficients)
+                    if airborne is not None and tyre_mask.any():
+                        by_sign = system.tyre_margins_N(t, x) < 0.0
+                        airborne = np.where(tyre_mask, by_sign, airborne)
+                    return system.rhs(t, x, u, coefficients, airborne)
             else:
 
-                def rhs(t, x, u=u, damping=damping):
-                    return system.rhs(t, x, u, damping)
+                def rhs(t, x, u=u, damping=damping, airborne=airborne):
+                    return system.rhs(t, x, u, damping, airborne)
 
             sol = solve_ivp(
                 rhs, (t0, t_end), state, method="DOP853", rtol=rtol, atol=atol,
@@ -487,24 +631,34 @@ def integrate_multibody(
                 raise RuntimeError(f"reference integration failed at t = {t0}: {sol.message}")
             n_pieces += 1
             t1 = float(sol.t[-1]) if sol.status == 1 else t_end
-            if sol.status == 1 and t1 - t0 <= STALL_S:
-                # ḋ = 0 and stays there (a corner at rest, or grazing): its event fires at
-                # once. Step over a short stretch with its damper chosen by sign instead.
-                # (solve_ivp records only the terminating event, at t1.)
-                for j, i in enumerate(watched):
-                    if len(sol.t_events[j]):
-                        escape_until[i] = t0 + STALL_ESCAPE_S
+            # the watched event that ended the piece, as (kind, corner)
+            watches = [("damper", i) for i in watched] + [("tyre", i) for i in tyre_watched]
+            fired = None
+            if sol.status == 1:
+                fired = next(w for w, times in zip(watches, sol.t_events, strict=True)
+                             if len(times))  # fmt: skip
+            if fired is not None and t1 - t0 <= STALL_S:
+                # ḋ = 0 (or W - F = 0) and stays there (a corner at rest, or grazing): its
+                # event fires at once. Step over a short stretch with its law chosen by
+                # sign instead. (solve_ivp records only the terminating event, at t1.)
+                _escape(fired, t0, escape_until, tyre_escape_until)
                 continue
-            missed = _first_missed_crossing(system, sol, t0, t1, watched, directions, atol)
+            missed = _first_missed_crossing(
+                system, sol, t0, t1, watched, tyre_watched, directions, atol
+            )
             if missed is not None and missed[0] - t0 <= STALL_S:
-                escape_until[watched[missed[1]]] = t0 + STALL_ESCAPE_S  # a stall, as above
+                _escape(watches[missed[1]], t0, escape_until, tyre_escape_until)  # as above
                 continue
             if missed is not None:
-                # ḋ crossed zero and back within one solver step, where solve_ivp's sign
-                # test does not see it: the piece ends at the first such crossing.
+                # ḋ (or W - F) crossed zero and back within one solver step, where
+                # solve_ivp's sign test does not see it: the piece ends at the first such
+                # crossing.
                 t1 = missed[0]
-            if missed is not None or sol.status == 1:
+                fired = watches[missed[1]]
+            if fired is not None and fired[0] == "damper":
                 n_kinks += 1
+            elif fired is not None:
+                tyre_events.append((t1, fired[1]))
             lo = np.searchsorted(samples, t0, side="left")
             hi = np.searchsorted(samples, t1, side="right" if t1 >= b else "left")
             if hi > lo:
@@ -522,8 +676,22 @@ def integrate_multibody(
         t=samples, dofs=params.dofs, corners=params.corner_names,
         q=q, q_dot=q_dot, q_ddot=q_ddot, zu=zu, zu_dot=zu_dot, zu_ddot=zu_ddot,
         zs=q @ J.T, zs_dot=q_dot @ J.T, zs_ddot=q_ddot @ J.T, n_pieces=n_pieces,
-        n_kinks=n_kinks,
+        n_kinks=n_kinks, tyre_events_s=tuple(t for t, _ in tyre_events),
+        tyre_event_corners=tuple(params.corner_names[i] for _, i in tyre_events),
     )  # fmt: skip
+
+
+def _escape(
+    watch: tuple[str, int],
+    t0: float,
+    escape_until: dict[int, float],
+    tyre_escape_until: dict[int, float],
+) -> None:
+    """Let the stalled damper or tyre ``watch`` = (kind, corner) choose its law by sign
+    for ``STALL_ESCAPE_S`` from t0 (s)."""
+    kind, corner = watch
+    target = escape_until if kind == "damper" else tyre_escape_until
+    target[corner] = t0 + STALL_ESCAPE_S
 
 
 def _first_missed_crossing(
@@ -532,21 +700,24 @@ def _first_missed_crossing(
     t0: float,
     t1: float,
     watched: Sequence[int],
+    tyre_watched: Sequence[int],
     directions: Sequence[float],
     atol: float,
 ) -> tuple[float, int] | None:
-    """The first crossing of ḋ = 0 in (t0, t1) that the solver's event test missed, as
-    (time, position in ``watched``), or None.
+    """The first crossing in (t0, t1) that the solver's event test missed, of a watched
+    ḋ = 0 or (then) a watched tyre margin W - F = 0, as (time, position in the events
+    ``watched`` + ``tyre_watched``), or None.
 
-    solve_ivp tests the sign of an event only at its step ends, so a crossing of ḋ = 0
+    solve_ivp tests the sign of an event only at its step ends, so a crossing of zero
     and back within one step (a graze, common on a rough road) goes unseen. The dense
     output is sampled at `SUBSTEP_SAMPLES` points per step; a sample beyond the noise
-    level on the other side of 0 than the piece assumes is bracketed by the last sample
-    on the assumed side (or t0) and the root found by brentq on the dense output. If ḋ
-    was never on the assumed side (a corner at rest whose side was chosen on noise), the
-    time returned is t0: the caller treats it as a stall.
+    level (``KINK_PROBE_FACTOR`` atol in m/s, ``TYRE_MARGIN_ATOL_N`` in N) on the other
+    side of 0 than the piece assumes is bracketed by the last sample on the assumed side
+    (or t0) and the root found by brentq on the dense output. If the value was never on
+    the assumed side (a corner at rest whose side was chosen on noise), the time
+    returned is t0: the caller treats it as a stall.
     """
-    if not watched:
+    if not watched and not tyre_watched:
         return None
     steps = np.asarray(sol.t, dtype=float)
     fractions = np.arange(1, SUBSTEP_SAMPLES + 1) / SUBSTEP_SAMPLES
@@ -556,16 +727,32 @@ def _first_missed_crossing(
         return None
     D, n = system.n_dofs, system.n
     rows = system.J[list(watched)]
-    wheels = n + D + np.asarray(watched)
+    wheels = n + D + np.asarray(watched, dtype=int)
+    tyres = np.asarray(tyre_watched, dtype=int)
+    noise = np.array([KINK_PROBE_FACTOR * atol] * len(watched)
+                     + [TYRE_MARGIN_ATOL_N] * len(tyre_watched))  # fmt: skip
 
-    def rates_at(t: np.ndarray | float) -> np.ndarray:
+    def values_at(t: np.ndarray | float) -> np.ndarray:
+        """The watched functions at t, shape (len(watched) + len(tyre_watched),) for a
+        scalar t, else with one column per time."""
         y = sol.sol(t)
-        return rows @ y[n : n + D] - y[wheels]
+        rates = rows @ y[n : n + D] - y[wheels]
+        if not tyres.size:
+            return rates
+        roads = [system.roads[i].profile(t) for i in tyres]
+        z_r = np.array([z for z, _ in roads])
+        z_r_dot = np.array([z_dot for _, z_dot in roads])
+        shape = (-1,) + (1,) * np.ndim(t)  # one row per tyre
+        k_f, b_f, loads = (v[tyres].reshape(shape) for v in
+                           (system.k_f, system.b_f, system.static_loads))  # fmt: skip
+        margins = loads - (k_f * (y[D + tyres] - z_r) + b_f * (y[n + D + tyres] - z_r_dot))
+        return np.concatenate([rates, margins], axis=0)
 
-    # direction -1: the piece assumes ḋ > 0 (b_e) and ends where it falls through 0.
+    # direction -1: the piece assumes the value > 0 (b_e; in contact) and ends where it
+    # falls through 0.
     assumed = -np.asarray(directions, dtype=float)
-    signed = assumed[:, None] * rates_at(points)
-    wrong = signed < -KINK_PROBE_FACTOR * atol
+    signed = assumed[:, None] * values_at(points)
+    wrong = signed < -noise[:, None]
     if not wrong.any():
         return None
     first = np.argmax(wrong, axis=1)
@@ -574,15 +761,27 @@ def _first_missed_crossing(
     right_side = np.flatnonzero(signed[j, :k] > 0.0)
     if right_side.size:
         t_good = float(points[right_side[-1]])
-    elif assumed[j] * rates_at(t0)[j] > 0.0:
+    elif assumed[j] * values_at(t0)[j] > 0.0:
         t_good = t0
     else:
         return t0, j
 
-    def rate(t: float) -> float:
-        return float(rates_at(t)[j])
+    def value(t: float) -> float:
+        return float(values_at(t)[j])
 
-    return float(brentq(rate, t_good, float(t_bad), xtol=4 * np.finfo(float).eps)), j
+    return float(brentq(value, t_good, float(t_bad), xtol=4 * np.finfo(float).eps)), j
+
+
+def _margin_event(system: MultibodySystem, corner: int, direction: float):
+    """The terminal solve_ivp event W - F = 0 of ``corner``'s tyre, crossed in
+    ``direction`` (-1: lift-off, +1: touch-down)."""
+
+    def margin(t: float, x: np.ndarray) -> float:
+        return float(system.tyre_margins_N(t, x)[corner])
+
+    margin.terminal = True
+    margin.direction = direction
+    return margin
 
 
 def _rate_event(system: MultibodySystem, corner: int, direction: float):

@@ -7,8 +7,10 @@ compared with an independent solution sampled at the control instants:
   eq. (2), `qcar_mj.reference.quarter_car`;
 - half and full cars (cases (g)-(j), ``params`` a `VehicleParams`): the SciPy reference
   of the hand-derived multibody equations, `qcar_mj.reference.multibody`;
-- the unilateral tyre (case (l), ``tyre="unilateral"``): a quarter car whose wheel leaves
-  the road, against the reference's own unilateral law and lift-off events;
+- the unilateral tyre (``tyre="unilateral"``): case (l), a quarter car whose wheel leaves
+  the road, against the quarter-car reference's own unilateral law and lift-off events;
+  case (m), a full car whose left wheels leave the road behind a one-sided bump, against
+  the multibody reference's own unilateral law, static loads and lift-off events;
 - decoupling (case (k1), ``compare_with="quarter_cars"``): a half car of dynamic index 1
   against two quarter cars run by MuJoCo's quarter-car path; (case (k2),
   ``compare_with="half_car"``): a full car on identical tracks without anti-roll bars
@@ -46,7 +48,7 @@ from qcar_mj.reference.multibody import (
     corner_road_inputs,
     replay_multibody,
 )
-from qcar_mj.reference.quarter_car import REFERENCE_RTOL, AnalyticSolution, replay
+from qcar_mj.reference.quarter_car import REFERENCE_RTOL, replay
 from qcar_mj.sim.simulate import SimSettings, simulate
 from qcar_mj.sim.trajectory import Trajectory
 from qcar_mj.vehicle.description import half_car_of, load_description
@@ -88,6 +90,12 @@ CASE_H_K_ARB_REAR_N_M_PER_RAD = 10_000.0
 #: a road that lifts the wheel off; the paper states no tyre law beyond the linear one).
 CASE_L_AMPLITUDE_M = 0.2
 CASE_L_FREQUENCY_HZ = 3.0
+#: Bump of case (m), under the left wheels only (the right track flat): the paper's height
+#: H = 0.1 m and speed 45 km/h (eq. 23) but 1 m long instead of 5 m (OUR CHOICE of an
+#: obstacle that lifts a wheel off: on the paper's 5 m bump no wheel of the bundled full
+#: car leaves the road; on this one the front and rear left wheels each leave it once).
+CASE_M_BUMP_HEIGHT_M = 0.1
+CASE_M_BUMP_LENGTH_M = 1.0
 #: What a case is compared with (`ValidationCase.compare_with`).
 COMPARE_REFERENCE = "reference"
 COMPARE_QUARTER_CARS = "quarter_cars"
@@ -160,8 +168,8 @@ class ValidationCase:
             refreshed. None: the model as loaded.
         compare_with: ``"reference"`` (the SciPy reference), ``"quarter_cars"`` (case
             k1) or ``"half_car"`` (case k2).
-        tyre: the tyre law of both sides, ``"linear"`` or ``"unilateral"`` (quarter
-            cars only: the multibody reference has the linear tyre only).
+        tyre: the tyre law of both sides, ``"linear"`` or ``"unilateral"`` (it overrides
+            a `VehicleParams`' own ``tyre``; not for the decoupling cases).
         locate_tyre_events: of the MuJoCo runs (`SimSettings.locate_tyre_events`).
     """
 
@@ -189,9 +197,9 @@ class ValidationCase:
             raise ValueError(
                 f"compare_with must be one of {_COMPARISONS}, got {self.compare_with!r}"
             )
-        if self.tyre != TYRE_LINEAR and not isinstance(self.params, QuarterCarParams):
-            raise ValueError(f"case '{self.name}': the {self.tyre} tyre is validated on "
-                             "quarter cars only")  # fmt: skip
+        if self.tyre != TYRE_LINEAR and self.compare_with != COMPARE_REFERENCE:
+            raise ValueError(f"case '{self.name}': the decoupling cases have the linear "
+                             "tyre only")  # fmt: skip
 
     @property
     def default_timestep_s(self) -> float:
@@ -329,7 +337,7 @@ def _bundled(model: str, **overrides: float) -> VehicleParams:
 
 def default_cases() -> tuple[ValidationCase, ...]:
     """The fixed validation set: (a)-(f) of issue #2 (quarter car), (g)-(k) (half and
-    full cars; the module docstring)."""
+    full cars), (l)-(m) (the unilateral tyre); the module docstring."""
     base = QuarterCarParams()
     mean_damping = 0.5 * (base.b_e + base.b_c)
     bump = BumpRoad()
@@ -391,7 +399,11 @@ def default_cases() -> tuple[ValidationCase, ...]:
 
 
 def _tyre_cases() -> tuple[ValidationCase, ...]:
-    """Case (l): the unilateral tyre on a road that lifts the wheel off."""
+    """Cases (l), (m): the unilateral tyre on roads that lift a wheel off."""
+    full = _bundled("full_car").replace(
+        k_arb_f=CASE_H_K_ARB_FRONT_N_M_PER_RAD, k_arb_r=CASE_H_K_ARB_REAR_N_M_PER_RAD
+    )
+    short_bump = BumpRoad(height_m=CASE_M_BUMP_HEIGHT_M, length_m=CASE_M_BUMP_LENGTH_M)
     return (
         ValidationCase(
             "l_unilateral_tyre_lift_off",
@@ -403,6 +415,15 @@ def _tyre_cases() -> tuple[ValidationCase, ...]:
             2.0,
             min_order=RK4_MIN_ORDER,
             tyre=TYRE_UNILATERAL,
+        ),
+        ValidationCase(
+            "m_full_car_unilateral_lift_off",
+            "full car of case (h) (anti-roll bars 20000/10000 N m/rad, test values), "
+            "unilateral tyres (static loads 3254.9 N front, 3167.5 N rear), passive, a "
+            "0.1 m x 1 m cosine bump at 45 km/h (our choice) on the left track only (right "
+            "flat): the front and rear left wheels each leave the road and land (4 events)",
+            full, Tracks(short_bump, FlatRoad()), 2.0, min_order=RK4_MIN_ORDER,
+            model="full_car", tyre=TYRE_UNILATERAL,
         ),
     )
 
@@ -518,6 +539,8 @@ def _mujoco_run(case: ValidationCase, timestep_s: float, controller) -> Trajecto
         # flat_dict leaves out the inertias of rotations the vehicle lacks; MuJoCo's body
         # needs all three to be a physical inertia.
         overrides = {**p.flat_dict(), "i_pitch": p.i_pitch, "i_roll": p.i_roll, "i_yaw": p.i_yaw}
+        if case.tyre != TYRE_LINEAR:
+            overrides["tyre"] = case.tyre
         vehicle = load_vehicle(case.model, overrides=overrides)
         _check_geometry(case, vehicle.params)
     if case.model_edit is not None:
@@ -562,7 +585,8 @@ def _reference(case: ValidationCase, run: Trajectory, rtol: float):
             tyre=case.tyre,
         )
     return replay_multibody(
-        run.t, run.u_limited, case.params, _reference_roads(case), delays=case.delay, rtol=rtol
+        run.t, run.u_limited, case.params, _reference_roads(case), delays=case.delay, rtol=rtol,
+        tyre=case.tyre,
     )
 
 
@@ -707,7 +731,7 @@ def run_case(
         tyre=case.tyre,
         tyre_events_mujoco=tyre_events_mujoco if case.tyre != TYRE_LINEAR else None,
         tyre_events_reference=len(reference.tyre_events_s)
-        if case.tyre != TYRE_LINEAR and isinstance(reference, AnalyticSolution) else None,
+        if case.tyre != TYRE_LINEAR and reference is not None else None,
     )
 
 
