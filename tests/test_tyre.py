@@ -134,6 +134,10 @@ def test_the_reference_static_loads_balance_an_asymmetric_car():
     assert loads @ x == pytest.approx(G * m_u @ x, abs=1e-9 * loads.sum())
     assert loads @ y == pytest.approx(G * m_u @ y, abs=1e-9 * loads.sum())
     assert np.all(loads > 0.0) and np.ptp(loads) > 100.0  # the corners carry different loads
+    # the plant's own computation (its lever-rule shares missed the bars' load at rest and
+    # the wheels' settlement here: 0.24 % without bars, 2.6 % with them)
+    assert p.static_tyre_loads_N() == pytest.approx(loads, rel=1e-9)
+    assert not np.allclose((p.static_sprung_shares_kg() + m_u) * G, loads, rtol=1e-3)
 
 
 def test_one_corner_unilateral_multibody_is_the_quarter_car_reference():

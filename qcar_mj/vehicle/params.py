@@ -381,20 +381,27 @@ class VehicleParams:
         return -np.array([c.k_s1 for c in self.corners]) * deflection
 
     def static_tyre_loads_N(self) -> np.ndarray:
-        """Static load each tyre carries (N), shape (C,): W_i = (s_i + m_u,i) g.
+        """Static load each tyre carries (N), shape (C,).
 
-        s_i is the corner's static share of the sprung mass (`static_sprung_shares_kg`),
-        g = `STANDARD_GRAVITY_M_PER_S2`; a quarter car gets (m_s + m_u) g (the bundled
-        one: (600 + 60) kg × 9.80665 m/s² = 6472.389 N). The model has gravity off and
+        The tyre forces at rest under gravity (m_s g at the centre of mass, m_u,i g at each
+        wheel) on the linear springs, anti-roll bars and tyres: W_i = -k_f,i z_u,i there.
+        They balance the weights (Σ W_i = (m_s + Σ m_u,i) g) and both moments; with left-
+        right symmetry W_i = (s_i + m_u,i) g (s_i: `static_sprung_shares_kg`), otherwise the
+        bars and the wheels' settlement move load between corners (four supports are
+        statically indeterminate). A quarter car gets (m_s + m_u) g (the bundled one:
+        (600 + 60) kg × 9.80665 m/s² = 6472.389 N). The model has gravity off and
         its coordinates are deviations from the static equilibrium, where every tyre is
         already compressed by W_i / k_f and pushes up with W_i; the tyre force in the
         equations is the *dynamic* part only. The unilateral tyre bounds the total
         contact force W_i - (k_f (z_u - z_r) + b_f (ż_u - ż_r)) below by 0, i.e. the
         dynamic force may not pull the wheel down by more than W_i.
         """
-        shares = self.static_sprung_shares_kg()
-        masses = np.array([c.m_u for c in self.corners])
-        return (shares + masses) * STANDARD_GRAVITY_M_PER_S2
+        n_dof = len(self.dofs)
+        load = np.zeros(n_dof + self.n_corners)
+        load[0] = -self.m_s * STANDARD_GRAVITY_M_PER_S2  # on the heave coordinate
+        load[n_dof:] = -np.array([c.m_u for c in self.corners]) * STANDARD_GRAVITY_M_PER_S2
+        x = np.linalg.solve(self.stiffness_matrix(), load)
+        return -np.array([c.k_f for c in self.corners]) * x[n_dof:]
 
     def static_sprung_shares_kg(self) -> np.ndarray:
         """Each corner's static share of the sprung mass (kg), shape (C,); sums to m_s.
