@@ -102,7 +102,7 @@ class SimSettings:
         for name in ("timestep_s", "force_limit_N"):
             if getattr(self, name) is not None:
                 positive("sim", name, getattr(self, name))
-        for name in ("split_at_jumps", "locate_damper_kinks"):
+        for name in ("split_at_jumps", "locate_damper_kinks", "locate_tyre_events"):
             boolean("sim", name, getattr(self, name))
         for name in ("max_samples", "max_steps"):
             if integer("sim", name, getattr(self, name)) < 1:

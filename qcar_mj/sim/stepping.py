@@ -77,14 +77,18 @@ class IntervalStepper:
         self.kinks_located = 0
         self.tyre_events_located = 0
 
-    def _rates(self, qvel: list[float] | None = None, t_s: float = 0.0) -> list[float]:
+    def _rates(self, qvel: list[float] | None = None, t_s: float = 0.0,
+               qpos: list[float] | None = None) -> list[float]:
         """d' of each kinked corner (m/s), from ``qvel`` (default the data's), then, with
-        tyre events, each corner's tyre margin W - F (N) at time ``t_s``."""
+        tyre events, each corner's tyre margin W - F (N) at time ``t_s`` (from ``qpos``,
+        default the data's)."""
         if qvel is None:
             qvel = self.data.qvel.tolist()
         rates = [sum(coef * qvel[dof] for dof, coef in corner) for corner in self.kink_dofs]
         if self._n_tyre:
-            rates += self.plant.tyre_margins_N(t_s, self.data.qpos.tolist(), qvel)
+            if qpos is None:
+                qpos = self.data.qpos.tolist()
+            rates += self.plant.tyre_margins_N(t_s, qpos, qvel)
         return rates
 
     def _step(self, t_s: float, h_s: float) -> None:
@@ -99,6 +103,8 @@ class IntervalStepper:
         while end_s - t > MIN_STEP_S:
             n = max(1, math.ceil((end_s - t) / self.max_step_s - 1e-9))
             h = (end_s - t) / n
+            # the event values at a step's end are those at the next step's start
+            carried: list[float] | None = None
             for i in range(n):
                 t_next = end_s if i == n - 1 else t + h
                 if not self._tolerances:
@@ -108,9 +114,9 @@ class IntervalStepper:
                 tol = self._tolerances
                 # Python lists: cheaper to take every step than array copies.
                 saved = (self.data.qpos.tolist(), self.data.qvel.tolist())
-                before = self._rates(saved[1], t)
+                before = carried if carried is not None else self._rates(saved[1], t, saved[0])
                 self._step(t, t_next - t)
-                after = self._rates(None, t_next)
+                after = carried = self._rates(None, t_next)
                 crossing = next(
                     (j for j, (r0, r1) in enumerate(zip(before, after, strict=True))
                      if r0 * r1 < 0.0 and abs(r0) > tol[j]),
