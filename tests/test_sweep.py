@@ -90,6 +90,20 @@ def test_a_bad_axis_exits_2_naming_it_before_any_work(tmp_path, capsys, label, g
     assert not out.exists()  # no work done, no folder made
 
 
+@pytest.mark.parametrize("base_text, named", [
+    ("a = " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),  # the parser's recursion
+    ("name = 1\n", "name"),  # a base scenario is checked as `run` checks it
+    (b"\xff\xfe".decode("latin-1"), "UTF-8"),
+])  # fmt: skip
+def test_a_bad_base_scenario_exits_2_naming_it(tmp_path, capsys, base_text, named):
+    (tmp_path / "base.toml").write_bytes(base_text.encode("latin-1"))
+    text = '[sweep]\nbase = "base.toml"\n[[grid]]\nkey = "vehicle.m_s"\nvalues = [600.0]\n'
+    code = main(["sweep", str(_write(tmp_path, text)), "--out", str(tmp_path / "o")])
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and line.startswith("qcar-mj: error: ") and named in line, line
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize(("text", "named"), [
     ('[sweep]\nbase = "paper-1"\ncontrollers = ["smc", "fuzzy"]\n', "fuzzy"),
     ('[sweep]\nbase = "paper-99"\n', "paper-99"),

@@ -69,7 +69,6 @@ import signal
 import sys
 import threading
 import time
-import tomllib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from importlib import resources
@@ -81,8 +80,9 @@ import numpy as np
 import qcar_mj
 from qcar_mj.checks import check_keys
 from qcar_mj.errors import InputError
-from qcar_mj.inputs.files import bundled_or_path, read_toml
-from qcar_mj.scenarios import Scenario, bundled_dir, parse_scenario
+from qcar_mj.inputs.files import MAX_TEXT_BYTES, bundled_or_path, check_readable, read_toml
+from qcar_mj.outputs import atomic_output
+from qcar_mj.scenarios import Scenario, bundled_dir, bundled_scenarios, parse_scenario
 
 __all__ = [
     "BATCH_SIZE_RUNS",
@@ -318,12 +318,13 @@ def _parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
     base = head.get("base")
     if not isinstance(base, str) or not base:
         raise InputError("[sweep] base must name a scenario (bundled or a .toml path)")
-    if base.endswith(".toml"):
-        base_path = Path(base) if Path(base).is_absolute() else path.parent / base
-    else:
-        base_path = bundled_dir() / f"{base}.toml"
-    if not base_path.is_file():
-        raise InputError(f"[sweep] base: scenario not found: {base}")
+    if base.endswith(".toml") and not Path(base).is_absolute():
+        base = str(path.parent / base)  # relative to the sweep file
+    try:
+        base_path = bundled_or_path(base, ".toml", bundled_dir(), "scenario", bundled_scenarios)
+        check_readable(base_path, "scenario file", MAX_TEXT_BYTES)
+    except InputError as exc:
+        raise InputError(f"[sweep] base: {exc}") from None
     controllers = head.get("controllers")
     if controllers is not None:
         if isinstance(controllers, str) or not isinstance(controllers, list) or not controllers:
@@ -565,13 +566,10 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
     from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS
 
     where = Path(spec.source).name
-    try:
-        base_table = tomllib.loads(spec.base_path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(
-            f"{where}: base scenario {spec.base_path}: not valid TOML: {exc}"
-        ) from None
-    base_table = copy.deepcopy(base_table)
+    try:  # the checks every input file gets (size, kind, UTF-8, nesting)
+        base_table, _ = read_toml(spec.base_path, "base scenario")
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
     for key, value in spec.fixed.items():
         try:
             _set_dotted(base_table, key, value)
@@ -970,10 +968,8 @@ def write_table(plan: SweepPlan, rows: Sequence[Mapping[str, Any]], out_dir: Pat
     table = pa.table({c: [r.get(c) for r in ordered] for c in columns})
     for name, write in ((RESULTS_PARQUET, lambda t, p: pq.write_table(t, p)),
                         (RESULTS_CSV, lambda t, p: pacsv.write_csv(t, p))):  # fmt: skip
-        target = out_dir / name
-        temporary = out_dir / f".{name}.tmp"
-        write(table, temporary)
-        os.replace(temporary, target)
+        with atomic_output(out_dir / name, "results table") as temporary:
+            write(table, temporary)
 
 
 def read_rows(out_dir: Path) -> list[dict[str, Any]]:
