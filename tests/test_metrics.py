@@ -735,7 +735,10 @@ def test_tyre_load_ratio_per_corner_with_damping():
         expected = (c.k_f * rate[i] * t + c.b_f * rate[i]) / ((shares[i] + c.m_u) * G)
         np.testing.assert_allclose(ratio[:, i], expected, rtol=1e-12)
     per_corner = [params.quarter_car(i) for i in range(4)]
-    np.testing.assert_array_equal(metrics.tyre_load_ratio(trajectory, per_corner), ratio)
+    # (s + m_u) g per corner against the plant's static equilibrium: equal on this
+    # left-right symmetric car up to the solve's rounding
+    np.testing.assert_allclose(metrics.tyre_load_ratio(trajectory, per_corner), ratio,
+                               rtol=1e-14)  # fmt: skip
 
 
 def test_tyre_load_parameters_must_fit_the_corners():

@@ -112,10 +112,9 @@ def test_the_multibody_reference_computes_the_plants_static_loads():
     assert _loads_by_the_reference(full)[0] == pytest.approx(3254.862, abs=1e-3)
 
 
-def test_the_reference_static_loads_balance_an_asymmetric_car():
-    # Four supports are statically indeterminate, but the loads must still balance the
-    # weights: the sum, and the pitch and roll moments about the centre of mass.
-    p = VehicleParams(
+def _asymmetric_full_car() -> VehicleParams:
+    """A full car with no symmetry, anti-roll bars included (test values)."""
+    return VehicleParams(
         m_s=1100.0, dofs=("heave", "pitch", "roll"), i_pitch=900.0, i_roll=400.0,
         i_yaw=1250.0,
         corners=tuple(CornerParams(name, x_m=x, y_m=y, m_u=m, k_s1=k, k_n1=0.0, b_e=1500.0,
@@ -126,6 +125,12 @@ def test_the_reference_static_loads_balance_an_asymmetric_car():
                           ("rr", -1.2, -0.6, 45.0, 36e3, 2.1e5))),
         anti_roll_bars=(AntiRollBar("f", "fl", "fr", 2e4), AntiRollBar("r", "rl", "rr", 1e4)),
     )  # fmt: skip
+
+
+def test_the_reference_static_loads_balance_an_asymmetric_car():
+    # Four supports are statically indeterminate, but the loads must still balance the
+    # weights: the sum, and the pitch and roll moments about the centre of mass.
+    p = _asymmetric_full_car()
     loads = _loads_by_the_reference(p)
     m_u = np.array([c.m_u for c in p.corners])
     x = np.array([c.x_m for c in p.corners])
@@ -399,3 +404,23 @@ def test_compare_tyres_flags_scenario_3_and_not_scenario_1():
     assert c3.linear.peak_tyre_load_ratio["fl"] > 1.0
     assert c3.static_tyre_loads_N["fl"] == pytest.approx(6472.389, abs=1e-3)
     assert math.isfinite(c3.as_json()["unilateral"]["metrics"]["ise_suspension"])
+
+
+def test_the_tyre_load_metrics_divide_by_the_plants_static_loads():
+    # the metric's W must be the one the unilateral tyre lifts off at, also where the
+    # lever-rule shares are wrong (an asymmetric car with bars)
+    from qcar_mj.sim.trajectory import ARRAYS, Trajectory
+
+    p = _asymmetric_full_car()
+    t = np.linspace(0.0, 1.0, 101)
+    deflection_m = np.array([1e-3, 2e-3, 3e-3, 4e-3])
+    arrays = {name: np.zeros((t.size, 4)) for name in ARRAYS if name != "t"}
+    arrays["zu"] = np.ones((t.size, 1)) * deflection_m
+    q = np.zeros((t.size, 3))
+    trajectory = Trajectory(t=t, **arrays, corners=p.corner_names, dofs=p.dofs, q=q,
+                            q_dot=q, q_ddot=q)  # fmt: skip
+    ratio = metrics.tyre_load_ratio(trajectory, p)
+    k_f = np.array([c.k_f for c in p.corners])
+    np.testing.assert_allclose(ratio[0], k_f * deflection_m / p.static_tyre_loads_N(), rtol=1e-14)
+    lever_rule = (p.static_sprung_shares_kg() + [c.m_u for c in p.corners]) * G
+    assert np.max(np.abs(ratio[0] * p.static_tyre_loads_N() / lever_rule - ratio[0])) > 1e-6

@@ -16,7 +16,7 @@ accumulator row per run, `accumulate` at every control instant, `finish` at the 
 - the W_k and W_e filters run over the whole record from rest at its first sample, with
   the matrices of ``lsim(..., interp=True)`` (the exact response to the linear
   interpolant of the samples), and their output's RMS is taken over the window;
-- the tyre load ratio (k_f (z_u - z_r) + b_f (ż_u - ż_r)) / ((s + m_u) g) per corner,
+- the tyre load ratio (k_f (z_u - z_r) + b_f (ż_u - ż_r)) / W per corner (W the static tyre load),
   and the airborne indicator (ratio > 1; NaN stays NaN) whose ∫ over the window's length
   is ``airborne_time_fraction`` (the batch has the linear tyre only);
 - the growth ratio's two peaks (`qcar_mj.studies.reproduce.growth_ratio`: max over
@@ -32,6 +32,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -52,6 +53,9 @@ from qcar_mj.analysis.metrics import (
     metric_keys,
     weighting_system,
 )
+
+if TYPE_CHECKING:
+    from qcar_mj.vehicle.params import VehicleParams
 
 __all__ = [
     "MetricLayout",
@@ -233,8 +237,8 @@ def accumulate(row: np.ndarray, k: int, t: float, n_total: int, n_corners: int, 
         corner_values: (C, 6) suspension deflection, tyre deflection, sprung
             acceleration, applied force, command, tyre deflection rate.
         dof_values: (D,) chassis accelerations (unused for a quarter car, D = 0).
-        tyre: (C, 5) per corner: static share of m_s (kg), m_u (kg), k_f (N/m),
-            b_f (N s/m), and g (m/s^2).
+        tyre: (C, 3) per corner: the static tyre load W (N,
+            `VehicleParams.static_tyre_loads_N`), k_f (N/m), b_f (N s/m).
         scratch: at least `FILTER_STATES` + `CORNER_SIGNALS` C + 2 D floats of work space.
     """
     sig0 = HEADER_WIDTH
@@ -249,9 +253,8 @@ def accumulate(row: np.ndarray, k: int, t: float, n_total: int, n_corners: int, 
         o = sig0 + SIGNAL_WIDTH * (b + S_ACC)
         x[b + S_WEIGHTED] = _filter(row, filt0 + FILTER_STATES * c, 0, k, row[o + F_PREV],
                                     corner_values[c, 2], mats, vecs, new)  # fmt: skip
-        x[b + S_LOAD] = (tyre[c, 2] * corner_values[c, 1] + tyre[c, 3] * corner_values[c, 5]) / (
-            (tyre[c, 0] + tyre[c, 1]) * tyre[c, 4]
-        )
+        x[b + S_LOAD] = (tyre[c, 1] * corner_values[c, 1]
+                         + tyre[c, 2] * corner_values[c, 5]) / tyre[c, 0]
         load = x[b + S_LOAD]
         x[b + S_AIRBORNE] = load if load != load else (1.0 if load > 1.0 else 0.0)
     for j in range(n_dofs):
@@ -434,7 +437,6 @@ def metrics_of_trajectory(trajectory, params, window=None) -> tuple[Metrics, flo
         params: the plant's `VehicleParams` (for the tyre load).
         window: the metrics window, as for `compute_metrics`.
     """
-    from qcar_mj.vehicle.params import STANDARD_GRAVITY_M_PER_S2
 
     corners, dofs = trajectory.corners, trajectory.dofs
     n_c = len(corners)
@@ -443,9 +445,7 @@ def metrics_of_trajectory(trajectory, params, window=None) -> tuple[Metrics, flo
     dt = float(t[1] - t[0]) if t.size > 1 else 1.0
     mats, vecs = weighting_matrices(dt)
     row = MetricLayout(n_c, n_d).new_rows(1, [window])[0]
-    tyre = np.array([[params.quarter_car(i).m_s, params.quarter_car(i).m_u,
-                      params.quarter_car(i).k_f, params.quarter_car(i).b_f,
-                      STANDARD_GRAVITY_M_PER_S2] for i in range(n_c)])  # fmt: skip
+    tyre = tyre_rows(params)
     values = np.stack([trajectory.suspension_deflection_m, trajectory.tyre_deflection_m,
                        trajectory.zs_ddot, trajectory.u_applied, trajectory.u,
                        trajectory.zu_dot - trajectory.zr_dot], axis=-1)  # fmt: skip
@@ -457,3 +457,10 @@ def metrics_of_trajectory(trajectory, params, window=None) -> tuple[Metrics, flo
                    np.ascontiguousarray(dof_values[k]), tyre, mats, vecs, scratch)  # fmt: skip
     diverged = trajectory.status != "completed"
     return metrics_from_row(row, corners, dofs), growth_ratio_from_row(row, diverged)
+
+
+def tyre_rows(params: VehicleParams) -> np.ndarray:
+    """The accumulators' ``tyre`` rows of a vehicle, (C, 3): W (N), k_f (N/m), b_f (N s/m),
+    W the plant's static tyre load (`VehicleParams.static_tyre_loads_N`)."""
+    loads = params.static_tyre_loads_N()
+    return np.array([[w, c.k_f, c.b_f] for w, c in zip(loads, params.corners, strict=True)])

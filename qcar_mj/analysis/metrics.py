@@ -91,10 +91,10 @@ Tyre load
 The coordinates are deviations from static equilibrium (gravity is off in the MJCF), so
 F_t + F_b = k_f (z_u − z_r) + b_f (ż_u − ż_r) is the *dynamic* tyre force of a corner,
 positive when the tyre is extended (unloaded). `peak_tyre_load_ratio` is max |F_t + F_b|
-over the corner's static tyre load (s + m_u) g, s the corner's static share of the sprung
-mass (`VehicleParams.static_sprung_shares_kg`: the static corner loads
-`VehicleParams.static_corner_loads_N` over g, normalised to sum to m_s, so a quarter car
-gets s = m_s exactly and the load (m_s + m_u) g). A value above 1 in extension means a
+over the corner's static tyre load W, the plant's (`VehicleParams.static_tyre_loads_N`:
+the tyre forces at rest under gravity; (s + m_u) g on a left-right symmetric car, s the
+corner's static share of the sprung mass; (m_s + m_u) g for a quarter car), the same W
+at which the unilateral tyre lifts off. A value above 1 in extension means a
 real wheel would leave the ground; the paper's linear tyre cannot, it pulls the wheel
 down in tension instead, so the simulated motion past that point is that of a glued tyre.
 
@@ -655,16 +655,20 @@ _CHASSIS_WEIGHTING = {"heave": (W_K, "wk"), "pitch": (W_E, "we"), "roll": (W_E, 
 
 
 def _mapping_tyre_parameters(source: Any) -> dict[str, float]:
+    """k_f, b_f and the static load W = (m_s + m_u) g of one corner's parameters."""
     mapping = source.as_dict() if hasattr(source, "as_dict") else source
     try:
-        return {key: float(mapping[key]) for key in _TYRE_PARAMETER_KEYS}
+        p = {key: float(mapping[key]) for key in _TYRE_PARAMETER_KEYS}
     except KeyError as missing:
         raise InputError(f"plant parameters lack {missing.args[0]!r}") from None
+    return {"k_f": p["k_f"], "b_f": p["b_f"],
+            "static_load_N": (p["m_s"] + p["m_u"]) * STANDARD_GRAVITY_M_PER_S2}  # fmt: skip
 
 
 def _tyre_parameters(trajectory: Trajectory, params: Any) -> list[dict[str, float]]:
-    """Per corner of ``trajectory``: m_s (the corner's static sprung share, kg), m_u, k_f,
-    b_f."""
+    """Per corner of ``trajectory``: k_f (N/m), b_f (N s/m) and the static tyre load W
+    (N): from a `VehicleParams` its `static_tyre_loads_N` (the plant's), otherwise
+    (m_s + m_u) g with m_s the corner's static sprung share."""
     source = params if params is not None else trajectory.metadata.get("params")
     corners = trajectory.corners
     if source is None:
@@ -678,7 +682,9 @@ def _tyre_parameters(trajectory: Trajectory, params: Any) -> list[dict[str, floa
                 f"the parameters' corners {list(source.corner_names)} are not the "
                 f"trajectory's {list(corners)}"
             )
-        return [_mapping_tyre_parameters(source.quarter_car(i)) for i in range(len(corners))]
+        loads = source.static_tyre_loads_N()
+        return [{"k_f": c.k_f, "b_f": c.b_f, "static_load_N": float(w)}
+                for c, w in zip(source.corners, loads, strict=True)]  # fmt: skip
     if isinstance(source, Sequence) and not isinstance(source, str):
         if len(source) != len(corners):
             raise InputError(f"{len(source)} sets of corner parameters for {len(corners)} corners")
@@ -692,11 +698,12 @@ def _tyre_parameters(trajectory: Trajectory, params: Any) -> list[dict[str, floa
 
 
 def tyre_load_ratio(trajectory: Trajectory, params: Any = None) -> np.ndarray:
-    """Signed dynamic tyre load over static load per corner, (F_t + F_b) / ((s + m_u) g).
+    """Signed dynamic tyre load over static load per corner, (F_t + F_b) / W.
 
     F_t = k_f (z_u − z_r), F_b = b_f (ż_u − ż_r) (N), positive when the tyre unloads;
-    s the corner's static share of the sprung mass (kg; m_s for a quarter car, see the
-    module docstring); g = `STANDARD_GRAVITY_M_PER_S2`. A value above 1 means a real
+    W the static tyre load (N): `VehicleParams.static_tyre_loads_N`, the plant's, or
+    (m_s + m_u) g for one corner's parameters (g = `STANDARD_GRAVITY_M_PER_S2`; m_s for a
+    quarter car). A value above 1 means a real
     wheel would lift off (the model's linear tyre holds it in tension instead).
 
     Args:
@@ -719,7 +726,7 @@ def tyre_load_ratio(trajectory: Trajectory, params: Any = None) -> np.ndarray:
         force_n = p["k_f"] * trajectory.tyre_deflection_m[:, i] + p["b_f"] * (
             trajectory.zu_dot[:, i] - trajectory.zr_dot[:, i]
         )
-        out[:, i] = force_n / ((p["m_s"] + p["m_u"]) * STANDARD_GRAVITY_M_PER_S2)
+        out[:, i] = force_n / p["static_load_N"]
     return out
 
 

@@ -67,6 +67,7 @@ from qcar_mj.analysis.batch_metrics import (
     accumulate,
     growth_ratio_from_row,
     metrics_from_row,
+    tyre_rows,
     weighting_matrices,
 )
 from qcar_mj.analysis.metrics import Metrics
@@ -102,7 +103,6 @@ from qcar_mj.vehicle.model import (
 )
 from qcar_mj.vehicle.params import (
     CORNER_COEFFICIENTS,
-    STANDARD_GRAVITY_M_PER_S2,
     TYRE_LINEAR,
     VehicleParams,
 )
@@ -695,7 +695,7 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
     cv = np.zeros((n_rep, n_dofs), dtype=np.int64)
     bounds = np.zeros((n_rep, 4))
     laws = []
-    tyre = np.zeros((n_rep, n_corners, 5))
+    tyre = np.zeros((n_rep, n_corners, 3))  # W (N), k_f, b_f: `tyre_rows`
     for r, (run, rep) in enumerate(zip(runs, index, strict=True)):
         if run.roads.corners != base_params.corner_names:
             raise InputError("a run's roads are for other corners than the model's")
@@ -706,6 +706,7 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
         law = law_of(run.controller, n_corners, n_dofs)
         laws.append(law)
         estimates = law.estimates or run.delays
+        tyre[r] = tyre_rows(run.params)
         for c in range(n_corners):
             g = r * n_corners + c
             handle = dataclasses.replace(rep.corners[c], replica=r,
@@ -717,8 +718,6 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
             n_sprung[g] = len(handle.sprung)
             for j, (dof, coef) in enumerate(handle.sprung):
                 sprung_dof[g, j], sprung_coef[g, j] = dof, coef
-            share = run.params.quarter_car(c)
-            tyre[r, c] = (share.m_s, share.m_u, share.k_f, share.b_f, STANDARD_GRAVITY_M_PER_S2)
         bar_handles.extend(dataclasses.replace(b, replica=r) for b in rep.bars)
     kinds = {law.kind for law in laws}
     if len(kinds) != 1:

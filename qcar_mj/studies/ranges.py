@@ -25,7 +25,6 @@ second `reproduce` into the same folder resumes instead of rerunning.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -33,14 +32,19 @@ from pathlib import Path
 from typing import Any
 
 from qcar_mj.analysis.metrics import Metrics, metric_keys
+from qcar_mj.controllers.hinf_margins import (
+    ISSUE_DESIGN_B_F_N_S_PER_M,
+    ISSUE_PLANT_M_S_KG,
+    ISSUE_SUBOPTIMALITIES,
+)
 from qcar_mj.scenarios import load_scenario
 
-#: γ / γ_opt of the H∞ designs compared (the default design is 1.05; issue 11's grid).
-HINF_GAMMA_RATIOS = (1.01, 1.05, 1.1, 1.2, 1.5)
-#: Tyre damping b_f of the H∞ design model (N s/m): the model file's 1000 and none.
-HINF_DESIGN_B_F = (0.0, 1000.0)
-#: Plant sprung mass (kg) of the H∞ comparison; the controllers keep 600 kg.
-HINF_PLANT_M_S = (600.0, 650.0, 700.0)
+#: The H∞ grid (issue 11's, `qcar_mj.controllers.hinf_margins`): γ / γ_opt (the default
+#: design is 1.05), the design model's tyre damping b_f (N s/m: the model file's 1000 and
+#: none) and the plant's sprung mass (kg; the controllers keep 600 kg).
+HINF_GAMMA_RATIOS = ISSUE_SUBOPTIMALITIES
+HINF_DESIGN_B_F = ISSUE_DESIGN_B_F_N_S_PER_M
+HINF_PLANT_M_S = ISSUE_PLANT_M_S_KG
 #: Plant sprung mass (kg) of the uncertainty test (controllers nominal 600 kg).
 UNCERTAIN_M_S = (500.0, 600.0, 650.0, 700.0)
 #: Scale factors of the plant's spring and damper coefficients (±20 %).
@@ -258,18 +262,6 @@ def variant_outcomes(runs: RangeRuns, variant: tuple[float, float, float]
         out[(scenario, "smc")] = RunSummary.from_row(nominal_row(runs.uncertain[scenario],
                                                                  "smc", m_s))
     return out
-
-
-@functools.cache
-def hinf_delay_margin_s(ratio: float, b_f: float, nominal_m_s: float = 600.0) -> float | None:
-    """The delay-free H∞ design's linear delay margin (s) for γ/γ_opt and design b_f."""
-    from qcar_mj.controllers.registry import make_controller
-    from qcar_mj.inputs.delay import NoDelay
-
-    nominal = load_scenario("paper-1").model_params.replace(b_f=b_f, m_s=nominal_m_s)
-    controller = make_controller("hinf", nominal, NoDelay(), {"suboptimality": ratio})
-    margin = controller.delay_margin()
-    return None if margin is None else float(margin.delay_s)
 
 
 def relative_spread(values: Sequence[float]) -> float:

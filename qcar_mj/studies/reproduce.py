@@ -24,6 +24,7 @@ import numpy as np
 
 from qcar_mj.analysis.lyapunov import LyapunovAudit, audit
 from qcar_mj.analysis.metrics import Metrics, compute_metrics
+from qcar_mj.controllers.hinf_margins import hinf_delay_margin
 from qcar_mj.experiment import RunOutcome, run_scenario
 from qcar_mj.scenarios import PAPER_SCENARIOS, Scenario, load_scenario
 from qcar_mj.studies import ranges as rng
@@ -530,12 +531,11 @@ def reproduce(
 def hinf_variant_table(runs: RangeRuns, scenarios: Sequence[str]) -> list[dict]:
     """Per H∞ variant (γ/γ_opt, design b_f, plant m_s): its delay margin and the three
     H∞ claims on its runs (the sliding-mode runs at the same plant m_s)."""
-    margins: dict[tuple[float, float], float | None] = {}
     out = []
     for variant in rng.hinf_variants(runs):
         ratio, b_f, m_s = variant
-        if (ratio, b_f) not in margins:
-            margins[(ratio, b_f)] = rng.hinf_delay_margin_s(ratio, b_f)
+        # the design's margin on this variant's plant (its m_s; the plant's b_f)
+        margin = hinf_delay_margin(ratio, b_f, m_s).delay_margin_s
         runs_v = rng.variant_outcomes(runs, variant)
         tables = tables_of(runs_v)
         wins = sum(c[5] for c in error_comparisons(tables, scenarios))
@@ -543,7 +543,7 @@ def hinf_variant_table(runs: RangeRuns, scenarios: Sequence[str]) -> list[dict]:
         two = runs_v[(scenarios[1], "hinf")]
         out.append({
             "gamma_ratio": ratio, "design_b_f": b_f, "plant_m_s": m_s,
-            "delay_margin_s": margins[(ratio, b_f)],
+            "delay_margin_s": margin if math.isfinite(margin) else None,
             "hinf_scenario2": stability_label(two), "hinf_scenario2_growth": growth_ratio(two),
             "smc_wins": wins, "comparisons": len(error_comparisons(tables, scenarios)),
             "verdicts": {k: c.verdict for k, c in claims.items()
@@ -651,11 +651,17 @@ def attach_ranges(claims, runs, scenarios, outcomes, smc_variants, variant_audit
                 held = [r for r in table if r["verdicts"][claim.key] == "held"]
                 extra.append("held only for " + ("; ".join(_variant_name(r) for r in held)
                                                   if held else "none"))  # fmt: skip
-                margins = sorted({(r["gamma_ratio"], r["design_b_f"], r["delay_margin_s"])
-                                  for r in table})  # fmt: skip
-                extra.append("delay margins (linear, constant delay) " + ", ".join(
-                    f"γ/γ_opt {g:g} b_f {b:g}: {1e3 * m:.3g} ms" for g, b, m in margins
-                    if m is not None) + "; peak delay 25 ms")  # fmt: skip
+                margins = {}
+                for r in table:
+                    margins.setdefault((r["gamma_ratio"], r["design_b_f"]), []).append(
+                        r["delay_margin_s"])
+                extra.append("delay margins (linear, constant delay; plant m_s " + "/".join(
+                    f"{r['plant_m_s']:g}" for r in table
+                    if (r["gamma_ratio"], r["design_b_f"]) == next(iter(margins)))
+                    + " kg) " + ", ".join(
+                    f"γ/γ_opt {g:g} b_f {b:g}: " + "/".join(
+                        "—" if m is None else f"{1e3 * m:.3g}" for m in ms) + " ms"
+                    for (g, b), ms in sorted(margins.items())) + "; peak delay 25 ms")  # fmt: skip
         elif claim.key == "smc_unchanged_by_delay":
             effect = delay_effect(runs)
             floor = max(max(v.values()) for v in effect["noise_floor"].values())

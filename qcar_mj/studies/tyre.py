@@ -59,7 +59,7 @@ class TyreComparison:
 
     Attributes:
         scenario, controller: names.
-        static_tyre_loads_N: W per corner (N), (s + m_u) g.
+        static_tyre_loads_N: W per corner (N), `VehicleParams.static_tyre_loads_N`.
         linear, unilateral: the two runs.
     """
 
@@ -159,7 +159,7 @@ def unilateral_tyre_report(reproduction) -> list[str]:
     return [
         f"The same scenario with the unilateral tyre (`[vehicle] tyre = \"unilateral\"`: the "
         f"tyre cannot pull, the wheel lifts off when the dynamic tyre force exceeds the static "
-        f"load W = (s + m_u) g = {', '.join(f'{v:.0f} N' for v in loads.values())}). The "
+        f"load W = {', '.join(f'{v:.0f} N' for v in loads.values())}). The "
         f"linear tyre pulls at some instant with {len(outside)} of {len(comparisons)} "
         f"controllers ({', '.join(outside) or 'none'}); with the unilateral tyre the "
         f"suspension ISE is larger for {', '.join(worse) or 'none'}. Airborne: the share of "

@@ -397,11 +397,15 @@ class VehicleParams:
         dynamic force may not pull the wheel down by more than W_i.
         """
         n_dof = len(self.dofs)
+        m_u = np.array([c.m_u for c in self.corners])
         load = np.zeros(n_dof + self.n_corners)
         load[0] = -self.m_s * STANDARD_GRAVITY_M_PER_S2  # on the heave coordinate
-        load[n_dof:] = -np.array([c.m_u for c in self.corners]) * STANDARD_GRAVITY_M_PER_S2
+        load[n_dof:] = -m_u * STANDARD_GRAVITY_M_PER_S2
         x = np.linalg.solve(self.stiffness_matrix(), load)
-        return -np.array([c.k_f for c in self.corners]) * x[n_dof:]
+        tyre = -np.array([c.k_f for c in self.corners]) * x[n_dof:]
+        # the shares of the total weight, so the loads sum to it without the solve's
+        # rounding (one corner: exactly (m_s + m_u) g)
+        return (self.m_s + float(m_u.sum())) * STANDARD_GRAVITY_M_PER_S2 * (tyre / tyre.sum())
 
     def static_sprung_shares_kg(self) -> np.ndarray:
         """Each corner's static share of the sprung mass (kg), shape (C,); sums to m_s.
