@@ -291,7 +291,6 @@ def _open_recording(args: argparse.Namespace, name: str, layout: str, **kwargs):
     from qcar_mj.recording.stream import Recording
 
     scene = kwargs.pop("scene", SceneGeometry())
-    _check_exaggerate(args.exaggerate)
     if args.exaggerate is not None:
         scene = dataclasses.replace(scene, motion_scale=args.exaggerate)
     return Recording(path, spawn=args.spawn, recording_name=name, layout=layout, scene=scene,

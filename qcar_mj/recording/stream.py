@@ -775,7 +775,8 @@ class RunStream:
                     indexes=index,
                     columns=rr.Scalars.columns(scalars=table),
                 )
-                rec._widen(self.run_path, series.entity, table)
+                if rec.layout == "study":  # only a study's blueprint reads the ranges
+                    rec._widen(self.run_path, series.entity, table)
             if len(b.dofs) > 1:
                 stream.send_columns(
                     f"{root}/{HEAVE.entity}",

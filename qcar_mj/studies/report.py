@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+import math
 import platform
 from pathlib import Path
 
@@ -81,20 +82,22 @@ def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
     from qcar_mj.studies.tyre import unilateral_tyre_report
 
     lines = []
-    ratios = {c: o.metrics.as_dict().get("peak_tyre_load_ratio")
-              for (s, c), o in reproduction.outcomes.items() if s == "paper-3"}  # fmt: skip
-    travel = {c: o.metrics.as_dict().get("max_suspension_travel")
-              for (s, c), o in reproduction.outcomes.items() if s == "paper-3"}  # fmt: skip
-    if ratios:
+    comparisons = reproduction.tyre_comparisons
+    if comparisons:
+        outside = all(c.outside_linear_validity for c in comparisons)
         lines += [
-            "Scenario 3 (z_r = 0.2 sin(6πt) m, road acceleration amplitude 0.2·(6π)² ≈ "
-            f"{0.2 * (6 * 3.141592653589793) ** 2:.0f} m/s²) is **outside the linear tyre's "
-            "validity**: a peak tyre load ratio above 1 means the tyre would have to pull the "
-            "wheel down, i.e. the wheel would leave the road. Peak tyre load ratio / peak "
-            "travel (m): " + ", ".join(f"{c} {ratios[c]:.3g} / {travel[c]:.3g}" for c in ratios)
+            f"Scenario 3 (z_r = 0.2 sin(6πt) m, road acceleration amplitude 0.2·(6π)² ≈ "
+            f"{0.2 * (6 * math.pi) ** 2:.0f} m/s²) is "
+            + ("**outside the linear tyre's validity** with every controller" if outside
+               else "outside the linear tyre's validity with some controllers")
+            + ": a peak tyre load ratio above 1 means the tyre would have to pull the wheel "
+            "down, i.e. the wheel would leave the road. Peak tyre load ratio / peak travel "
+            "(m): " + ", ".join(
+                f"{c.controller} {max(c.linear.peak_tyre_load_ratio.values()):.3g} / "
+                f"{c.linear.metrics['max_suspension_travel']:.3g}" for c in comparisons)
             + ".",
             "",
-        ]
+        ]  # fmt: skip
     return lines + unilateral_tyre_report(reproduction)
 
 

@@ -30,6 +30,7 @@ from qcar_mj.scenarios import PAPER_SCENARIOS, Scenario, load_scenario
 from qcar_mj.studies import ranges as rng
 from qcar_mj.studies.ranges import RangeRuns, RangeSettings, RunSummary
 from qcar_mj.studies.tyre import TyreComparison, compare_tyres
+from qcar_mj.vehicle.params import TYRE_LINEAR
 
 CONTROLLERS = ("smc", "hinf", "lqr", "skyhook", "passive")
 #: H∞ designs the claims compare the sliding-mode controller against, in order; the first
@@ -514,7 +515,10 @@ def reproduce(
     tyre_comparisons: tuple[TyreComparison, ...] = ()
     if tyres and scenarios:
         scenario = with_duration(load_scenario(scenarios[-1]), window_s)
-        tyre_comparisons = compare_tyres(scenario, controllers)
+        # the linear-tyre runs of this scenario are the outcomes already made
+        linear = {c: outcomes[(scenarios[-1], c)] for c in controllers
+                  if outcomes[(scenarios[-1], c)].plant_params.tyre == TYRE_LINEAR}  # fmt: skip
+        tyre_comparisons = compare_tyres(scenario, controllers, linear)
         if progress is not None:
             for c in tyre_comparisons:
                 progress(scenarios[-1], f"{c.controller} (unilateral tyre)", c.unilateral)

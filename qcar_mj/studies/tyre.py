@@ -15,9 +15,9 @@ tyre's validity (`TyreComparison.outside_linear_validity`).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
-from qcar_mj.experiment import run_scenario
+from qcar_mj.experiment import RunOutcome, run_scenario
 from qcar_mj.scenarios import Scenario
 from qcar_mj.vehicle.params import TYRE_LINEAR, TYRE_MODELS, TYRE_UNILATERAL
 
@@ -86,7 +86,11 @@ class TyreComparison:
 
 
 def _tyre_run(scenario: Scenario, controller: str, tyre: str) -> tuple[TyreRun, dict]:
-    outcome = run_scenario(with_tyre(scenario, tyre), controller)
+    return _summary(run_scenario(with_tyre(scenario, tyre), controller), tyre)
+
+
+def _summary(outcome: RunOutcome, tyre: str) -> tuple[TyreRun, dict]:
+    """The `TyreRun` of one outcome, and its static tyre loads per corner (N)."""
     values = outcome.metrics.as_dict()
     corners = outcome.plant_params.corner_names
     suffix = {c: "" if len(corners) == 1 else f"_{c}" for c in corners}
@@ -102,17 +106,25 @@ def _tyre_run(scenario: Scenario, controller: str, tyre: str) -> tuple[TyreRun, 
     return run, loads
 
 
-def compare_tyres(scenario: Scenario, controllers: Sequence[str]) -> tuple[TyreComparison, ...]:
+def compare_tyres(
+    scenario: Scenario,
+    controllers: Sequence[str],
+    linear: Mapping[str, RunOutcome] | None = None,
+) -> tuple[TyreComparison, ...]:
     """Run ``scenario`` with each controller under the linear and the unilateral tyre.
 
-    The unilateral runs step with the Python callbacks (no compiled form): about 5× the
-    time of a compiled run.
+    ``linear``: runs of ``scenario`` as given (its linear tyre) already made, by
+    controller; those are not run again. The unilateral runs step with the Python
+    callbacks (no compiled form): about 5× the time of a compiled run.
     """
     out = []
     for name in controllers:
-        linear, loads = _tyre_run(scenario, name, TYRE_LINEAR)
+        if linear is not None and name in linear:
+            linear_run, loads = _summary(linear[name], TYRE_LINEAR)
+        else:
+            linear_run, loads = _tyre_run(scenario, name, TYRE_LINEAR)
         unilateral, _ = _tyre_run(scenario, name, TYRE_UNILATERAL)
-        out.append(TyreComparison(scenario.name, name, loads, linear, unilateral))
+        out.append(TyreComparison(scenario.name, name, loads, linear_run, unilateral))
     return tuple(out)
 
 
