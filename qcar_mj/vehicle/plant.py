@@ -89,6 +89,8 @@ class Plant:
         self.static_tyre_loads_N: tuple[float, ...] | None = None
         if vehicle.params.tyre == TYRE_UNILATERAL:
             self.static_tyre_loads_N = tuple(vehicle.params.static_tyre_loads_N().tolist())
+        #: per corner: W_i for the unilateral tyre, None for the linear one
+        self._corner_loads = self.static_tyre_loads_N or (None,) * len(self._corners)
         #: start time (s) of the step being integrated; set by the driver before mj_step
         self.step_start_s = 0.0
 
@@ -101,38 +103,9 @@ class Plant:
         qpos = d.qpos.tolist()
         qvel = d.qvel.tolist()
         qfrc = d.qfrc_passive
-        disturbance = self.disturbance
-        if self.static_tyre_loads_N is not None:
-            self._passive_unilateral(t, road_values, lengths, rates, qpos, qvel, qfrc)
-            return
-        for tendon, wheel_q, wheel_v, sprung, road, k_s1, k_n1, b_e, b_c, k_f, b_f in self._corners:
-            z_r, z_r_dot = road_values[road]
-            deflection = lengths[tendon]
-            rate = rates[tendon]
-            suspension = (
-                k_s1 * deflection
-                + k_n1 * deflection * deflection * deflection
-                + (b_e if rate > 0.0 else b_c) * rate
-            )
-            sprung_force = -suspension
-            if self._has_disturbance:
-                sprung_force += disturbance(t, rate)
-            for dof, coef in sprung:
-                qfrc[dof] += coef * sprung_force
-            qfrc[wheel_v] += (
-                suspension - k_f * (qpos[wheel_q] - z_r) - b_f * (qvel[wheel_v] - z_r_dot)
-            )
-        for tendon, gain, wraps in self._bars:
-            force = -gain * lengths[tendon]
-            for dof, coef in wraps:
-                qfrc[dof] += coef * force
-
-    def _passive_unilateral(self, t, road_values, lengths, rates, qpos, qvel, qfrc) -> None:
-        """`passive` with the unilateral tyre (a separate loop: the linear one keeps its
-        exact arithmetic)."""
-        disturbance = self.disturbance
+        disturbance, has_disturbance = self.disturbance, self._has_disturbance
         for (tendon, wheel_q, wheel_v, sprung, road, k_s1, k_n1, b_e, b_c, k_f, b_f), load in zip(
-            self._corners, self.static_tyre_loads_N, strict=True
+            self._corners, self._corner_loads, strict=True
         ):
             z_r, z_r_dot = road_values[road]
             deflection = lengths[tendon]
@@ -143,12 +116,17 @@ class Plant:
                 + (b_e if rate > 0.0 else b_c) * rate
             )
             sprung_force = -suspension
-            if self._has_disturbance:
+            if has_disturbance:
                 sprung_force += disturbance(t, rate)
             for dof, coef in sprung:
                 qfrc[dof] += coef * sprung_force
-            tyre = k_f * (qpos[wheel_q] - z_r) + b_f * (qvel[wheel_v] - z_r_dot)
-            qfrc[wheel_v] += suspension - (tyre if tyre < load else load)
+            if load is None:  # the linear tyre, in its own exact arithmetic
+                qfrc[wheel_v] += (
+                    suspension - k_f * (qpos[wheel_q] - z_r) - b_f * (qvel[wheel_v] - z_r_dot)
+                )
+            else:  # unilateral: the tyre passes at most its static load W on
+                tyre = k_f * (qpos[wheel_q] - z_r) + b_f * (qvel[wheel_v] - z_r_dot)
+                qfrc[wheel_v] += suspension - (tyre if tyre < load else load)
         for tendon, gain, wraps in self._bars:
             force = -gain * lengths[tendon]
             for dof, coef in wraps:
