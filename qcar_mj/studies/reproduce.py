@@ -24,7 +24,7 @@ import numpy as np
 
 from qcar_mj.analysis.lyapunov import LyapunovAudit, audit
 from qcar_mj.analysis.metrics import Metrics, compute_metrics
-from qcar_mj.controllers.hinf_margins import hinf_delay_margin
+from qcar_mj.controllers.hinf_margins import hinf_margin_table
 from qcar_mj.experiment import RunOutcome, run_scenario
 from qcar_mj.scenarios import PAPER_SCENARIOS, Scenario, load_scenario
 from qcar_mj.studies import ranges as rng
@@ -536,10 +536,15 @@ def hinf_variant_table(runs: RangeRuns, scenarios: Sequence[str]) -> list[dict]:
     """Per H∞ variant (γ/γ_opt, design b_f, plant m_s): its delay margin and the three
     H∞ claims on its runs (the sliding-mode runs at the same plant m_s)."""
     out = []
-    for variant in rng.hinf_variants(runs):
+    variants = list(rng.hinf_variants(runs))
+    # each design's margin on each variant's plant (its m_s; the plant's b_f), one design
+    # per (γ/γ_opt, b_f)
+    margins = {(c.suboptimality, c.design_b_f_N_s_per_m, c.plant_m_s_kg): c.delay_margin_s
+               for c in hinf_margin_table(*(sorted({v[i] for v in variants})
+                                           for i in range(3)))}  # fmt: skip
+    for variant in variants:
         ratio, b_f, m_s = variant
-        # the design's margin on this variant's plant (its m_s; the plant's b_f)
-        margin = hinf_delay_margin(ratio, b_f, m_s).delay_margin_s
+        margin = margins[(float(ratio), float(b_f), float(m_s))]
         runs_v = rng.variant_outcomes(runs, variant)
         tables = tables_of(runs_v)
         wins = sum(c[5] for c in error_comparisons(tables, scenarios))
