@@ -1,3 +1,5 @@
 """qcar_mj: the nonlinear, delayed quarter car of the paper on MuJoCo."""
 
-__version__ = "0.1.0"
+from qcar_mj.version import __version__
+
+__all__ = ["__version__"]

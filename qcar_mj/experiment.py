@@ -11,11 +11,11 @@ import dataclasses
 from collections.abc import Callable
 
 from qcar_mj.analysis.metrics import Metrics, compute_metrics
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.base import Controller
 from qcar_mj.controllers.registry import make_controller
 from qcar_mj.scenarios import Scenario
 from qcar_mj.sim.simulate import DivergenceError, simulate
-from qcar_mj.sim.trajectory import Trajectory
 from qcar_mj.vehicle.params import VehicleParams
 
 

@@ -2,7 +2,7 @@
 
 A scenario says what to run: the plant, the road, the actuator delay, the controller
 and the simulation settings, for a vehicle with any number of corners. Bundled scenarios
-(``qcar_mj/scenarios/*.toml``): ``paper-1``, ``paper-2``, ``paper-3`` (the paper's
+(``qcar_mj/data/scenarios/*.toml``): ``paper-1``, ``paper-2``, ``paper-3`` (the paper's
 section 4) and a ``-uncertain`` variant of each (plant m_s = 700 kg, controllers nominal
 600 kg); ``half-bump``, ``full-bump``, ``full-one-sided-bump``, ``full-iso-c`` on the half
 and full cars. Tables and keys::
@@ -137,7 +137,7 @@ class Scenario:
 
 def bundled_dir() -> Path:
     """The folder of the bundled scenario files."""
-    return Path(str(resources.files("qcar_mj") / "scenarios"))
+    return Path(str(resources.files("qcar_mj") / "data" / "scenarios"))
 
 
 def bundled_scenarios() -> tuple[str, ...]:

@@ -9,8 +9,8 @@ import pytest
 from rerun.chunk import RrdReader
 
 from qcar_mj.analysis.metrics import CONTRACT_METRIC_KEYS
+from qcar_mj.analysis.trajectory import CONTRACT_ARRAYS
 from qcar_mj.cli import main
-from qcar_mj.sim.trajectory import CONTRACT_ARRAYS
 
 SHORT_SCENARIO = """
 name = "short"

@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
+from qcar_mj.analysis.trajectory import CORNER_ARRAYS
 from qcar_mj.controllers.open_loop import OpenLoopForce
 from qcar_mj.experiment import build_controller
 from qcar_mj.inputs.delay import SinusoidalDelay
 from qcar_mj.inputs.iso8608 import IsoRoad
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.sim.simulate import DivergenceError, SimSettings, simulate
-from qcar_mj.sim.trajectory import CORNER_ARRAYS
 from qcar_mj.vehicle import callbacks
 from qcar_mj.vehicle.compiled import CompiledUnavailableError
 from qcar_mj.vehicle.forces import CoulombFriction

@@ -26,10 +26,10 @@ import pytest
 from rrd_contents import read_columns, rerun_verify, status
 
 from qcar_mj import outputs
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.cli import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, main
 from qcar_mj.errors import OutputError
 from qcar_mj.recording import stream as st
-from qcar_mj.sim.trajectory import Trajectory
 
 SHORT = '[sim]\nduration_s = 0.5\n[road]\ntype = "bump"\nheight_m = 0.05\n'
 #: Long enough to be stopped part-way by a signal, whatever the machine's load.

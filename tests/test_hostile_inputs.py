@@ -63,7 +63,7 @@ SLOW_COMMAND_TIMEOUT_S = 8
 MEMORY_HEADROOM_BYTES = 4 << 30
 REPO = Path(__file__).resolve().parent.parent
 MODELS = REPO / "models"
-VEHICLES = REPO / "qcar_mj" / "vehicles"
+VEHICLES = REPO / "qcar_mj" / "data" / "vehicles"
 NAN, INF = math.nan, math.inf
 ERROR_PREFIX = "qcar-mj: error:"
 #: Files a case may leave behind without having "started work".

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from qcar_mj.analysis.lyapunov import audit, reaching_time_bound
+from qcar_mj.analysis.trajectory import ARRAYS, Trajectory
 from qcar_mj.controllers.smc import SlidingModeController, SmcSettings
 from qcar_mj.inputs.delay import ConstantDelay, SinusoidalDelay
 from qcar_mj.inputs.roads import BumpRoad
 from qcar_mj.sim.simulate import SimSettings, simulate
-from qcar_mj.sim.trajectory import ARRAYS, Trajectory
 from qcar_mj.vehicle.model import load_vehicle
 from qcar_mj.vehicle.params import QuarterCarParams
 

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from qcar_mj.analysis import metrics
+from qcar_mj.analysis.trajectory import ARRAYS, Trajectory
 from qcar_mj.errors import InputError
-from qcar_mj.sim.trajectory import ARRAYS, Trajectory
 from qcar_mj.vehicle.params import QuarterCarParams
 
 CONTRACT_KEYS = {

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from qcar_mj.analysis.trajectory import CONTRACT_ARRAYS, Trajectory
 from qcar_mj.controllers import OpenLoopForce, PassiveController
 from qcar_mj.controllers.registry import make_controller
 from qcar_mj.controllers.skyhook import SkyhookController, skyhook_coefficient_N_s_per_m
@@ -13,7 +14,6 @@ from qcar_mj.inputs.roads import BumpRoad, FlatRoad
 from qcar_mj.inputs.tracks import Tracks
 from qcar_mj.scenarios import load_scenario, parse_scenario
 from qcar_mj.sim.simulate import SimSettings, simulate
-from qcar_mj.sim.trajectory import CONTRACT_ARRAYS, Trajectory
 from qcar_mj.vehicle.model import load_vehicle
 
 SHORT = SimSettings(duration_s=0.5, control_rate_hz=200.0)

@@ -31,6 +31,7 @@ from rrd_contents import (
     status,
 )
 
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers import PassiveController
 from qcar_mj.errors import InputError, ViewerError
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad
@@ -54,7 +55,6 @@ from qcar_mj.sim.simulate import (
     SimulationInterrupted,
     simulate,
 )
-from qcar_mj.sim.trajectory import Trajectory
 from qcar_mj.vehicle.model import load_vehicle
 
 #: Short runs keep the suite fast: 0.5 s at 250 Hz is 126 samples.
@@ -529,7 +529,7 @@ def test_killed_process_leaves_the_flushed_blocks(tmp_path):
         import os
         import numpy as np
         from qcar_mj.recording import Recording
-        from qcar_mj.sim.trajectory import ARRAYS, Trajectory
+        from qcar_mj.analysis.trajectory import ARRAYS, Trajectory
 
         def block(k):
             t = np.arange(k * 10, k * 10 + 10) * 1e-3

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from qcar_mj.analysis.metrics import Metrics, metric_keys
+from qcar_mj.analysis.trajectory import ARRAYS, Trajectory
 from qcar_mj.cli import main
-from qcar_mj.sim.trajectory import ARRAYS, Trajectory
 from qcar_mj.studies.reproduce import CRITERIA, PAPER_TABLES, check_claims, growth_ratio
 
 SCENARIOS = ("paper-1", "paper-2", "paper-3")

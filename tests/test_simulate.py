@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from qcar_mj.analysis.trajectory import CONTRACT_ARRAYS, Trajectory
 from qcar_mj.controllers import OpenLoopForce, PassiveController
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import ConstantDelay
@@ -18,7 +19,6 @@ from qcar_mj.sim.simulate import (
     SimulationInterrupted,
     simulate,
 )
-from qcar_mj.sim.trajectory import CONTRACT_ARRAYS, Trajectory
 from qcar_mj.vehicle import callbacks
 from qcar_mj.vehicle.model import load_vehicle
 

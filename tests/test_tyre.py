@@ -409,7 +409,7 @@ def test_compare_tyres_flags_scenario_3_and_not_scenario_1():
 def test_the_tyre_load_metrics_divide_by_the_plants_static_loads():
     # the metric's W must be the one the unilateral tyre lifts off at, also where the
     # lever-rule shares are wrong (an asymmetric car with bars)
-    from qcar_mj.sim.trajectory import ARRAYS, Trajectory
+    from qcar_mj.analysis.trajectory import ARRAYS, Trajectory
 
     p = _asymmetric_full_car()
     t = np.linspace(0.0, 1.0, 101)

@@ -76,9 +76,9 @@ from typing import Any
 
 import numpy as np
 
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.smc import GAIN_UNITS, SlidingModeController, SmcSettings
 from qcar_mj.inputs.delay import STAGE_TIME_TOL_S, DelayProfile, delay_from_config
-from qcar_mj.sim.trajectory import Trajectory
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
 #: Default threshold on V for the measured settling time (V in mixed units squared:

@@ -119,8 +119,8 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.errors import InputError
-from qcar_mj.sim.trajectory import Trajectory
 
 #: Standard acceleration of gravity g_n (m/s^2): 3rd CGPM (1901), ISO 80000-3.
 STANDARD_GRAVITY_M_PER_S2 = 9.80665

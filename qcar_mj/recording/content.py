@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
-import qcar_mj
+from qcar_mj.version import __version__
 
 #: Metadata sections in the order the context document shows them.
 _CONTEXT_SECTIONS = (
@@ -55,7 +55,7 @@ def context_markdown(
     """The run's static context: versions, model, parameters, road, delay, controller,
     disturbance, settings, any other metadata, and the scenario file."""
     lines = [f"# Run `{run_path}`", "", "## Versions", ""]
-    lines.append(f"- qcar_mj {metadata.get('qcar_mj_version', qcar_mj.__version__)}")
+    lines.append(f"- qcar_mj {metadata.get('qcar_mj_version', __version__)}")
     lines.append(f"- MuJoCo {metadata.get('mujoco_version', mujoco.__version__)}")
     lines.append(f"- rerun-sdk {rr.__version__}")
     shown = {*_VERSION_KEYS, *(key for key, _ in _CONTEXT_SECTIONS)}

@@ -56,7 +56,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
-import qcar_mj
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.errors import InputError, OutputError
 from qcar_mj.inputs.tracks import CornerRoads
 from qcar_mj.outputs import temporary_path
@@ -81,7 +81,7 @@ from qcar_mj.recording.layout import (
 from qcar_mj.recording.scene import RoadDrawing, SceneGeometry, log_static_scene, send_scene
 from qcar_mj.recording.viewer import spawn_viewer
 from qcar_mj.sim.simulate import SimulationError, SimulationInterrupted
-from qcar_mj.sim.trajectory import Trajectory
+from qcar_mj.version import __version__
 
 #: Run paths: parts without '/' or control characters, joined by '/'; each part is made
 #: entity-safe by `entity_part` (spaces and non-ASCII names are fine).
@@ -234,7 +234,7 @@ class Recording:
         self.rerun_stream.send_property(
             "qcar_mj",
             rr.AnyValues(
-                qcar_mj_version=qcar_mj.__version__,
+                qcar_mj_version=__version__,
                 mujoco_version=mujoco.__version__,
                 rerun_version=rr.__version__,
             ),

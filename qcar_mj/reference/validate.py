@@ -38,6 +38,7 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.open_loop import OpenLoopForce, PassiveController
 from qcar_mj.inputs.delay import DelayProfile, NoDelay, SinusoidalDelay
 from qcar_mj.inputs.iso8608 import IsoRoad
@@ -50,7 +51,6 @@ from qcar_mj.reference.multibody import (
 )
 from qcar_mj.reference.quarter_car import REFERENCE_RTOL, replay
 from qcar_mj.sim.simulate import SimSettings, simulate
-from qcar_mj.sim.trajectory import Trajectory
 from qcar_mj.vehicle.description import half_car_of, load_description
 from qcar_mj.vehicle.model import build_vehicle, load_vehicle
 from qcar_mj.vehicle.params import (

@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
-import qcar_mj
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.checks import boolean, choice, integer, positive, text
 from qcar_mj.controllers.base import Controller, Measurement
 from qcar_mj.controllers.linear_model import ordered_product
@@ -37,12 +37,12 @@ from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads, unique_roads
 from qcar_mj.sim import compiled_driver
 from qcar_mj.sim.stepping import CompiledStepper, IntervalStepper
-from qcar_mj.sim.trajectory import Trajectory
 from qcar_mj.vehicle import callbacks, compiled
 from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
 from qcar_mj.vehicle.model import INTEGRATORS, Vehicle
 from qcar_mj.vehicle.params import TYRE_LINEAR
 from qcar_mj.vehicle.plant import Plant
+from qcar_mj.version import __version__
 
 #: The largest run accepted by default (`SimSettings.max_samples`, ``max_steps``): 1000 s
 #: at 1 kHz control (≈ 150 MB of trajectory for a quarter car, 4× for a full car) and
@@ -589,7 +589,7 @@ def _metadata(
 ) -> dict:
     shared = all(p is delays[0] for p in delays)
     return {
-        "qcar_mj_version": qcar_mj.__version__,
+        "qcar_mj_version": __version__,
         "mujoco_version": mujoco.__version__,
         "model": str(vehicle.path),
         "corners": list(vehicle.corner_names),

@@ -12,8 +12,8 @@ import importlib.util
 from collections.abc import Mapping
 from pathlib import Path
 
+from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.outputs import atomic_output
-from qcar_mj.sim.trajectory import Trajectory
 
 #: The paper's figure numbers per scenario, in the order of `PANELS`.
 PAPER_FIGURES = {"paper-1": (2, 3, 4, 5), "paper-2": (7, 8, 9, 10), "paper-3": (11, 12, 13, 14)}

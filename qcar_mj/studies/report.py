@@ -10,7 +10,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-import qcar_mj
 from qcar_mj.controllers.hinf import HInfinityController
 from qcar_mj.errors import OutputError
 from qcar_mj.outputs import write_text
@@ -34,6 +33,7 @@ from qcar_mj.studies.reproduce import (
     short_tables,
     window_bounds,
 )
+from qcar_mj.version import __version__
 
 #: The paper, as far as its text and the publisher's page say (the text we have prints
 #: no authors or venue; the venue is from the publisher's abstract page).
@@ -131,7 +131,7 @@ def write_report(
         "",
         f"The paper: {CITATION}.",
         "",
-        f"qcar_mj {qcar_mj.__version__}, MuJoCo {mujoco.__version__}, Python "
+        f"qcar_mj {__version__}, MuJoCo {mujoco.__version__}, Python "
         f"{platform.python_version()}, {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC.",
         "",
         "## What was run",

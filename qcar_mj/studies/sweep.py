@@ -77,12 +77,12 @@ from typing import Any
 
 import numpy as np
 
-import qcar_mj
 from qcar_mj.checks import check_keys
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.files import MAX_TEXT_BYTES, bundled_or_path, check_readable, read_toml
 from qcar_mj.outputs import atomic_output
 from qcar_mj.scenarios import Scenario, bundled_dir, bundled_scenarios, parse_scenario
+from qcar_mj.version import __version__
 
 __all__ = [
     "BATCH_SIZE_RUNS",
@@ -183,7 +183,7 @@ class SweepSpec:
 
 
 def bundled_sweeps_dir() -> Path:
-    return Path(str(resources.files("qcar_mj") / "sweeps"))
+    return Path(str(resources.files("qcar_mj") / "data" / "sweeps"))
 
 
 def bundled_sweeps() -> tuple[str, ...]:
@@ -525,7 +525,7 @@ def run_description(scenario: Scenario, controller: str) -> dict[str, Any]:
     model_path = resolve_model_path(scenario.model)
     plant = scenario.model_params.replace(**scenario.plant_overrides)
     return _plain({
-        "qcar_mj": qcar_mj.__version__,
+        "qcar_mj": __version__,
         "engine": ENGINE,
         "model": {"file": model_path.name, "sha256": _file_digest(model_path)},
         "plant": plant.flat_dict(),
@@ -930,7 +930,7 @@ def _row(plan: SweepPlan, run: PlannedRun, result: Mapping[str, Any] | None,
     row: dict[str, Any] = {
         "run": run.index, "run_id": run.run_id, "sweep": plan.spec.name,
         "controller": run.controller, "sample": run.sample,
-        "qcar_mj_version": qcar_mj.__version__,
+        "qcar_mj_version": __version__,
     }
     for key in plan.spec.axis_keys:
         value = run.axis_values.get(key)

@@ -28,9 +28,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-import qcar_mj
 from qcar_mj.analysis.metrics import metric_unit
 from qcar_mj.studies.figures import figures_available
+from qcar_mj.version import __version__
 
 #: Verdict colours and order in the figures and tables.
 VERDICTS = ("ok", "growing", "unbounded", "diverged", "failed")
@@ -81,7 +81,7 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
         "",
         spec.description,
         "",
-        f"qcar_mj {qcar_mj.__version__}, MuJoCo {mujoco.__version__}, Python "
+        f"qcar_mj {__version__}, MuJoCo {mujoco.__version__}, Python "
         f"{platform.python_version()}, {now:%Y-%m-%d %H:%M} UTC. Sweep file `{spec.source}`, "
         f"base scenario `{spec.base}`.",
         "",

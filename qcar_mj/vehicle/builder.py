@@ -1,7 +1,7 @@
 """The model builder: an MJCF vehicle (MjSpec) from a vehicle description.
 
 Every bundled model (``models/quarter_car.xml``, ``half_car.xml``, ``full_car.xml``) is
-this builder's output for the description of the same name in ``qcar_mj/vehicles/``
+this builder's output for the description of the same name in ``qcar_mj/data/vehicles/``
 (a test keeps them in sync), and ``qcar-mj model build VEHICLE.toml -o car.xml`` runs it
 on a user's description. The conventions, which `qcar_mj.vehicle.model` reads back:
 

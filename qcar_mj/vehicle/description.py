@@ -2,7 +2,7 @@
 
 A description is what a user writes to get an MJCF model of their own vehicle
 (``qcar-mj model build VEHICLE.toml -o car.xml``, `qcar_mj.vehicle.builder`). The bundled
-models are built from the bundled descriptions in ``qcar_mj/vehicles/``. Keys (SI; x
+models are built from the bundled descriptions in ``qcar_mj/data/vehicles/``. Keys (SI; x
 forward, y left, from the sprung centre of mass; see `qcar_mj.vehicle.params`)::
 
     name = "my_car"                  # the MJCF model name (letters, digits, '_', '-')
@@ -106,7 +106,7 @@ class VehicleDescription:
 
 def bundled_descriptions_dir() -> Path:
     """The folder of the bundled vehicle descriptions."""
-    return Path(str(resources.files("qcar_mj") / "vehicles"))
+    return Path(str(resources.files("qcar_mj") / "data" / "vehicles"))
 
 
 def bundled_descriptions() -> tuple[str, ...]:
@@ -128,7 +128,7 @@ def load_description(name_or_path: str | Path) -> VehicleDescription:
         raise InputError(f"{path.name}: {exc}") from None
     bundled = path.parent.resolve() == bundled_descriptions_dir().resolve()
     return dataclasses.replace(
-        description, source_file=f"qcar_mj/vehicles/{path.name}" if bundled else path.name
+        description, source_file=f"qcar_mj/data/vehicles/{path.name}" if bundled else path.name
     )
 
 

@@ -4,7 +4,7 @@ The paper (shared/seed, section 4) says only that its parameters are "the same a
 reference [32]" and prints none. The quarter-car defaults are the set commonly cited for
 this model, Sun, Gao & Kaynak, IEEE/ASME Trans. Mechatronics 18(3), 2013: a documented
 choice, not the paper's printed values. The half- and full-car sets are documented in
-their vehicle descriptions (``qcar_mj/vehicles/*.toml``). The model files
+their vehicle descriptions (``qcar_mj/data/vehicles/*.toml``). The model files
 (``models/*.xml``) are the source of truth; this module names, checks and overrides the
 values, and derives what the controllers need from them.
 
