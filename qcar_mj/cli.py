@@ -163,8 +163,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if recording is None:
             outcome = run_scenario(scenario, controller, progress=progress)
         else:
-            from qcar_mj.studies.reproduce import run_verdict
-
             stream = recording.stream(run_path, label=controller.name,
                                       scenario_text=scenario.source_text,
                                       roads=scenario.corner_roads())  # fmt: skip
@@ -173,8 +171,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     scenario, controller, on_block=stream.on_block, progress=progress
                 )
                 recording.record_metrics(run_path, outcome.metrics.as_dict())
-                text, level = run_verdict(outcome)
-                stream.close(text, level=level)
+                stream.close(verdict=outcome.verdict)
     except (SimulationError, SimulationInterrupted) as exc:
         # the partial run is kept where asked, and the recording closed with its footer
         if save is not None:
@@ -194,15 +191,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
         for key, value in outcome.metrics.as_dict().items():
             print(f"  {key:<24} {value:12.5g}  {metric_unit(key)}")
         print(f"status: {outcome.status}")
+        print(f"verdict: {outcome.verdict}")
     if save is not None:
         try:
             outcome.trajectory.save(save)
         except OutputError as exc:
             failures.append(str(exc))
     _report(failures)
-    if outcome.diverged:
-        print(f"qcar-mj: {outcome.status}", file=sys.stderr)
+    if outcome.diverged:  # stopped by the divergence bounds: the run could not go on
+        print(f"qcar-mj: {scenario.name} with {outcome.controller}: {outcome.verdict}",
+              file=sys.stderr)  # fmt: skip
         return EXIT_FAILED
+    # a completed run exits 0 whatever its verdict: growing and unbounded are findings
+    # of a test with thresholds of our choice (`qcar_mj.analysis.verdict`), not errors
     return EXIT_FAILED if failures else EXIT_OK
 
 
@@ -310,7 +311,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         format_claims,
         format_tables,
         reproduce,
-        run_verdict,
         tables_markdown,
     )
 
@@ -341,10 +341,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             print(f"  {scenario:<20} {controller:<24} {outcome.status[:50]}  ({elapsed:.1f} s)",
                   file=sys.stderr, flush=True)  # fmt: skip
             return
-        text, level = run_verdict(outcome)
-        recording.mark_stability(f"{scenario}/{controller}", level == "INFO")
+        recording.mark_stability(f"{scenario}/{controller}", outcome.kept_stability)
         recording.record_metrics(f"{scenario}/{controller}", outcome.metrics.as_dict())
-        streams.pop((scenario, controller)).close(text, level=level)
+        streams.pop((scenario, controller)).close(verdict=outcome.verdict)
         print(f"  {scenario:<20} {controller:<8} {outcome.status[:70]}  "
               f"({time.perf_counter() - started:.1f} s)", file=sys.stderr, flush=True)  # fmt: skip
 

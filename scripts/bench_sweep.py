@@ -17,7 +17,7 @@ floor, the Monte Carlo sweep's time, and the batch against the exact single-car 
 3. **Agreement** (``--agreement``): every bundled scenario with every controller, run by
    the batch engine and by the exact driver (`qcar_mj.experiment.run_scenario`): the
    largest relative difference of any metric (a metric that is 0 in both counts 0), and
-   whether the verdicts agree (`qcar_mj.studies.reproduce.stability_label`).
+   whether the verdicts agree (`qcar_mj.analysis.verdict`).
 
 Also: the same N cars as two batches in two threads (``run_batch(..., threads=2)``), the
 wall time on this machine's two cores (and a check that the results are the same).
@@ -45,8 +45,6 @@ import numpy as np
 from qcar_mj.experiment import build_controller, run_scenario
 from qcar_mj.scenarios import bundled_scenarios, load_scenario
 from qcar_mj.sim.batch import BatchRun, run_batch
-from qcar_mj.studies.reproduce import stability_label
-from qcar_mj.studies.sweep import verdict
 from qcar_mj.vehicle.model import resolve_model_path
 
 MASS_RANGE_KG = (500.0, 700.0)
@@ -166,8 +164,8 @@ def agreement() -> list[dict]:
             rows.append({
                 "scenario": name, "controller": controller,
                 "max_relative_difference": _relative(a[worst], b[worst]), "metric": worst,
-                "verdict_single": stability_label(single),
-                "verdict_batch": verdict(batch.diverged, batch.growth_ratio, batch.max_travel_m),
+                "verdict_single": single.verdict.word,
+                "verdict_batch": batch.verdict.word,
             })  # fmt: skip
             print(f"  {name:20s} {controller:8s} {rows[-1]['max_relative_difference']:.2e} "
                   f"({worst}) {rows[-1]['verdict_single']}/{rows[-1]['verdict_batch']}",

@@ -16,7 +16,7 @@ import time
 
 from qcar_mj.experiment import run_scenario
 from qcar_mj.scenarios import load_scenario
-from qcar_mj.studies.reproduce import CONTROLLERS, stability_label
+from qcar_mj.studies.reproduce import CONTROLLERS
 
 SCENARIOS = ("half-bump", "full-bump", "full-one-sided-bump", "full-iso-c")
 
@@ -47,7 +47,7 @@ def main() -> None:
                 f"| {name} | {controller} | {m['rms_heave_acc']:.3g} | {m['rms_pitch_acc']:.3g} | "
                 f"{roll} | {m['rms_weighted_acc']:.3g} | {worst['max_suspension_travel']:.3g} | "
                 f"{worst['peak_tyre_load_ratio']:.3g} | {worst['rms_control']:.4g} | "
-                f"{stability_label(outcome)} | {elapsed:.1f} |",
+                f"{outcome.verdict.word} | {elapsed:.1f} |",
                 flush=True,
             )
 

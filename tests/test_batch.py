@@ -13,7 +13,6 @@ from qcar_mj.experiment import build_controller, run_scenario
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.sim.batch import BatchRun, run_batch
 from qcar_mj.sim.simulate import SimSettings
-from qcar_mj.studies.reproduce import growth_ratio, max_travel_m, stability_label
 
 #: Batch against the exact driver on the paper's delayed bump (the README's table states
 #: the bound measured on every bundled scenario; this is a small batch of it).
@@ -29,14 +28,6 @@ def _run(scenario, controller, **params):
 
 def _relative(a: dict, b: dict) -> float:
     return max(abs(a[k] - b[k]) / max(abs(b[k]), 1e-12) for k in b)
-
-
-def _verdict(outcome) -> str:
-    if outcome.diverged:
-        return "diverged"
-    if outcome.max_travel_m > 0.5:
-        return "unbounded"
-    return "ok" if outcome.growth_ratio <= 1.2 else "growing"
 
 
 def test_a_batch_of_one_is_the_exact_driver_when_the_driver_splits_nothing():
@@ -58,9 +49,9 @@ def test_a_batch_agrees_with_the_exact_driver_under_a_time_varying_delay(control
     batch = run_batch(scenario.model, runs)
     single = run_scenario(scenario, controller)
     assert _relative(batch[0].metrics.as_dict(), single.metrics.as_dict()) < AGREEMENT_RTOL
-    assert math.isclose(batch[0].growth_ratio, growth_ratio(single), rel_tol=AGREEMENT_RTOL)
-    assert batch[0].max_travel_m == pytest.approx(max_travel_m(single), rel=AGREEMENT_RTOL)
-    assert _verdict(batch[0]) == stability_label(single)
+    assert math.isclose(batch[0].growth_ratio, single.growth_ratio, rel_tol=AGREEMENT_RTOL)
+    assert batch[0].max_travel_m == pytest.approx(single.max_travel_m, rel=AGREEMENT_RTOL)
+    assert batch[0].verdict.word == single.verdict.word
     assert batch[0].metrics.as_dict() != batch[1].metrics.as_dict()
 
 
@@ -83,10 +74,12 @@ def test_a_run_does_not_depend_on_its_batch():
     forward = run_batch(scenario.model, runs)
     backward = run_batch(scenario.model, runs[::-1])[::-1]
     alone = run_batch(scenario.model, runs[2:3])
-    for a, b in zip(forward, backward, strict=True):
-        assert a == b  # frozen dataclasses: every metric and field, bit for bit
-    assert alone[0] == forward[2]
-    assert run_batch(scenario.model, runs, threads=2) == forward
+    def fields(results):  # every metric and field, bit for bit
+        return [r.as_json() for r in results]
+
+    assert fields(forward) == fields(backward)
+    assert fields(alone) == fields(forward[2:3])
+    assert fields(run_batch(scenario.model, runs, threads=2)) == fields(forward)
 
 
 def test_a_diverged_replica_is_a_row_and_leaves_the_others_alone():
@@ -96,7 +89,7 @@ def test_a_diverged_replica_is_a_row_and_leaves_the_others_alone():
     healthy = _run(scenario, "lqr")
     healthy_smc = _run(scenario, "smc", m_s=650.0)
     together = run_batch(scenario.model, [healthy_smc, diverging])
-    assert run_batch(scenario.model, [healthy_smc])[0] == together[0]
+    assert run_batch(scenario.model, [healthy_smc])[0].as_json() == together[0].as_json()
     single = run_scenario(dataclasses.replace(scenario, settings=fragile), "smc")
     assert single.diverged and together[1].diverged
     assert together[1].status == single.status
@@ -116,7 +109,7 @@ def test_accumulated_metrics_are_compute_metrics(window):
     assert list(got.as_dict()) == list(expected.as_dict())
     for key, value in expected.as_dict().items():
         assert got[key] == pytest.approx(value, rel=1e-12, abs=1e-300), key
-    assert growth == pytest.approx(growth_ratio(outcome), rel=1e-15)
+    assert growth == pytest.approx(outcome.growth_ratio, rel=1e-15)
 
 
 def test_accumulated_metrics_of_a_diverged_quarter_car():

@@ -120,3 +120,25 @@ def test_view_reports_a_viewer_that_cannot_start(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(viewer, "viewer_executable", lambda: "/bin/false")
     assert main(["view", str(rrd)]) == 1
     assert "exited with status 1" in capsys.readouterr().err
+
+
+def test_run_json_carries_the_verdict_and_the_metrics_units(capsys):
+    """A completed run that loses stability exits 0 with its verdict printed and in --json
+    (growing: H∞ under scenario 2's delay); the units name every metric."""
+    assert main(["run", "paper-2", "--controller", "hinf", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["verdict"] == "growing" and report["diverged"] is False
+    assert report["verdict_figure"].startswith("late/earlier peak deflection ratio ")
+    assert report["growth_ratio"] > 1.2
+    assert set(report["metrics_units"]) == set(report["metrics"])
+    assert report["metrics_units"]["ise_suspension"] == "m^2 s"
+    assert report["metrics_units"]["max_control"] == "N"
+    assert main(["run", "paper-2", "--controller", "hinf"]) == 0
+    out = capsys.readouterr().out
+    assert "verdict: growing (late/earlier peak deflection ratio " in out
+
+
+def test_a_run_that_keeps_stability_says_so(capsys):
+    assert main(["run", "paper-1", "--controller", "lqr", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["verdict"] == "kept stability" and report["status"] == "completed"

@@ -273,7 +273,7 @@ def test_two_processes_writing_the_same_outputs_do_not_corrupt_them(tmp_path):
     saved = Trajectory.load(npz)
     assert len(saved) == 2001 and np.all(np.isfinite(saved.zs))
     assert rerun_verify(rrd).returncode == 0
-    assert status(read_columns(rrd), "/runs/short/smc")[-1][0].startswith("completed")
+    assert status(read_columns(rrd), "/runs/short/smc")[-1][0].startswith("kept stability (")
     assert not _leftovers(tmp_path)
 
 
@@ -290,7 +290,7 @@ def test_spawn_streams_the_run_to_the_viewer(tmp_path, monkeypatch):
     monkeypatch.setattr(st.rr, "GrpcSink", lambda *a, **k: st.rr.FileSink(live))
     assert main(["run", str(_scenario(tmp_path)), "--spawn"]) == 0
     assert isinstance(spawned["recording"], st.rr.RecordingStream)
-    assert status(read_columns(live), "/runs/short/smc")[-1][0].startswith("completed")
+    assert status(read_columns(live), "/runs/short/smc")[-1][0].startswith("kept stability (")
 
 
 def test_spawn_without_a_viewer_is_one_line(tmp_path, monkeypatch, capsys):

@@ -1,15 +1,17 @@
 """The claims checker on constructed tables, and the whole reproduction end to end."""
 
+import dataclasses
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from qcar_mj.analysis.metrics import Metrics, metric_keys
+from qcar_mj.analysis.result import RunResult
 from qcar_mj.analysis.trajectory import ARRAYS, Trajectory
+from qcar_mj.analysis.verdict import growth_ratio
 from qcar_mj.cli import main
-from qcar_mj.studies.reproduce import CRITERIA, PAPER_TABLES, check_claims, growth_ratio
+from qcar_mj.studies.reproduce import CRITERIA, PAPER_TABLES, check_claims
 
 SCENARIOS = ("paper-1", "paper-2", "paper-3")
 
@@ -31,9 +33,11 @@ def _metrics(scale: float, control: float) -> Metrics:
     return Metrics(values)
 
 
-def _outcome(scale=1.0, control=100.0, trajectory=DECAYING, diverged=False):
-    return SimpleNamespace(metrics=_metrics(scale, control), trajectory=trajectory,
-                           diverged=diverged, status="completed")  # fmt: skip
+def _outcome(scale=1.0, control=100.0, trajectory=DECAYING, diverged=False, metrics=None):
+    if diverged:
+        trajectory = dataclasses.replace(trajectory, status="diverged at t = 3 s")
+    return RunResult.of_trajectory(trajectory, metrics or _metrics(scale, control),
+                                   scenario="s", controller="c", diverged=diverged)  # fmt: skip
 
 
 def _paper_like():
@@ -59,24 +63,25 @@ def test_all_claims_hold_on_a_paper_like_table():
 def test_lower_errors_claim_fails_when_one_cell_is_worse():
     outcomes = _paper_like()
     worse = outcomes[("paper-3", "smc")].metrics.replace(itae_tyre=5.0)
-    outcomes[("paper-3", "smc")].metrics = worse
+    outcomes[("paper-3", "smc")] = _outcome(metrics=worse)
     claim = _claims(outcomes)["smc_lower_errors_than_hinf"]
     assert not claim.held and "paper-3 tyre ITAE" in claim.evidence and "23 of 24" in claim.evidence
 
 
 def test_instability_claim_fails_when_hinf_keeps_stability():
     outcomes = _paper_like()
-    outcomes[("paper-2", "hinf")].trajectory = DECAYING
+    outcomes[("paper-2", "hinf")] = _outcome(scale=2.0, control=300.0, trajectory=DECAYING)
     assert not _claims(outcomes)["hinf_unstable_under_delay"].held
-    outcomes[("paper-2", "hinf")].diverged = True  # a divergence counts as lost stability
-    outcomes[("paper-2", "hinf")].status = "diverged at t = 3 s"
+    # a divergence counts as lost stability
+    outcomes[("paper-2", "hinf")] = _outcome(scale=2.0, control=300.0, trajectory=DECAYING,
+                                             diverged=True)  # fmt: skip
     assert _claims(outcomes)["hinf_unstable_under_delay"].held
 
 
 def test_effort_and_delay_claims_fail_when_violated():
     outcomes = _paper_like()
-    outcomes[("paper-1", "smc")].metrics = _metrics(1.0, control=500.0)
-    outcomes[("paper-2", "smc")].metrics = _metrics(1.05, control=100.0)
+    outcomes[("paper-1", "smc")] = _outcome(1.0, control=500.0)
+    outcomes[("paper-2", "smc")] = _outcome(1.05, control=100.0)
     claims = _claims(outcomes)
     assert not claims["smc_less_control_effort"].held
     assert not claims["smc_unchanged_by_delay"].held and "5.00 %" in claims[
@@ -84,28 +89,30 @@ def test_effort_and_delay_claims_fail_when_violated():
 
 
 def test_a_huge_bounded_oscillation_has_not_kept_stability():
-    from qcar_mj.studies.reproduce import kept_stability, stability_label
-
     big = _trajectory(2.0 * np.sin(np.linspace(0, 60, 501)))  # steady, but 2 m of travel
-    outcome = _outcome(trajectory=big)
-    outcome.metrics = outcome.metrics.replace(max_suspension_travel=2.0)
-    assert growth_ratio(outcome) <= 1.2
-    assert not kept_stability(outcome) and stability_label(outcome) == "unbounded"
+    outcome = _outcome(trajectory=big, metrics=_metrics(1.0, 100.0).replace(
+        max_suspension_travel=2.0))  # fmt: skip
+    assert outcome.growth_ratio <= 1.2
+    assert not outcome.kept_stability and outcome.verdict.word == "unbounded"
+    assert str(outcome.verdict) == "unbounded (travel 2 m > 0.5 m)"
 
 
 def test_a_run_status_level_follows_its_stability():
-    from qcar_mj.studies.reproduce import run_verdict
-
-    assert run_verdict(_outcome(trajectory=DECAYING)) == ("completed, kept stability", "INFO")
-    text, level = run_verdict(_outcome(trajectory=GROWING))
-    assert level == "WARN" and text.startswith("completed, growing")
-    assert run_verdict(_outcome(diverged=True))[1] == "ERROR"
+    kept = _outcome(trajectory=DECAYING).verdict
+    assert (kept.word, kept.level) == ("kept stability", "INFO")
+    assert str(kept).startswith("kept stability (late/earlier peak deflection ratio 0.")
+    growing = _outcome(trajectory=GROWING).verdict
+    assert growing.level == "WARN" and str(growing).startswith("growing (late/earlier peak")
+    diverged = _outcome(diverged=True).verdict
+    assert (diverged.word, diverged.level) == ("diverged", "ERROR")
+    assert str(diverged) == "diverged (diverged at t = 3 s)"
 
 
 def test_growth_ratio():
-    assert growth_ratio(_outcome(trajectory=DECAYING)) < 1.0
-    assert growth_ratio(_outcome(trajectory=GROWING)) > 2.0
-    assert growth_ratio(_outcome(diverged=True)) == np.inf
+    assert growth_ratio(DECAYING.suspension_deflection_m) < 1.0
+    assert growth_ratio(GROWING.suspension_deflection_m) > 2.0
+    assert growth_ratio(DECAYING.suspension_deflection_m, diverged=True) == np.inf
+    assert _outcome(diverged=True).growth_ratio == np.inf
 
 
 def test_window_bounds_from_the_paper_tables():
@@ -120,9 +127,10 @@ def test_effort_is_partly_held_when_only_the_peak_is_lower():
     outcomes = _paper_like()
     for s in SCENARIOS:
         m = outcomes[(s, "smc")].metrics
-        outcomes[(s, "smc")].metrics = m.replace(rms_control=500.0, max_control=50.0)
-        h = outcomes[(s, "hinf")].metrics
-        outcomes[(s, "hinf")].metrics = h.replace(max_control=1000.0)
+        outcomes[(s, "smc")] = _outcome(metrics=m.replace(rms_control=500.0, max_control=50.0))
+        h = outcomes[(s, "hinf")]
+        outcomes[(s, "hinf")] = _outcome(metrics=h.metrics.replace(max_control=1000.0),
+                                         trajectory=h.trajectory)  # fmt: skip
     claim = _claims(outcomes)["smc_less_control_effort"]
     assert claim.verdict == "partly held" and not claim.held
 
@@ -215,10 +223,11 @@ def _check_the_study_recording(rrd, result) -> None:
     for scenario in scenarios:
         for controller in CONTROLLERS:
             text, level = status(columns, f"/runs/{scenario}/{controller}")[-1]
-            kept = text.startswith("completed, kept stability:")
+            kept = text.startswith("kept stability (")
             assert (level == "INFO") == kept, text
             # the tables' verdict column says the same as the run's status
-            assert f"| {scenario} {controller} | {'ok' if kept else ''}" in tables, text
+            word = text.split(" (")[0]
+            assert f"| {scenario} {controller} | {word} |" in tables, text
     # (--quick's 2 s windows end before H∞'s growth shows: the WARN and ERROR levels are
     # checked on constructed runs, test_a_run_status_level_follows_its_stability)
     blueprint = read_blueprint(rrd)

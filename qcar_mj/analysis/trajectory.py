@@ -211,6 +211,35 @@ class Trajectory:
             out[_INTERNAL_PREFIX + name] = array[:, 0] if squeeze else array
         return out
 
+    def columns(self) -> dict[str, np.ndarray]:
+        """Every signal as a 1-D array of length n, by column name: the `arrays` names,
+        per-corner ones suffixed ``_<corner>`` when the vehicle has several corners (a
+        quarter car's keep the plain names), the chassis coordinates as they are."""
+        suffixes = [""] if self.n_corners == 1 else [f"_{c}" for c in self.corners]
+        out: dict[str, np.ndarray] = {"t": self.t}
+        for name in CORNER_ARRAYS:
+            array = getattr(self, name)
+            for i, suffix in enumerate(suffixes):
+                out[name + suffix] = array[:, i]
+        if self.n_corners > 1 or self.dofs != ("heave",):
+            for i, dof in enumerate(self.dofs):
+                for suffix, array in zip(_CHASSIS_SUFFIXES, (self.q, self.q_dot, self.q_ddot),
+                                         strict=True):  # fmt: skip
+                    out[dof + suffix] = array[:, i]
+        for name, array in self.internals.items():
+            for i, suffix in enumerate(suffixes):
+                out[_INTERNAL_PREFIX + name + suffix] = array[:, i]
+        return out
+
+    def to_pandas(self):  # -> pandas.DataFrame (pandas is imported only when asked for)
+        """The trajectory as a `pandas.DataFrame`, one row per control instant, indexed by
+        ``t`` (s), with the columns of `columns` (units: `UNITS`)."""
+        import pandas as pd
+
+        columns = self.columns()
+        t = columns.pop("t")
+        return pd.DataFrame(columns, index=pd.Index(t, name="t"))
+
     def save(self, path: str | Path) -> Path:
         """Write a ``.npz`` file (arrays as above plus ``metadata_json``), atomically:
         under a temporary name, renamed when complete (`qcar_mj.outputs`).

@@ -13,8 +13,8 @@ written where and holds the three stored layouts (``layout="single"``, ``"study"
     runs/<run>/controller/<unit>   Scalars: the controller's internals of that unit
     runs/<run>/validation/...      MuJoCo − SciPy differences (positions nm, angles nrad)
     runs/<run>/status              TextLog: "started", and how the run ended, with its
-                                   level (INFO completed and kept stability, WARN growing,
-                                   ERROR unbounded, diverged or stopped)
+                                   level (the run's verdict: INFO kept stability, WARN
+                                   growing, ERROR unbounded, diverged or stopped)
     runs/<run>/context             TextDocument (static): parameters, road, delay, ...
     runs/<run>/metrics             TextDocument (static): the run's metrics with units
     runs/<run>/scene/...           3D (`qcar_mj.recording.scene`)
@@ -57,6 +57,7 @@ import numpy as np
 import rerun as rr
 
 from qcar_mj.analysis.trajectory import Trajectory
+from qcar_mj.analysis.verdict import Verdict
 from qcar_mj.errors import InputError, OutputError
 from qcar_mj.inputs.tracks import CornerRoads
 from qcar_mj.outputs import temporary_path
@@ -829,14 +830,20 @@ class RunStream:
         """`Recording.record_validation` for this run."""
         self.recording.record_validation(self.run_path, differences, t_s)
 
-    def close(self, status: str | None = None, *, level: str | None = None) -> None:
-        """End the run: log how it ended (default: the last block's status) and flush.
+    def close(self, status: str | None = None, *, level: str | None = None,
+              verdict: Verdict | None = None) -> None:  # fmt: skip
+        """End the run: log how it ended and flush.
 
-        ``"completed"`` is logged as INFO unless ``level`` says otherwise (a study marks a
-        completed run that grew WARN and one that left the plausible travel ERROR);
-        anything else (a block still ``"running"``, a failure message) as WARN or ERROR.
+        With ``verdict`` (`qcar_mj.analysis.verdict.Verdict`) the entry is the verdict in
+        its words at its level (INFO kept stability, WARN growing, ERROR the rest).
+        Without, the status (default: the last block's): ``"completed"`` as INFO unless
+        ``level`` says otherwise; anything else (a block still ``"running"``, a failure
+        message) as WARN or ERROR.
         """
         if self._closed:
+            return
+        if verdict is not None:
+            self._finish(f"{verdict}: {self._describe_samples()}", verdict.level)
             return
         status = status or self._last_status or "completed"
         if status.startswith("completed"):

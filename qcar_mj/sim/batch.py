@@ -70,7 +70,8 @@ from qcar_mj.analysis.batch_metrics import (
     tyre_rows,
     weighting_matrices,
 )
-from qcar_mj.analysis.metrics import Metrics
+from qcar_mj.analysis.result import RunResult, max_travel_m
+from qcar_mj.analysis.verdict import judge
 from qcar_mj.controllers.array_laws import LAW_SMC, corner_law, law_of
 from qcar_mj.controllers.base import Controller
 from qcar_mj.errors import InputError
@@ -109,7 +110,6 @@ from qcar_mj.vehicle.params import (
 
 __all__ = [
     "ATTACH_GROUP_SIZE",
-    "BatchOutcome",
     "BatchRun",
     "replica_model",
     "run_batch",
@@ -145,6 +145,7 @@ class BatchRun:
         settings: duration, rates, timestep, integrator, limits and bounds.
         disturbance: F_l on the sprung mass at each corner.
         metrics_window_s: the metrics window, None for the whole run.
+        scenario: the scenario's name, for the result.
     """
 
     params: VehicleParams
@@ -154,34 +155,7 @@ class BatchRun:
     settings: SimSettings
     disturbance: Disturbance = dataclasses.field(default_factory=NoDisturbance)
     metrics_window_s: tuple[float | None, float | None] | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class BatchOutcome:
-    """What one run of a batch gave.
-
-    Attributes:
-        status: ``"completed"`` or the divergence message of the exact driver
-            (``run diverged at t = ... s: zs = ... (bound 10)``).
-        diverged: the run stopped at a divergence.
-        diverged_at_s: when (s), or None.
-        diverged_quantity: which quantity (``zs``, ``zu_dot_fl``, ``u``, ...), or None.
-        metrics: over the run's window, clipped to what the run reached.
-        samples: control instants recorded.
-        growth_ratio: late over earlier peak deflection, as
-            `qcar_mj.studies.reproduce.growth_ratio` computes it (inf if diverged).
-        max_travel_m: the largest suspension travel of any corner over the metrics
-            window (m), `qcar_mj.studies.reproduce.max_travel_m`.
-    """
-
-    status: str
-    diverged: bool
-    diverged_at_s: float | None
-    diverged_quantity: str | None
-    metrics: Metrics
-    samples: int
-    growth_ratio: float
-    max_travel_m: float
+    scenario: str = ""
 
 
 # ----------------------------------------------------------------------------- the model
@@ -592,11 +566,6 @@ def _run_periods(
 # ----------------------------------------------------------------------------- running
 
 
-def _max_travel_m(metrics: Metrics) -> float:
-    """`qcar_mj.studies.reproduce.max_travel_m` of a run's metrics (m)."""
-    return max(v for k, v in metrics.as_dict().items() if k.startswith("max_suspension_travel"))
-
-
 def _key(obj: Road | DelayProfile) -> str:
     return json.dumps(obj.describe(), sort_keys=True, default=repr)
 
@@ -614,7 +583,7 @@ def _check_same(runs: Sequence[BatchRun]) -> SimSettings:
 
 
 def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
-              ) -> list[BatchOutcome]:  # fmt: skip
+              ) -> list[RunResult]:  # fmt: skip
     """Run ``runs`` together as replicas of ``model`` (module docstring).
 
     Args:
@@ -626,7 +595,8 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
             compiled loop releases the GIL); the results are the same whatever the count.
 
     Returns:
-        One outcome per run, in order.
+        One `RunResult` per run, in order (no trajectory: the metrics accumulate as
+        the runs go).
 
     Raises:
         InputError: runs that cannot share a batch, a road, delay, disturbance or
@@ -795,9 +765,12 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
         elif code_r != COMPLETED:
             raise RuntimeError(f"batch: replica {r} neither completed nor diverged")
         growth = growth_ratio_from_row(acc[r], diverged)
-        travel = _max_travel_m(metrics)
-        outcomes.append(BatchOutcome(
-            status=status_text, diverged=diverged, diverged_at_s=at, diverged_quantity=quantity,
-            metrics=metrics, samples=n, growth_ratio=growth, max_travel_m=travel,
+        travel = max_travel_m(metrics)
+        verdict = judge(status=status_text, diverged=diverged, growth_ratio=growth,
+                        max_travel_m=travel)  # fmt: skip
+        outcomes.append(RunResult(
+            scenario=runs[r].scenario, controller=runs[r].controller.name, metrics=metrics,
+            verdict=verdict, status=status_text, samples=n, growth_ratio=growth,
+            max_travel_m=travel, diverged_at_s=at, diverged_quantity=quantity,
         ))  # fmt: skip
     return outcomes

@@ -31,7 +31,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from qcar_mj.analysis.metrics import Metrics, metric_keys
+from qcar_mj.analysis.metrics import metric_keys
+from qcar_mj.analysis.result import RunResult
 from qcar_mj.controllers.hinf_margins import (
     ISSUE_DESIGN_B_F_N_S_PER_M,
     ISSUE_PLANT_M_S_KG,
@@ -96,30 +97,8 @@ QUICK = RangeSettings(
 )
 
 
-@dataclasses.dataclass(frozen=True)
-class RunSummary:
-    """What a claim needs of one run, from a sweep row (or an exact run).
-
-    ``growth`` and ``travel`` are `reproduce.growth_ratio` and the largest suspension
-    travel; ``diverged`` and ``status`` as `RunOutcome`'s.
-    """
-
-    metrics: Metrics
-    diverged: bool
-    status: str
-    growth: float
-    travel: float
-
-    @classmethod
-    def from_row(cls, row: Mapping[str, Any]) -> RunSummary:
-        keys = [k for k in metric_keys(("fl",)) if k in row and row[k] is not None]
-        return cls(
-            metrics=Metrics({k: float(row[k]) for k in keys}),
-            diverged=bool(row["diverged"]),
-            status=str(row["status"]),
-            growth=float(row["growth_ratio"]),
-            travel=float(row["max_travel_m"]),
-        )
+#: The metrics a range row carries (a quarter car's keys).
+SWEEP_METRICS = metric_keys(("fl",))
 
 
 def _vehicle_base(scenario: str) -> dict[str, float]:
@@ -247,20 +226,20 @@ def hinf_variants(runs: RangeRuns) -> list[tuple[float, float, float]]:
 
 
 def variant_outcomes(runs: RangeRuns, variant: tuple[float, float, float]
-                     ) -> dict[tuple[str, str], RunSummary]:  # fmt: skip
+                     ) -> dict[tuple[str, str], RunResult]:  # fmt: skip
     """Runs of one H∞ variant, keyed like `reproduce`'s outcomes: (scenario, controller).
 
     The sliding-mode controller's runs are those of the same plant m_s (nominal spring
     and damper) from the uncertainty sweep.
     """
     _ratio, _b_f, m_s = variant
-    out: dict[tuple[str, str], RunSummary] = {}
+    out: dict[tuple[str, str], RunResult] = {}
     for scenario, rows in runs.hinf.items():
         row = next(r for r in rows if (r["controller.options.hinf.suboptimality"],
                                        r["controller.nominal.b_f"], r["vehicle.m_s"]) == variant)
-        out[(scenario, "hinf")] = RunSummary.from_row(row)
-        out[(scenario, "smc")] = RunSummary.from_row(nominal_row(runs.uncertain[scenario],
-                                                                 "smc", m_s))
+        out[(scenario, "hinf")] = RunResult.from_row(row, SWEEP_METRICS)
+        out[(scenario, "smc")] = RunResult.from_row(
+            nominal_row(runs.uncertain[scenario], "smc", m_s), SWEEP_METRICS)
     return out
 
 

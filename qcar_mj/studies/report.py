@@ -10,6 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from qcar_mj.analysis.verdict import GROWTH_RATIO_LIMIT, PLAUSIBLE_TRAVEL_LIMIT_M
 from qcar_mj.controllers.hinf import HInfinityController
 from qcar_mj.errors import OutputError
 from qcar_mj.outputs import write_text
@@ -49,7 +50,7 @@ def _hinf_delay_lines(reproduction: Reproduction) -> list[str]:
     """The delay-aware H∞ (`hinf-delay`) as designed for each delayed scenario."""
     rows = []
     for (scenario, name), outcome in reproduction.outcomes.items():
-        design = getattr(outcome.controller, "design", None)
+        design = getattr(outcome.controller_object, "design", None)
         if name != "hinf-delay" or design is None or not design.h_max_s:
             continue
         margin = design.delay_margin.delay_s
@@ -179,7 +180,8 @@ def write_report(
         "choice.",
         "",
     ]
-    hinf = next((o.controller for (s, c), o in reproduction.outcomes.items() if c == "hinf"), None)
+    hinf = next((o.controller_object for (s, c), o in reproduction.outcomes.items() if c == "hinf"),
+                None)
     if isinstance(hinf, HInfinityController):
         lines += ["## The H∞ baseline", "", *_hinf_lines(hinf.describe()), ""]
     lines += _hinf_delay_lines(reproduction)
@@ -187,10 +189,12 @@ def write_report(
         f"## Tables 1 and 2 ({reproduction.window_s:g} s windows)",
         "",
         "Each cell: ours / the paper's printed value (the paper has no LQR, skyhook, passive "
-        "or uncertain rows). `status`: ok = kept stability, growing = the peak deflection "
-        "of the run's last fifth exceeds 1.2× that of the fifth before, unbounded = the "
-        "deflection passed 0.5 m (a loose bound for \"went off to infinity\", not the "
-        "0.08 m stroke of the H∞ design), diverged = stopped by the divergence bound.",
+        "or uncertain rows). `status`, the run's verdict: kept stability; growing = the "
+        "peak deflection of the run's last fifth exceeds "
+        f"{GROWTH_RATIO_LIMIT:g}× that of the fifth before; unbounded = the deflection "
+        f"passed {PLAUSIBLE_TRAVEL_LIMIT_M:g} m (a loose bound for \"went off to "
+        "infinity\", not the 0.08 m stroke of the H∞ design); diverged = stopped by the "
+        "divergence bound (thresholds our choice).",
         "",
         format_tables(reproduction),
         "",

@@ -24,11 +24,13 @@ import numpy as np
 
 from qcar_mj.analysis.lyapunov import LyapunovAudit, audit
 from qcar_mj.analysis.metrics import Metrics, compute_metrics
+from qcar_mj.analysis.result import RunResult, max_travel_m
+from qcar_mj.analysis.verdict import KEPT_STABILITY, growth_ratio, judge
 from qcar_mj.controllers.hinf_margins import hinf_margin_table
-from qcar_mj.experiment import RunOutcome, run_scenario
+from qcar_mj.experiment import run_scenario
 from qcar_mj.scenarios import PAPER_SCENARIOS, Scenario, load_scenario
 from qcar_mj.studies import ranges as rng
-from qcar_mj.studies.ranges import RangeRuns, RangeSettings, RunSummary
+from qcar_mj.studies.ranges import SWEEP_METRICS, RangeRuns, RangeSettings
 from qcar_mj.studies.tyre import TyreComparison, compare_tyres
 from qcar_mj.vehicle.params import TYRE_LINEAR
 
@@ -73,17 +75,6 @@ PAPER_TABLES: dict[str, dict[tuple[str, str], tuple[float, float, float, float]]
 #: "Unchanged by the delay": every criterion of the sliding-mode controller within this
 #: relative difference between scenarios 1 and 2 (the paper prints identical values).
 UNCHANGED_RELATIVE_TOLERANCE = 0.01
-#: A run "keeps stability" if it did not diverge and the peak |suspension deflection|
-#: over its final fifth is at most this multiple of the peak over the fifth before it
-#: (a decaying or steady response gives <= 1; a growing oscillation more).
-GROWTH_RATIO_LIMIT = 1.2
-#: ... and its suspension deflection stayed within this (m): a loose bound for "the
-#: states went off to infinity", not a travel limit. (The H∞ design normalises with a
-#: 0.08 m stroke, `DesignLimits`; a real suspension has about ±0.1 m. A run beyond half a
-#: metre has left any suspension, and the model's validity, even if a large limit cycle,
-#: bounded by the cubic spring, no longer grows. Runs between 0.08 m and 0.5 m are "ok"
-#: here but exceed the stroke: the tables give the peak travel.)
-PLAUSIBLE_TRAVEL_LIMIT_M = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -113,7 +104,7 @@ class Claim:
 class Reproduction:
     """Every run of the reproduction, the tables and the claims."""
 
-    outcomes: Mapping[tuple[str, str], RunOutcome]
+    outcomes: Mapping[tuple[str, str], RunResult]
     claims: tuple[Claim, ...]
     audits: Mapping[str, LyapunovAudit] = dataclasses.field(default_factory=dict)
     #: metrics window of the runs (s) and the earlier one, with its metrics and claims
@@ -122,7 +113,7 @@ class Reproduction:
     short_metrics: Mapping[tuple[str, str], Metrics] = dataclasses.field(default_factory=dict)
     short_claims: tuple[Claim, ...] = ()
     #: sliding-mode variants by label ("z4_zu_sign -1", "boundary layer 0.01"): runs and audits
-    variants: Mapping[str, Mapping[str, RunOutcome]] = dataclasses.field(default_factory=dict)
+    variants: Mapping[str, Mapping[str, RunResult]] = dataclasses.field(default_factory=dict)
     variant_audits: Mapping[str, Mapping[str, LyapunovAudit]] = dataclasses.field(
         default_factory=dict)
     #: the claims with the sliding-mode controller built with the sign the proof needs
@@ -149,7 +140,7 @@ class Reproduction:
         return tables_of(self.outcomes)
 
 
-def tables_of(outcomes: Mapping[tuple[str, str], RunOutcome]) -> dict:
+def tables_of(outcomes: Mapping[tuple[str, str], RunResult]) -> dict:
     out: dict = {d: {} for d in DEFLECTIONS}
     for (scenario, controller), outcome in outcomes.items():
         metrics = outcome.metrics.as_dict()
@@ -160,43 +151,10 @@ def tables_of(outcomes: Mapping[tuple[str, str], RunOutcome]) -> dict:
     return out
 
 
-def growth_ratio(outcome: RunOutcome) -> float:
-    """Peak |z_s - z_u| over the run's final fifth over the peak in the fifth before.
-
-    A `qcar_mj.studies.ranges.RunSummary` (a sweep row) carries it already.
-    """
-    if hasattr(outcome, "growth"):
-        return float(outcome.growth)
-    trajectory = outcome.trajectory
-    if outcome.diverged or len(trajectory) < 10:
-        return math.inf
-    n = len(trajectory)
-    deflection = np.abs(trajectory.suspension_deflection_m).max(axis=1)  # worst corner
-    last = deflection[n - n // 5 :].max()
-    before = deflection[n - 2 * (n // 5) : n - n // 5].max()
-    return float(last / before) if before > 0 else (math.inf if last > 0 else 0.0)
-
-
-def max_travel_m(outcome: RunOutcome) -> float:
-    """The largest suspension travel of any corner over the metrics window (m)."""
-    return max(
-        v for k, v in outcome.metrics.as_dict().items() if k.startswith("max_suspension_travel")
-    )
-
-
-def kept_stability(outcome: RunOutcome) -> bool:
-    """Not diverged, not growing, and the deflection within `PLAUSIBLE_TRAVEL_LIMIT_M`."""
-    return (
-        not outcome.diverged
-        and growth_ratio(outcome) <= GROWTH_RATIO_LIMIT
-        and max_travel_m(outcome) <= PLAUSIBLE_TRAVEL_LIMIT_M
-    )
-
-
-def audit_smc_runs(outcomes: Mapping[tuple[str, str], RunOutcome]) -> dict[str, LyapunovAudit]:
+def audit_smc_runs(outcomes: Mapping[tuple[str, str], RunResult]) -> dict[str, LyapunovAudit]:
     """The Lyapunov audit of every sliding-mode run, by scenario."""
     return {
-        scenario: audit(outcome.trajectory, outcome.plant_params, outcome.controller)
+        scenario: audit(outcome.trajectory, outcome.plant_params, outcome.controller_object)
         for (scenario, controller), outcome in outcomes.items()
         if controller == "smc"
     }
@@ -278,7 +236,7 @@ def _finite_time_claim(audits: Mapping[str, LyapunovAudit], scenarios: Sequence[
 
 
 def check_claims(
-    outcomes: Mapping[tuple[str, str], RunOutcome],
+    outcomes: Mapping[tuple[str, str], RunResult],
     scenarios: Sequence[str] = PAPER_SCENARIOS,
     audits: Mapping[str, LyapunovAudit] | None = None,
     hinf_variants: Sequence[str] = ("hinf",),
@@ -289,7 +247,7 @@ def check_claims(
     finite-time stability; without them it is not checked. ``hinf_variants``: the H∞
     designs to compare against (each must have runs in ``outcomes``; the first gives
     the claims their plain keys, the others add ``<key>_vs_<name>`` claims). Runs may be
-    `RunOutcome` or `qcar_mj.studies.ranges.RunSummary` (a sweep row).
+    `RunResult` of exact runs or of a sweep's rows (`RunResult.from_row`).
     """
     tables = tables_of(outcomes)
     claims = []
@@ -317,15 +275,15 @@ def check_claims(
         s + UNCERTAIN_SUFFIX for s in scenarios if (s + UNCERTAIN_SUFFIX, "smc") in outcomes
     ]
     if uncertain:
-        kept = {s: kept_stability(outcomes[(s, "smc")]) for s in uncertain}
+        kept = {s: outcomes[(s, "smc")].kept_stability for s in uncertain}
         others = sorted({c for (s, c) in outcomes if s in uncertain and c != "smc"})
-        also = [c for c in others if all(kept_stability(outcomes[(s, c)]) for s in uncertain)]
+        also = [c for c in others if all(outcomes[(s, c)].kept_stability for s in uncertain)]
         claims.append(Claim(
             "smc_robust_to_mass_uncertainty",
             "The sliding-mode controller keeps the suspension stable despite model "
             "uncertainty (plant m_s = 700 kg, controller nominal 600 kg).",
             all(kept.values()),
-            "; ".join(f"{s}: {_stability_text(outcomes[(s, 'smc')])}" for s in uncertain)
+            "; ".join(f"{s}: {outcomes[(s, 'smc')].verdict}" for s in uncertain)
             + (f". Does not discriminate: {', '.join(also)} also keep stability in all of them"
                if also else ""),
         ))  # fmt: skip
@@ -347,13 +305,13 @@ def _hinf_claims(outcomes, tables, scenarios, hinf, suffix, label) -> list[Claim
     ))  # fmt: skip
 
     smc2, hinf2 = outcomes[(scenarios[1], "smc")], outcomes[(scenarios[1], hinf)]
-    hinf_lost, smc_kept = not kept_stability(hinf2), kept_stability(smc2)
+    hinf_lost, smc_kept = not hinf2.kept_stability, smc2.kept_stability
     claims.append(Claim(
         "hinf_unstable_under_delay" + suffix,
         f"Under the time-varying delay of scenario 2, {label} loses stability (its states tend "
         "to infinity) while the sliding-mode controller does not (Figures 7-10).",
         hinf_lost and smc_kept,
-        f"{hinf}: {_stability_text(hinf2)}; smc: {_stability_text(smc2)}",
+        f"{hinf}: {hinf2.verdict}; smc: {smc2.verdict}",
     ))  # fmt: skip
 
     effort = []
@@ -376,29 +334,6 @@ def _hinf_claims(outcomes, tables, scenarios, hinf, suffix, label) -> list[Claim
     return claims
 
 
-def stability_label(outcome: RunOutcome) -> str:
-    """One word for tables: ok, growing, unbounded (beyond the travel limit), diverged."""
-    if outcome.diverged:
-        return "diverged"
-    if max_travel_m(outcome) > PLAUSIBLE_TRAVEL_LIMIT_M:
-        return "unbounded"
-    return "ok" if growth_ratio(outcome) <= GROWTH_RATIO_LIMIT else "growing"
-
-
-def _stability_text(outcome: RunOutcome) -> str:
-    if outcome.diverged:
-        return outcome.status
-    ratio = growth_ratio(outcome)
-    travel = max_travel_m(outcome)
-    if travel > PLAUSIBLE_TRAVEL_LIMIT_M:
-        verdict = f"lost stability (deflection {travel:.3g} m > {PLAUSIBLE_TRAVEL_LIMIT_M:g} m)"
-    elif ratio > GROWTH_RATIO_LIMIT:
-        verdict = "growing"
-    else:
-        verdict = "kept stability"
-    return f"{verdict} (late/earlier peak deflection ratio {ratio:.3g})"
-
-
 def with_duration(scenario: Scenario, duration_s: float, **options: dict) -> Scenario:
     """The scenario run for ``duration_s`` (whole run as metrics window), with
     ``options`` replacing controller option tables (``smc={"z4_zu_sign": -1}``)."""
@@ -410,14 +345,21 @@ def with_duration(scenario: Scenario, duration_s: float, **options: dict) -> Sce
     )  # fmt: skip
 
 
-def short_summary(outcome: RunOutcome, end_s: float) -> RunSummary:
-    """The run cut at ``end_s``: its metrics over [0, end_s] and its growth ratio there."""
+def short_summary(outcome: RunResult, end_s: float) -> RunResult:
+    """The run cut at ``end_s``: its metrics over [0, end_s], its growth ratio there (inf
+    if the whole run diverged) and its verdict."""
     n = int(np.searchsorted(outcome.trajectory.t, end_s + 1e-9, side="right"))
     cut = outcome.trajectory.take(slice(0, n))
     metrics = compute_metrics(outcome.trajectory, outcome.plant_params, (None, end_s))
-    view = dataclasses.replace(outcome, trajectory=cut, metrics=metrics)
-    return RunSummary(metrics, outcome.diverged and len(cut) == len(outcome.trajectory),
-                      outcome.status, growth_ratio(view), max_travel_m(view))  # fmt: skip
+    diverged = outcome.diverged and len(cut) == len(outcome.trajectory)
+    ratio = growth_ratio(cut.suspension_deflection_m, outcome.diverged)
+    travel = max_travel_m(metrics)
+    verdict = judge(status=outcome.status, diverged=diverged, growth_ratio=ratio,
+                    max_travel_m=travel)  # fmt: skip
+    return dataclasses.replace(
+        outcome, metrics=metrics, verdict=verdict, samples=len(cut), growth_ratio=ratio,
+        max_travel_m=travel, trajectory=cut,
+    )  # fmt: skip
 
 
 def available_hinf_variants(names: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -435,7 +377,7 @@ def reproduce(
     controllers: Sequence[str] = CONTROLLERS,
     *,
     uncertain: bool = True,
-    progress: Callable[[str, str, RunOutcome], None] | None = None,
+    progress: Callable[[str, str, RunResult], None] | None = None,
     on_run: Callable[[Scenario, str], Callable | None] | None = None,
     window_s: float = WINDOW_S,
     short_window_s: float | None = SHORT_WINDOW_S,
@@ -462,7 +404,7 @@ def reproduce(
     hinf_names, notes = available_hinf_variants(hinf_variants)
     controllers = tuple(controllers) + tuple(n for n in hinf_names if n not in controllers)
     names = list(scenarios) + ([s + UNCERTAIN_SUFFIX for s in scenarios] if uncertain else [])
-    outcomes: dict[tuple[str, str], RunOutcome] = {}
+    outcomes: dict[tuple[str, str], RunResult] = {}
     for name in names:
         scenario = with_duration(load_scenario(name), window_s)
         for controller in controllers:
@@ -480,7 +422,7 @@ def reproduce(
         short_metrics = {k: v.metrics for k, v in summaries.items()}
         short_claims = check_claims(summaries, scenarios, None, hinf_names)
 
-    smc_variants: dict[str, dict[str, RunOutcome]] = {}
+    smc_variants: dict[str, dict[str, RunResult]] = {}
     variant_audits: dict[str, dict[str, LyapunovAudit]] = {}
     z4_claims: tuple[Claim, ...] = ()
     if variants:
@@ -496,7 +438,7 @@ def reproduce(
                     progress(name, f"smc ({label})", runs[name])
             smc_variants[label] = runs
             variant_audits[label] = {
-                s: audit(o.trajectory, o.plant_params, o.controller) for s, o in runs.items()
+                s: audit(o.trajectory, o.plant_params, o.controller_object) for s, o in runs.items()
             }
         flipped = dict(outcomes)
         flipped.update({(s, "smc"): o for s, o in smc_variants["z4_zu_sign -1"].items()})
@@ -509,7 +451,7 @@ def reproduce(
         claims = attach_ranges(claims, range_runs, scenarios, outcomes, smc_variants,
                                variant_audits, short_claims)  # fmt: skip
         if range_runs.set_b:
-            rows = {(s, r["controller"]): RunSummary.from_row(r)
+            rows = {(s, r["controller"]): RunResult.from_row(r, SWEEP_METRICS)
                     for s, rs in range_runs.set_b.items() for r in rs}  # fmt: skip
             set_b_claims = check_claims(rows, scenarios)
     tyre_comparisons: tuple[TyreComparison, ...] = ()
@@ -553,7 +495,7 @@ def hinf_variant_table(runs: RangeRuns, scenarios: Sequence[str]) -> list[dict]:
         out.append({
             "gamma_ratio": ratio, "design_b_f": b_f, "plant_m_s": m_s,
             "delay_margin_s": margin if math.isfinite(margin) else None,
-            "hinf_scenario2": stability_label(two), "hinf_scenario2_growth": growth_ratio(two),
+            "hinf_scenario2": two.verdict.word, "hinf_scenario2_growth": two.growth_ratio,
             "smc_wins": wins, "comparisons": len(error_comparisons(tables, scenarios)),
             "verdicts": {k: c.verdict for k, c in claims.items()
                          if k in ("smc_lower_errors_than_hinf", "hinf_unstable_under_delay",
@@ -651,7 +593,7 @@ def attach_ranges(claims, runs, scenarios, outcomes, smc_variants, variant_audit
             if claim.key == "smc_lower_errors_than_hinf":
                 wins = [r["smc_wins"] for r in table]
                 extra.append(f"smc wins {min(wins)}–{max(wins)} of {table[0]['comparisons']}")
-                stable = [r for r in table if r["hinf_scenario2"] == "ok"]
+                stable = [r for r in table if r["hinf_scenario2"] == KEPT_STABILITY]
                 if stable:
                     w = [r["smc_wins"] for r in stable]
                     extra.append(f"against the designs that keep stability in scenario 2: "
@@ -689,8 +631,8 @@ def attach_ranges(claims, runs, scenarios, outcomes, smc_variants, variant_audit
                 for h, v in effect["constant_delay"].items()))  # fmt: skip
             held_masses = []
             for m_s in sorted({r["vehicle.m_s"] for r in runs.uncertain[scenarios[0]]}):
-                pair = {(s, "smc"): RunSummary.from_row(rng.nominal_row(runs.uncertain[s], "smc",
-                                                                         m_s))
+                pair = {(s, "smc"): RunResult.from_row(
+                    rng.nominal_row(runs.uncertain[s], "smc", m_s), SWEEP_METRICS)
                         for s in scenarios[:2]}  # fmt: skip
                 changes = delay_changes(tables_of(pair), scenarios[0], scenarios[1])
                 held_masses.append(all(v <= UNCHANGED_RELATIVE_TOLERANCE
@@ -728,22 +670,6 @@ def attach_ranges(claims, runs, scenarios, outcomes, smc_variants, variant_audit
     return tuple(out)
 
 
-def run_verdict(outcome: RunOutcome) -> tuple[str, str]:
-    """How a run ended, for its status entry: (text, level), level INFO when it kept
-    stability, WARN when its oscillation grows, ERROR when unbounded or diverged."""
-    label = stability_label(outcome)
-    if label == "ok":
-        return "completed, kept stability", "INFO"
-    if label == "growing":
-        return f"completed, growing (ratio {growth_ratio(outcome):.3g})", "WARN"
-    if label == "unbounded":
-        return (
-            f"completed, unbounded (travel {max_travel_m(outcome):.3g} m > "
-            f"{PLAUSIBLE_TRAVEL_LIMIT_M:g} m)"
-        ), "ERROR"
-    return outcome.status, "ERROR"
-
-
 def tables_markdown(reproduction: Reproduction) -> str:
     """Our Tables 1 and 2 beside the paper's, narrow enough for a half-width view: one
     row per scenario and controller, each cell "ours / paper's" (3 digits)."""
@@ -752,7 +678,7 @@ def tables_markdown(reproduction: Reproduction) -> str:
         "# Tables 1 and 2: ours / the paper's",
         "",
         "ISE (m²s), ITSE (m²s²), IAE (m s), ITAE (m s²); the paper prints only the SMC "
-        "and H∞ rows. Verdict: ok, growing, unbounded or diverged (the run's status).",
+        "and H∞ rows. Verdict: the run's (kept stability, growing, unbounded, diverged).",
     ]
     for number, deflection in ((1, "suspension"), (2, "tyre")):
         lines += [
@@ -772,7 +698,7 @@ def tables_markdown(reproduction: Reproduction) -> str:
                     f"{ours[c]:.3g}" + ("" if paper is None else f" / {paper[i]:.3g}")
                     for i, c in enumerate(CRITERIA)
                 ]
-                verdict = stability_label(reproduction.outcomes[(scenario, controller)])
+                verdict = reproduction.outcomes[(scenario, controller)].verdict.word
                 lines.append(f"| {scenario} {controller} | {verdict} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -850,7 +776,7 @@ def format_tables(reproduction: Reproduction) -> str:
                     for i, c in enumerate(CRITERIA)
                 ]
                 outcome = reproduction.outcomes[(scenario, controller)]
-                status = stability_label(outcome)
+                status = outcome.verdict.word
                 lines.append(
                     f"| {controller} | {scenario} | " + " | ".join(cells) + f" | {status} |"
                 )

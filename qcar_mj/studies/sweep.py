@@ -77,6 +77,7 @@ from typing import Any
 
 import numpy as np
 
+from qcar_mj.analysis.verdict import KEPT_STABILITY, STOPPED
 from qcar_mj.checks import check_keys
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.files import MAX_TEXT_BYTES, bundled_or_path, check_readable, read_toml
@@ -93,7 +94,6 @@ __all__ = [
     "load_sweep",
     "plan_sweep",
     "run_sweep",
-    "verdict",
 ]
 
 #: Runs per batch unless the sweep says otherwise: our choice. A batch amortises the
@@ -729,23 +729,12 @@ def run_job(job: BatchJob) -> list[dict[str, Any]]:
     outcomes = run_batch(job.model, list(job.runs))
     cpu = (time.process_time() - cpu0) / max(1, len(outcomes))  # the worker's CPU, per run
     return [{
-        "status": o.status, "diverged": o.diverged,
+        "status": o.status, "verdict": o.verdict.word, "diverged": o.diverged,
         "diverged_at_s": o.diverged_at_s,
         "diverged_quantity": o.diverged_quantity or "", "growth_ratio": o.growth_ratio,
         "max_travel_m": o.max_travel_m, "samples": o.samples, "metrics": o.metrics.as_dict(),
         "worker_cpu_s": cpu,
     } for o in outcomes]  # fmt: skip
-
-
-def verdict(diverged: bool, growth_ratio: float, max_travel_m: float) -> str:
-    """`qcar_mj.studies.reproduce.stability_label` from its three inputs (its constants)."""
-    from qcar_mj.studies.reproduce import GROWTH_RATIO_LIMIT, PLAUSIBLE_TRAVEL_LIMIT_M
-
-    if diverged:
-        return "diverged"
-    if max_travel_m > PLAUSIBLE_TRAVEL_LIMIT_M:
-        return "unbounded"
-    return "ok" if growth_ratio <= GROWTH_RATIO_LIMIT else "growing"
 
 
 def _jobs(plan: SweepPlan, todo: Sequence[PlannedRun], batch_size: int,
@@ -936,14 +925,13 @@ def _row(plan: SweepPlan, run: PlannedRun, result: Mapping[str, Any] | None,
         value = run.axis_values.get(key)
         row[key] = json.dumps(value, sort_keys=True) if isinstance(value, dict | list) else value
     if result is None:
-        row.update(status=f"failed: {error}", verdict="failed", kept_stability=False,
+        row.update(status=f"failed: {error}", verdict=STOPPED, kept_stability=False,
                    diverged=False, diverged_at_s=None, diverged_quantity="",
                    growth_ratio=math.nan, max_travel_m=math.nan, samples=0, failed=True,
                    error=error)  # fmt: skip
         return row
-    label = verdict(result["diverged"], result["growth_ratio"], result["max_travel_m"])
     row.update({k: v for k, v in result.items() if k not in ("metrics", "worker_cpu_s")})
-    row.update(verdict=label, kept_stability=label == "ok", failed=False, error="")
+    row.update(kept_stability=result["verdict"] == KEPT_STABILITY, failed=False, error="")
     row.update(result["metrics"])
     return row
 

@@ -29,13 +29,20 @@ import mujoco
 import numpy as np
 
 from qcar_mj.analysis.metrics import metric_unit
+from qcar_mj.analysis.verdict import (
+    DIVERGED,
+    GROWING,
+    KEPT_STABILITY,
+    STOPPED,
+    UNBOUNDED,
+    VERDICTS,
+)
 from qcar_mj.studies.figures import figures_available
 from qcar_mj.version import __version__
 
 #: Verdict colours and order in the figures and tables.
-VERDICTS = ("ok", "growing", "unbounded", "diverged", "failed")
-VERDICT_COLOURS = {"ok": "#2e7d32", "growing": "#f9a825", "unbounded": "#c62828",
-                   "diverged": "#212121", "failed": "#9e9e9e"}  # fmt: skip
+VERDICT_COLOURS = {KEPT_STABILITY: "#2e7d32", GROWING: "#f9a825", UNBOUNDED: "#c62828",
+                   DIVERGED: "#212121", STOPPED: "#9e9e9e"}  # fmt: skip
 #: Fewest runs per controller for a rank correlation to be shown.
 MIN_RUNS_FOR_CORRELATION = 8
 FIGURES = "figures"
@@ -62,7 +69,7 @@ def _margin(rows: Sequence[Mapping[str, Any]], key: str) -> float | None:
     values = sorted({r[key] for r in rows})
     best = None
     for value in values:
-        if all(r["verdict"] == "ok" for r in rows if r[key] == value):
+        if all(r["verdict"] == KEPT_STABILITY for r in rows if r[key] == value):
             best = value
         else:
             break
@@ -122,11 +129,11 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
         lines += ["", "## Stability map", ""]
         if len(spec.map_axes) == 1:
             key = spec.map_axes[0]
-            lines += [f"Largest `{key}` up to which every run kept stability (verdict ok):", "",
+            lines += [f"Largest `{key}` up to which every run kept stability:", "",
                       "| controller | margin | first value that did not |", "|---|---:|---:|"]
             for c in controllers:
                 margin = _margin(groups[c], key)
-                later = sorted(r[key] for r in groups[c] if r["verdict"] != "ok"
+                later = sorted(r[key] for r in groups[c] if r["verdict"] != KEPT_STABILITY
                                and (margin is None or r[key] > margin))  # fmt: skip
                 failed_at = (f"{_fmt(later[0])} ({_verdict_at(groups[c], key, later[0])})"
                              if later else "—")  # fmt: skip
@@ -153,7 +160,7 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
                   "| controller | metric | unit | median | 5 % | 95 % | min | max |",
                   "|---|---|---|---:|---:|---:|---:|---:|"]  # fmt: skip
         for c in controllers:
-            stable = [r for r in groups[c] if r["verdict"] == "ok"]
+            stable = [r for r in groups[c] if r["verdict"] == KEPT_STABILITY]
             for m in spec.metrics:
                 values = np.array([r[m] for r in stable if r.get(m) is not None], dtype=float)
                 if values.size == 0:
@@ -177,7 +184,7 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
 
 
 def _verdict_at(rows, key, value) -> str:
-    verdicts = sorted({r["verdict"] for r in rows if r[key] == value} - {"ok"})
+    verdicts = sorted({r["verdict"] for r in rows if r[key] == value} - {KEPT_STABILITY})
     return ", ".join(verdicts)
 
 
@@ -198,7 +205,7 @@ def _sensitivity(spec, groups, axes: Sequence[str]) -> list[str]:
              "| controller | axis | " + " | ".join(spec.metrics) + " |",
              "|---|---|" + "---:|" * len(spec.metrics)]  # fmt: skip
     for c, rows in groups.items():
-        stable = [r for r in rows if r["verdict"] == "ok"]
+        stable = [r for r in rows if r["verdict"] == KEPT_STABILITY]
         for axis in axes:
             cells = []
             for m in spec.metrics:
@@ -303,7 +310,7 @@ def _distribution_figure(spec, groups, out_dir: Path) -> list[str]:
                              squeeze=False)  # fmt: skip
     controllers = list(groups)
     for ax, m in zip(axes[0], spec.metrics, strict=True):
-        data = [[r[m] for r in groups[c] if r["verdict"] == "ok" and r.get(m) is not None]
+        data = [[r[m] for r in groups[c] if r["verdict"] == KEPT_STABILITY and r.get(m) is not None]
                 for c in controllers]  # fmt: skip
         ax.boxplot([d if d else [np.nan] for d in data], tick_labels=controllers, showfliers=True,
                    flierprops={"markersize": 2})  # fmt: skip

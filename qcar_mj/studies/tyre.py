@@ -17,7 +17,8 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 
-from qcar_mj.experiment import RunOutcome, run_scenario
+from qcar_mj.analysis.result import RunResult
+from qcar_mj.experiment import run_scenario
 from qcar_mj.scenarios import Scenario
 from qcar_mj.vehicle.params import TYRE_LINEAR, TYRE_MODELS, TYRE_UNILATERAL
 
@@ -89,7 +90,7 @@ def _tyre_run(scenario: Scenario, controller: str, tyre: str) -> tuple[TyreRun, 
     return _summary(run_scenario(with_tyre(scenario, tyre), controller), tyre)
 
 
-def _summary(outcome: RunOutcome, tyre: str) -> tuple[TyreRun, dict]:
+def _summary(outcome: RunResult, tyre: str) -> tuple[TyreRun, dict]:
     """The `TyreRun` of one outcome, and its static tyre loads per corner (N)."""
     values = outcome.metrics.as_dict()
     corners = outcome.plant_params.corner_names
@@ -109,7 +110,7 @@ def _summary(outcome: RunOutcome, tyre: str) -> tuple[TyreRun, dict]:
 def compare_tyres(
     scenario: Scenario,
     controllers: Sequence[str],
-    linear: Mapping[str, RunOutcome] | None = None,
+    linear: Mapping[str, RunResult] | None = None,
 ) -> tuple[TyreComparison, ...]:
     """Run ``scenario`` with each controller under the linear and the unilateral tyre.
 
