@@ -23,6 +23,7 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from qcar_mj.controllers.registry import CONTROLLER_NAMES, entries
 from qcar_mj.errors import InputError, OutputError, ViewerError
 from qcar_mj.inputs.files import shown
 from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
@@ -145,7 +146,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_output(args.rrd, "--rrd", "recording file", ".rrd")
     scenario = load_scenario(args.scenario)
     if args.controller is not None and not args.controller.strip():
-        raise InputError("--controller: an empty name (smc, hinf, lqr, skyhook or passive)")
+        raise InputError(f"--controller: an empty name ({', '.join(CONTROLLER_NAMES)}, or "
+                         "FILE.py:ClassName)")  # fmt: skip
     try:
         controller = build_controller(scenario, args.controller)
     except InputError as exc:
@@ -487,6 +489,15 @@ def _exaggerate_option(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
 
 
+def _controllers_epilog() -> str:
+    """The registry's controllers, one line each (`qcar_mj.controllers.registry`)."""
+    width = max(len(e.name) for e in entries())
+    lines = [f"  {e.name:<{width}}  {e.description}" for e in entries()]
+    return ("controllers (--controller NAME):\n" + "\n".join(lines)
+            + f"\n  {'FILE.py:Class':<{width}}  a class of your own in a Python file (the "
+            "Controller protocol: see the README)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="qcar-mj",
@@ -501,10 +512,12 @@ def build_parser() -> argparse.ArgumentParser:
     _exaggerate_option(validate)
     validate.set_defaults(func=_cmd_validate)
 
-    run = sub.add_parser("run", help="run one scenario with one controller")
+    run = sub.add_parser("run", help="run one scenario with one controller",
+                         epilog=_controllers_epilog(),
+                         formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     run.add_argument("scenario", help="a bundled scenario name (paper-1, ...) or a .toml path")
-    run.add_argument("--controller", help="smc, hinf, lqr, skyhook or passive "
-                     "(default: the scenario's)")  # fmt: skip
+    run.add_argument("--controller", metavar="NAME", help="a controller listed below or "
+                     "FILE.py:ClassName (default: the scenario's)")  # fmt: skip
     run.add_argument("--rrd", metavar="FILE", help="write a Rerun recording")
     run.add_argument("--spawn", action="store_true", help="stream to a live Rerun viewer")
     _exaggerate_option(run)

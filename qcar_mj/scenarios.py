@@ -54,21 +54,27 @@ Every unknown table or key, and every bad value, is an `InputError` naming it.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from qcar_mj.checks import check_keys, finite, subtable, text
-from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS, make_controller
+from qcar_mj.controllers.registry import (
+    CONTROLLER_NAMES,
+    FILE_SEPARATOR,
+    OPTIONS,
+    is_file_reference,
+    make_controller,
+)
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile, NoDelay, delay_from_config
 from qcar_mj.inputs.files import bundled_or_path, read_toml
 from qcar_mj.inputs.road_config import tracks_from_config
-from qcar_mj.inputs.roads import Road
+from qcar_mj.inputs.roads import FlatRoad, Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads
-from qcar_mj.sim.simulate import SimSettings
-from qcar_mj.vehicle.forces import Disturbance, NoDisturbance, disturbance_from_config
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance, disturbance_from_config
 from qcar_mj.vehicle.model import Vehicle, load_vehicle, resolve_model_path
 from qcar_mj.vehicle.params import VehicleParams, parse_overrides
 
@@ -133,6 +139,92 @@ class Scenario:
     def options_for(self, controller: str) -> dict[str, Any]:
         """The ``[controller.options.<name>]`` table of one controller (may be empty)."""
         return dict(self.controller_options.get(controller, {}))
+
+
+def make_scenario(
+    name: str = "scenario",
+    *,
+    vehicle: str | Path = "quarter_car",
+    overrides: Mapping[str, Any] | None = None,
+    road: Road | Tracks | None = None,
+    delay: DelayProfile | Sequence[DelayProfile] | None = None,
+    controller: str = "smc",
+    delay_estimate: DelayProfile | Sequence[DelayProfile] | str = "true",
+    nominal: Mapping[str, Any] | None = None,
+    controller_options: Mapping[str, Mapping[str, Any]] | None = None,
+    disturbance: Disturbance | None = None,
+    settings: SimSettings | None = None,
+    metrics_window_s: tuple[float, float] | None = None,
+    description: str = "",
+) -> Scenario:
+    """A scenario from Python objects: what a scenario file says, with the same checks.
+
+    Args:
+        name: the scenario's name (it names the run in results and recordings).
+        vehicle: a bundled model name (``quarter_car``, ``half_car``, ``full_car``) or an
+            MJCF path (a vehicle of your own: `qcar_mj.vehicle.builder.write_model`).
+        overrides: plant parameter overrides (the ``[vehicle]`` keys: ``m_s``, ``k_s1``,
+            ``k_s1_fl``, ``tyre``, ...; `qcar_mj.vehicle.params`).
+        road: one profile for every track, or `Tracks` (flat by default).
+        delay: the actuator delay: one profile for every corner or one per corner (none
+            by default).
+        controller: the scenario's controller: a registered name or ``FILE.py:Class``.
+        delay_estimate: the controllers' ĥ: ``"true"`` (the plant's), ``"none"``, or
+            profiles.
+        nominal: the controllers' nominal model: overrides of the model file's values.
+        controller_options: options per controller name.
+        disturbance: F_l on the sprung mass (none by default).
+        settings: duration, rates, timestep, integrator, limits (`SimSettings`).
+        metrics_window_s: (start, end) of the metrics (s); the whole run by default.
+
+    Raises:
+        InputError: a bad value, naming it (as for a scenario file).
+    """
+    model = str(vehicle)
+    resolve_model_path(model)
+    model_params = load_vehicle(model).params
+    plant_overrides = dict(overrides or {})
+    model_params.replace(**plant_overrides)  # names a bad key here
+    corners = model_params.corner_names
+    tracks = road if isinstance(road, Tracks) else Tracks(road if road is not None else FlatRoad())
+    corner_roads(tracks, model_params.corners)
+    delays = _profiles("delay", delay, len(corners))
+    if isinstance(delay_estimate, str):
+        if delay_estimate not in ("true", "none"):
+            raise InputError(f'delay_estimate must be "true", "none" or profiles, got '
+                             f"{delay_estimate!r}")  # fmt: skip
+        estimates = delays if delay_estimate == "true" else (NoDelay(),) * len(corners)
+    else:
+        estimates = _profiles("delay_estimate", delay_estimate, len(corners))
+    nominal_overrides = dict(nominal or {})
+    nominal_params = model_params.replace(**nominal_overrides)
+    options = {k: dict(v) for k, v in (controller_options or {}).items()}
+    settings = settings or SimSettings()
+    settings.check_steps(settings.timestep_s or float(load_vehicle(model).model.opt.timestep))
+    if metrics_window_s is not None:
+        metrics_window_s = _metrics_window(list(metrics_window_s), settings.duration_s)
+    for key in {controller, *options}:
+        make_controller(key, nominal_params, estimates, options.get(key, {}))
+    return Scenario(
+        name=name, description=description, model=model, plant_overrides=plant_overrides,
+        disturbance=disturbance if disturbance is not None else NoDisturbance(),
+        tracks=tracks, delays=delays, controller=controller, delay_estimates=estimates,
+        nominal_overrides=nominal_overrides, controller_options=options, settings=settings,
+        metrics_window_s=metrics_window_s, source_text="", source_path="",
+        model_params=model_params,
+    )  # fmt: skip
+
+
+def _profiles(what: str, value: DelayProfile | Sequence[DelayProfile] | None,
+              n_corners: int) -> tuple[DelayProfile, ...]:  # fmt: skip
+    if value is None:
+        return (NoDelay(),) * n_corners
+    if isinstance(value, DelayProfile):
+        return (value,) * n_corners
+    profiles = tuple(value)
+    if len(profiles) != n_corners or not all(isinstance(p, DelayProfile) for p in profiles):
+        raise InputError(f"{what}: one DelayProfile or {n_corners} (one per corner)")
+    return profiles
 
 
 def bundled_dir() -> Path:
@@ -205,10 +297,13 @@ def parse_scenario(
     controller = dict(subtable(table, "controller"))
     check_keys("[controller]", controller, _CONTROLLER_KEYS)
     controller_name = controller.get("name", "smc")
-    if not isinstance(controller_name, str) or controller_name not in CONTROLLER_NAMES:
+    if isinstance(controller_name, str) and is_file_reference(controller_name):
+        controller_name = _resolved_reference("[controller] name", controller_name, base_dir)
+    elif not isinstance(controller_name, str) or controller_name not in CONTROLLER_NAMES:
         raise InputError(
             f"[controller] name: unknown controller {controller_name!r} "
-            f"(allowed: {', '.join(CONTROLLER_NAMES)})"
+            f"(allowed: {', '.join(CONTROLLER_NAMES)}, or a class of your own as "
+            "FILE.py:ClassName)"
         )
     estimate = controller.get("delay_estimate", "true")
     if isinstance(estimate, str) and estimate == "true":
@@ -229,14 +324,21 @@ def parse_scenario(
     options = controller.get("options", {})
     if not isinstance(options, Mapping):
         raise InputError("[controller] options must be a table of [controller.options.<name>]")
+    resolved = {}
     for key, value in options.items():
-        if key not in OPTIONS:
+        if is_file_reference(key):
+            resolved[_resolved_reference(f"[controller.options] {key!r}", key, base_dir)] = value
+        elif key not in OPTIONS:
             raise InputError(
                 f"[controller.options] unknown controller '{key}' "
-                f"(allowed: {', '.join(CONTROLLER_NAMES)})"
+                f"(allowed: {', '.join(CONTROLLER_NAMES)}, or a class of your own as "
+                "FILE.py:ClassName)"
             )
+        else:
+            resolved[key] = value
         if not isinstance(value, Mapping):
             raise InputError(f"[controller.options.{key}] must be a table of options")
+    options = resolved
     if "delay_estimate_s" in options.get("smc", {}) and "delay_estimate" in controller:
         raise InputError(
             "[controller] delay_estimate and [controller.options.smc] delay_estimate_s both "
@@ -273,6 +375,18 @@ def parse_scenario(
         source_path=source_path,
         model_params=model_params,
     )
+
+
+def _resolved_reference(where: str, reference: str, base_dir: Path | None) -> str:
+    """A ``FILE.py:ClassName`` controller with its file taken from the scenario's folder
+    (absolute, so the scenario runs from anywhere)."""
+    file_name, _, class_name = reference.rpartition(FILE_SEPARATOR)
+    path = Path(file_name)
+    if not path.is_absolute():
+        path = (base_dir or Path.cwd()) / path
+    if not path.is_file():
+        raise InputError(f"{where}: controller file not found: {path}")
+    return f"{path.resolve()}{FILE_SEPARATOR}{class_name}"
 
 
 def _metrics_window(window: Any, duration_s: float) -> tuple[float, float]:

@@ -30,7 +30,8 @@ from pathlib import Path
 from qcar_mj.controllers import PassiveController
 from qcar_mj.inputs.roads import BumpRoad
 from qcar_mj.recording import Recording
-from qcar_mj.sim.simulate import SimSettings, simulate
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.simulate import simulate
 from qcar_mj.vehicle.model import load_vehicle
 
 #: The run of the issue: 10 s at 1 kHz control.

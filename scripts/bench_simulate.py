@@ -4,12 +4,13 @@ Runs 10 s of simulated time at 1 kHz control and 1 ms RK4 steps for several vehi
 controllers and delay settings, repeats each, and prints medians: wall and CPU time, the
 real-time factor, the CPU per control period, and that over the CPU per step of a bare
 ``mj_step`` loop on the same vehicle model (no callbacks, no controller), measured in
-the same run. Each case runs the exact driver twice: as it runs by default (compiled
-callbacks, stepper and, for a quarter car with an array-law controller, the compiled
-period loop; the same numbers bit for bit) and with ``callbacks_mode="python"`` (the
-Python callbacks and loop), so the speed-up is measured side by side. ``--profile``
-prints a cProfile summary of one run (paper-2, SMC) both ways. The machine has 2 cores
-and is shared: figures vary by 10-20 % from run to run.
+the same run. Each case runs the one driver twice: with the controller's compiled law,
+and with the same controller as a Python subclass (no compiled law: the driver calls
+its ``__call__`` through a C function pointer once per control period, the way a
+controller of the user's own runs; the same numbers bit for bit), so the cost of a
+controller in Python is measured side by side. ``--profile`` prints a cProfile summary
+of one run (paper-2, SMC) both ways. The machine has 2 cores and is shared: figures vary
+by 10-20 % from run to run.
 
     python scripts/bench_simulate.py [--repeats 5] [--profile]
 """
@@ -30,7 +31,8 @@ from qcar_mj.inputs.delay import NoDelay, SinusoidalDelay
 from qcar_mj.inputs.iso8608 import IsoRoad
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad
 from qcar_mj.inputs.tracks import Tracks
-from qcar_mj.sim.simulate import SimSettings, simulate
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.simulate import simulate
 from qcar_mj.vehicle.model import load_vehicle
 
 DURATION_S = 10.0
@@ -49,11 +51,21 @@ def bare_step_us(model_name: str) -> float:
     return 1e6 * (time.process_time() - cpu0) / BARE_STEPS
 
 
+def _in_python(controller):
+    """The controller as a subclass of its class: no compiled law, its ``__call__`` runs."""
+    twin = type(f"Python{type(controller).__name__}", (type(controller),), {})
+    other = twin.__new__(twin)
+    other.__dict__.update(controller.__dict__)
+    return other
+
+
 def _run(model, name, road, delay, settings, mode):
     vehicle = load_vehicle(model)
     controller = make_controller(name, vehicle.params, delay)
+    if mode == "python":
+        controller = _in_python(controller)
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    simulate(vehicle, road, controller, delay=delay, settings=settings, callbacks_mode=mode)
+    simulate(vehicle, road, controller, delay=delay, settings=settings)
     return time.perf_counter() - wall0, time.process_time() - cpu0
 
 
@@ -62,10 +74,11 @@ def profile(mode: str) -> str:
     settings = SimSettings(duration_s=5.0, control_rate_hz=1000.0, timestep_s=1e-3)
     vehicle = load_vehicle("quarter_car")
     controller = make_controller("smc", vehicle.params, FIGURE6_DELAY)
+    if mode == "python":
+        controller = _in_python(controller)
     profiler = cProfile.Profile()
     profiler.enable()
-    simulate(vehicle, BumpRoad(), controller, delay=FIGURE6_DELAY, settings=settings,
-             callbacks_mode=mode)  # fmt: skip
+    simulate(vehicle, BumpRoad(), controller, delay=FIGURE6_DELAY, settings=settings)
     profiler.disable()
     out = io.StringIO()
     pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(8)
@@ -104,12 +117,12 @@ def main() -> None:
           "mj_step (no callbacks): " + ", ".join(f"{m} {us:.2f} µs" for m, us in bare.items())
           + "\n")  # fmt: skip
     print("| case | wall (s) | CPU (s) | real-time factor | µs per control period | × bare "
-          "mj_step | Python path: µs per period | × bare |")  # fmt: skip
+          "mj_step | controller in Python: µs per period | × bare |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|")
     for label, model, name, road, delay, case_settings in cases:
         fast, slow = [], []
         for _ in range(args.repeats):
-            fast.append(_run(model, name, road, delay, case_settings, "auto"))
+            fast.append(_run(model, name, road, delay, case_settings, "compiled"))
             slow.append(_run(model, name, road, delay, case_settings, "python"))
         wall = statistics.median(w for w, _ in fast)
         cpu = statistics.median(c for _, c in fast)
@@ -120,8 +133,8 @@ def main() -> None:
               f"{per / bare[model]:.2f}× | {per_python:.1f} | "
               f"{per_python / bare[model]:.1f}× |")  # fmt: skip
     if args.profile:
-        for mode in ("python", "auto"):
-            print(f"\nprofile, paper-2 SMC 5 s, callbacks_mode={mode!r}:\n{profile(mode)}")
+        for mode in ("python", "compiled"):
+            print(f"\nprofile, paper-2 SMC 5 s, controller law {mode}:\n{profile(mode)}")
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from qcar_mj.analysis.metrics import compute_metrics
 from qcar_mj.experiment import build_controller, run_scenario
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.sim.batch import BatchRun, run_batch
-from qcar_mj.sim.simulate import SimSettings
+from qcar_mj.sim.settings import SimSettings
 
 #: Batch against the exact driver on the paper's delayed bump (the README's table states
 #: the bound measured on every bundled scenario; this is a small batch of it).

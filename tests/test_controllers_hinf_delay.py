@@ -10,7 +10,6 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from qcar_mj.controllers import make_controller
-from qcar_mj.controllers.array_laws import UnsupportedControllerError, law_of
 from qcar_mj.controllers.base import Measurement
 from qcar_mj.controllers.delay_margin import (
     DynamicStateFeedback,
@@ -33,6 +32,7 @@ from qcar_mj.controllers.hinf_margins import (
     hinf_delay_margin,
     hinf_margin_table,
 )
+from qcar_mj.controllers.registry import entry, law_of
 from qcar_mj.errors import InputError
 from qcar_mj.experiment import run_scenario
 from qcar_mj.inputs.delay import ConstantDelay, NoDelay, SinusoidalDelay
@@ -227,10 +227,10 @@ def test_registry_options_reach_the_design():
     assert d.gamma_design == pytest.approx(1.2 * d.gamma_optimal, rel=1e-12)
 
 
-def test_no_array_law(paper2_controller):
+def test_no_compiled_law(paper2_controller):
     """The batch engine refuses it (the exact driver runs it: the paper-2 runs below)."""
-    with pytest.raises(UnsupportedControllerError, match=r"hinf-delay.*dynamic law"):
-        law_of(paper2_controller, 1, 1)
+    assert law_of(paper2_controller, 1, 1) is None
+    assert "dynamic law" in entry("hinf-delay").no_law_reason
 
 
 @pytest.fixture(scope="module")

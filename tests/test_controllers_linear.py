@@ -37,12 +37,6 @@ from qcar_mj.controllers.linear_model import (
 from qcar_mj.controllers.lqr import LQRController, design_lqr
 from qcar_mj.inputs.delay import NoDelay
 from qcar_mj.inputs.delay_queue import ActuatorQueues, DelayedActuator
-from qcar_mj.vehicle.forces import (
-    damper_force_N,
-    spring_force_N,
-    tyre_damper_force_N,
-    tyre_spring_force_N,
-)
 from qcar_mj.vehicle.params import QuarterCarParams
 
 PARAMS = QuarterCarParams()
@@ -66,8 +60,9 @@ def test_linear_model_matches_the_force_laws(params):
         zs_dot, zu_dot, zr_dot = rng.uniform(-1.0, 1.0, 3)
         u = rng.uniform(-2000.0, 2000.0)
         d, d_dot = zs - zu, zs_dot - zu_dot
-        susp = spring_force_N(d, p.k_s1, p.k_n1) + damper_force_N(d_dot, p.b_e, p.b_c)
-        tyre = tyre_spring_force_N(zu, zr, p.k_f) + tyre_damper_force_N(zu_dot, zr_dot, p.b_f)
+        # eq. (1) written out (the linearised parameters: no cubic term, b_e = b_c)
+        susp = p.k_s1 * d + p.k_n1 * d**3 + (p.b_e if d_dot > 0 else p.b_c) * d_dot
+        tyre = p.k_f * (zu - zr) + p.b_f * (zu_dot - zr_dot)
         zs_ddot = (-susp + u) / p.m_s
         zu_ddot = (susp - tyre - u) / p.m_u
         x = state_vector(zs, zs_dot, zu, zu_dot, zr)
@@ -319,7 +314,8 @@ def test_delay_margin_on_mujoco_with_a_linear_plant(hinf_design):
     """
     from qcar_mj.inputs.delay import ConstantDelay
     from qcar_mj.inputs.roads import FlatRoad
-    from qcar_mj.sim.simulate import InitialState, SimSettings, simulate
+    from qcar_mj.sim.settings import InitialState, SimSettings
+    from qcar_mj.sim.simulate import simulate
     from qcar_mj.vehicle.model import load_vehicle
 
     vehicle = load_vehicle(overrides=PARAMS.linearised().as_dict())
@@ -412,7 +408,6 @@ def test_linear_model_is_mujocos_linearisation(name, overrides):
     import mujoco
 
     from qcar_mj.inputs.roads import FlatRoad
-    from qcar_mj.vehicle import callbacks
     from qcar_mj.vehicle.model import load_vehicle
     from qcar_mj.vehicle.plant import Plant
 
@@ -424,13 +419,10 @@ def test_linear_model_is_mujocos_linearisation(name, overrides):
     v_adr = [*vehicle.chassis_dof_adr, *(c.wheel_dof_adr for c in vehicle.corners)]
 
     def derivative(xi, u):
-        queues = [DelayedActuator(NoDelay()) for _ in range(n_c)]
-        for queue, force in zip(queues, u, strict=True):
-            queue.push(0.0, float(force))
-        plant = Plant(vehicle, FlatRoad(), queues)
+        plant = Plant.for_vehicle(vehicle, FlatRoad(), commands_N=u)
         data = mujoco.MjData(vehicle.model)
         data.qpos[q_adr], data.qvel[v_adr] = xi[:n_q], xi[n_q:]
-        with callbacks.installed(data, passive=plant.passive, control=plant.control):
+        with plant.installed(data):
             mujoco.mj_forward(vehicle.model, data)
         return np.concatenate([xi[n_q:], data.qacc[v_adr]])
 
@@ -669,7 +661,8 @@ def test_full_car_lqr_on_mujoco_is_stable_on_the_bump():
     corner's force is half the half car's on the same road (the linear reason: the test
     of the symmetric motion above)."""
     from qcar_mj.inputs.roads import BumpRoad
-    from qcar_mj.sim.simulate import SimSettings, simulate
+    from qcar_mj.sim.settings import SimSettings
+    from qcar_mj.sim.simulate import simulate
     from qcar_mj.vehicle.model import load_vehicle
 
     runs = {}

@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import quad
 
 from qcar_mj.controllers import Controller, Measurement
-from qcar_mj.controllers.smc import SlidingModeController, SmcSettings, sat, sgn
+from qcar_mj.controllers.smc import SlidingModeController, SmcSettings
 from qcar_mj.inputs.delay import ConstantDelay, NoDelay, SinusoidalDelay
 from qcar_mj.inputs.delay_queue import ActuatorQueues, DelayedActuator
 from qcar_mj.vehicle.params import QuarterCarParams
@@ -133,8 +133,10 @@ def test_at_rest_gives_zero_because_sgn_of_zero_is_zero():
     rest = Measurement.quarter_car(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     assert c(rest, ActuatorQueues([DelayedActuator(NoDelay())])) == 0.0
     assert np.all(c.internals() == 0.0)
-    assert sgn(0.0) == 0.0 and sgn(-0.0) == 0.0 and sgn(3.0) == 1.0 and sgn(-1e-300) == -1.0
-    assert sat(0.3) == 0.3 and sat(-7.0) == -1.0 and sat(2.0) == 1.0
+    # sgn(-1e-300) = -1: the relay switches at the smallest deflection
+    tiny = Measurement.quarter_car(0.0, -1e-300, 0.0, 0.0, 0.0, 0.0, 0.0)
+    c(tiny, ActuatorQueues([DelayedActuator(NoDelay())]))
+    assert c.internals()[8, 0] == 1.0  # alpha1 = -k1 sgn(z1) = +1
 
 
 def test_u_integral_is_the_integral_of_the_held_commands():

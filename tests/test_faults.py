@@ -170,7 +170,8 @@ def test_an_unwritable_folder_is_refused_before_the_run(tmp_path, monkeypatch, c
 def test_a_recording_whose_writer_stops_does_not_stop_the_run(tmp_path, monkeypatch):
     from qcar_mj.controllers import PassiveController
     from qcar_mj.inputs.roads import BumpRoad
-    from qcar_mj.sim.simulate import SimSettings, simulate
+    from qcar_mj.sim.settings import SimSettings
+    from qcar_mj.sim.simulate import simulate
     from qcar_mj.vehicle.model import load_vehicle
 
     rec = st.Recording(tmp_path / "stopped.rrd")

@@ -11,7 +11,8 @@ from qcar_mj.analysis.trajectory import ARRAYS, Trajectory
 from qcar_mj.controllers.smc import SlidingModeController, SmcSettings
 from qcar_mj.inputs.delay import ConstantDelay, SinusoidalDelay
 from qcar_mj.inputs.roads import BumpRoad
-from qcar_mj.sim.simulate import SimSettings, simulate
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.simulate import simulate
 from qcar_mj.vehicle.model import load_vehicle
 from qcar_mj.vehicle.params import QuarterCarParams
 

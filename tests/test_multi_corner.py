@@ -13,7 +13,8 @@ from qcar_mj.inputs.delay import ConstantDelay, NoDelay
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad
 from qcar_mj.inputs.tracks import Tracks
 from qcar_mj.scenarios import load_scenario, parse_scenario
-from qcar_mj.sim.simulate import SimSettings, simulate
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.simulate import simulate
 from qcar_mj.vehicle.model import load_vehicle
 
 SHORT = SimSettings(duration_s=0.5, control_rate_hz=200.0)

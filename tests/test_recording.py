@@ -48,13 +48,8 @@ from qcar_mj.recording.stream import (
     sim_time_ns,
     validation_differences,
 )
-from qcar_mj.sim.simulate import (
-    DivergenceError,
-    SimSettings,
-    SimulationError,
-    SimulationInterrupted,
-    simulate,
-)
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.simulate import DivergenceError, SimulationError, SimulationInterrupted, simulate
 from qcar_mj.vehicle.model import load_vehicle
 
 #: Short runs keep the suite fast: 0.5 s at 250 Hz is 126 samples.

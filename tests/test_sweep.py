@@ -149,7 +149,7 @@ def test_rows_files_and_the_json_contract(tmp_path, capsys):
             "status", "run_id"} <= set(frame.columns)  # fmt: skip
     diverged = frame[frame["diverged"]]
     assert len(diverged) >= 1 and (diverged["controller"] == "hinf").all()
-    assert diverged["status"].str.startswith("controller output u").all()
+    assert diverged["status"].str.contains(": controller output u = ").all()
     assert (diverged["verdict"] == "diverged").all()
     assert not frame[frame["controller"] == "passive"]["diverged"].any()
     assert len(pd.read_csv(out / "results.csv")) == 16

@@ -32,10 +32,10 @@ from qcar_mj.reference.validate import (
 )
 from qcar_mj.scenarios import load_scenario, parse_scenario
 from qcar_mj.sim.batch import BatchRun, run_batch
-from qcar_mj.sim.simulate import SimSettings, simulate
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.simulate import simulate
 from qcar_mj.studies.tyre import compare_tyres, with_tyre
-from qcar_mj.vehicle import compiled
-from qcar_mj.vehicle.forces import tyre_contact_force_N, unilateral_tyre_force_N
+from qcar_mj.vehicle.laws import tyre_margin_N, wheel_force_N
 from qcar_mj.vehicle.model import TYRE_NUMERIC, load_vehicle
 from qcar_mj.vehicle.params import AntiRollBar, CornerParams, QuarterCarParams, VehicleParams
 from qcar_mj.vehicle.plant import Plant
@@ -59,12 +59,15 @@ def _short(**kwargs):
 
 
 def test_the_law_by_hand():
-    assert unilateral_tyre_force_N(-300.0, 1000.0) == -300.0  # compressed: linear
-    assert unilateral_tyre_force_N(700.0, 1000.0) == 700.0  # unloading, still in contact
-    assert unilateral_tyre_force_N(2500.0, 1000.0) == 1000.0  # airborne: W passed on
-    assert tyre_contact_force_N(700.0, 1000.0) == 300.0
-    assert tyre_contact_force_N(2500.0, 1000.0) == 0.0  # never a pull
-    assert tyre_contact_force_N(-300.0, 1000.0) == 1300.0
+    def passed_on(f):  # the dynamic force the tyre passes on, F = k_f (z_u - z_r), k_f 1 N/m
+        return -wheel_force_N(0.0, f, 0.0, 0.0, 0.0, 1.0, 0.0, 1000.0)
+
+    assert passed_on(-300.0) == -300.0  # compressed: linear
+    assert passed_on(700.0) == 700.0  # unloading, still in contact
+    assert passed_on(2500.0) == 1000.0  # airborne: W passed on
+    assert tyre_margin_N(700.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1000.0) == 300.0  # contact force
+    assert tyre_margin_N(2500.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1000.0) == -1500.0  # airborne
+    assert tyre_margin_N(-300.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1000.0) == 1300.0
 
 
 def test_static_tyre_loads_from_the_masses():
@@ -212,13 +215,12 @@ def test_the_passive_callback_clips_by_hand(tyre):
     model, data = vehicle.model, mujoco.MjData(vehicle.model)
     corner = vehicle.corners[0]
     road = BumpRoad()
-    plant = Plant(vehicle, road, [_Queue()])
+    plant = Plant.for_vehicle(vehicle, road)
     zs, zu, zu_dot = 0.01, 0.05, 0.4  # the wheel 5 cm above its rest on a flat stretch
     data.qpos[vehicle.chassis_qpos_adr[0]], data.qpos[corner.wheel_qpos_adr] = zs, zu
     data.qvel[corner.wheel_dof_adr] = zu_dot
-    mujoco.mj_forward(model, data)  # tendon length and rate (no callback installed)
-    data.qfrc_passive[:] = 0.0
-    plant.passive(model, data)
+    with plant.installed(data):
+        mujoco.mj_forward(model, data)
     d, d_dot = zs - zu, -zu_dot
     suspension = p.k_s1 * d + p.k_n1 * d**3 + p.b_c * d_dot
     z_r, z_r_dot = road(0.0)
@@ -227,11 +229,6 @@ def test_the_passive_callback_clips_by_hand(tyre):
     assert dynamic > load  # the state is one where a real wheel is in the air
     expected = suspension - (load if tyre == "unilateral" else dynamic)
     assert data.qfrc_passive[corner.wheel_dof_adr] == pytest.approx(expected, rel=1e-12)
-
-
-class _Queue:
-    def applied_at_stage(self, t, start):
-        return 0.0
 
 
 def test_no_lift_off_means_the_linear_run():
@@ -255,23 +252,23 @@ def test_the_wheel_lifts_off_and_every_event_is_located():
     assert run.metadata["static_tyre_loads_N"] == pytest.approx([6472.389], abs=1e-3)
 
 
-def test_the_compiled_path_refuses_and_auto_falls_back():
-    vehicle = load_vehicle("quarter_car", {"tyre": "unilateral"})
-    with pytest.raises(compiled.CompiledUnavailableError, match="tyre"):
-        simulate(vehicle, LIFT_OFF_ROAD, PassiveController(), settings=_short(),
-                 callbacks_mode="compiled")  # fmt: skip
-    auto = simulate(vehicle, LIFT_OFF_ROAD, PassiveController(), settings=_short())
-    python = simulate(vehicle, LIFT_OFF_ROAD, PassiveController(), settings=_short(),
-                      callbacks_mode="python")  # fmt: skip
-    np.testing.assert_array_equal(auto.zu, python.zu)
-
-
-def test_the_batch_engine_refuses_the_unilateral_tyre():
+def test_the_batch_engine_runs_the_unilateral_tyre():
+    """Without its events located (the batch steps across them, as across damper kinks):
+    close to the exact driver, and far from the linear tyre."""
     scenario = with_tyre(load_scenario("paper-3"), "unilateral")
-    run = BatchRun(scenario.plant().params, scenario.corner_roads(), scenario.delays,
-                   build_controller(scenario, "passive"), scenario.settings)  # fmt: skip
-    with pytest.raises(InputError, match='tyre = "unilateral"'):
-        run_batch(scenario.model, [run])
+    linear = load_scenario("paper-3")
+    for controller in ("passive", "skyhook"):
+        runs = [BatchRun(s.plant().params, s.corner_roads(), s.delays,
+                         build_controller(s, controller), s.settings)
+                for s in (scenario, linear)]  # fmt: skip
+        batch, batch_linear = run_batch(scenario.model, runs)
+        exact = run_scenario(scenario, controller)
+        for key in ("airborne_time_fraction", "rms_sprung_acc", "ise_suspension",
+                    "peak_tyre_load_ratio"):  # fmt: skip
+            assert batch.metrics[key] == pytest.approx(exact.metrics[key], rel=0.02), key
+        assert exact.metrics.airborne_time_fraction > 0.2
+        assert abs(batch.metrics.ise_suspension - batch_linear.metrics.ise_suspension) > (
+            0.05 * batch_linear.metrics.ise_suspension)  # fmt: skip
 
 
 def test_half_and_full_cars_take_the_option():

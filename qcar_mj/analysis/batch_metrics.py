@@ -18,7 +18,8 @@ accumulator row per run, `accumulate` at every control instant, `finish` at the 
   interpolant of the samples), and their output's RMS is taken over the window;
 - the tyre load ratio (k_f (z_u - z_r) + b_f (ż_u - ż_r)) / W per corner (W the static tyre load),
   and the airborne indicator (ratio > 1; NaN stays NaN) whose ∫ over the window's length
-  is ``airborne_time_fraction`` (the batch has the linear tyre only);
+  is ``airborne_time_fraction``; a unilateral tyre's load ratio is that of the force it
+  passes on, min(F, W) / W;
 - the growth ratio's two peaks (`qcar_mj.studies.reproduce.growth_ratio`: max over
   corners of |z_s - z_u| over the last fifth of the samples and over the fifth before).
 
@@ -253,9 +254,9 @@ def accumulate(row: np.ndarray, k: int, t: float, n_total: int, n_corners: int, 
         o = sig0 + SIGNAL_WIDTH * (b + S_ACC)
         x[b + S_WEIGHTED] = _filter(row, filt0 + FILTER_STATES * c, 0, k, row[o + F_PREV],
                                     corner_values[c, 2], mats, vecs, new)  # fmt: skip
-        x[b + S_LOAD] = (tyre[c, 1] * corner_values[c, 1]
-                         + tyre[c, 2] * corner_values[c, 5]) / tyre[c, 0]
-        load = x[b + S_LOAD]
+        load = (tyre[c, 1] * corner_values[c, 1] + tyre[c, 2] * corner_values[c, 5]) / tyre[c, 0]
+        # a unilateral tyre passes min(F, W) on: its load ratio is that of the clipped force
+        x[b + S_LOAD] = 1.0 if tyre[c, 3] != 0.0 and load > 1.0 else load
         x[b + S_AIRBORNE] = load if load != load else (1.0 if load > 1.0 else 0.0)
     for j in range(n_dofs):
         b = CORNER_SIGNALS * n_corners + DOF_SIGNALS * j
@@ -460,7 +461,10 @@ def metrics_of_trajectory(trajectory, params, window=None) -> tuple[Metrics, flo
 
 
 def tyre_rows(params: VehicleParams) -> np.ndarray:
-    """The accumulators' ``tyre`` rows of a vehicle, (C, 3): W (N), k_f (N/m), b_f (N s/m),
-    W the plant's static tyre load (`VehicleParams.static_tyre_loads_N`)."""
+    """The accumulators' ``tyre`` rows of a vehicle, (C, 4): W (N), k_f (N/m), b_f (N s/m),
+    unilateral (1) or linear (0); W the plant's static tyre load
+    (`VehicleParams.static_tyre_loads_N`)."""
     loads = params.static_tyre_loads_N()
-    return np.array([[w, c.k_f, c.b_f] for w, c in zip(loads, params.corners, strict=True)])
+    unilateral = 1.0 if params.tyre == "unilateral" else 0.0
+    return np.array([[w, c.k_f, c.b_f, unilateral]
+                     for w, c in zip(loads, params.corners, strict=True)])  # fmt: skip

@@ -56,12 +56,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from scipy.linalg import schur, solve_continuous_are
 
 from qcar_mj.controllers.delay_margin import DelayMargin, delay_margin, is_hurwitz
+from qcar_mj.controllers.entry import (
+    ControllerEntry,
+    Option,
+    option_number,
+    option_numbers,
+    option_rows,
+)
 from qcar_mj.controllers.linear_model import (
     STATE_NAMES,
     DesignLimits,
@@ -70,11 +78,14 @@ from qcar_mj.controllers.linear_model import (
     StateFeedback,
     gain_summary,
     is_regular,
+    limit_options,
+    limits_from_options,
     linear_vehicle,
     nominal_dict,
     normalised_outputs,
     output_scales,
 )
+from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
 #: Design γ over the optimum: a 5 % suboptimal central controller, the usual choice to
@@ -394,3 +405,42 @@ class HInfinityController(StateFeedback):
         if self.nominal is not None:
             out["nominal_params"] = nominal_dict(self.nominal)
         return out
+
+
+def _gain_option(nominal: VehicleParams, value: Any) -> list[float] | list[list[float]]:
+    """The ``gain`` option: n numbers for a quarter car, one row of n per corner else."""
+    n = 2 * (len(nominal.dofs) + nominal.n_corners)
+    if nominal.n_corners == 1:
+        return option_numbers("hinf", "gain", value, n)
+    rows = option_rows("hinf", "gain", value, nominal.n_corners)
+    return [option_numbers("hinf", f"gain[{i}]", row, n) for i, row in enumerate(rows)]
+
+
+def build(nominal: VehicleParams, delay_estimate: object,
+          options: Mapping[str, Any]) -> HInfinityController:  # fmt: skip
+    """The ``hinf`` of a scenario: designed, or with the given gain."""
+    if "gain" in options:
+        if len(options) > 1:
+            others = sorted(set(options) - {"gain"})
+            raise InputError(f"controller 'hinf': option '{others[0]}' has no effect with 'gain'")
+        return HInfinityController.from_gain(_gain_option(nominal, options["gain"]), nominal)
+    return HInfinityController(
+        nominal, limits_from_options("hinf", options),
+        option_number("hinf", "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY)),
+    )  # fmt: skip
+
+
+ENTRY = ControllerEntry(
+    name="hinf",
+    description="H∞ state feedback on the linearised vehicle (for the paper's ref. [35]), "
+    "delay-free design",
+    cls=HInfinityController,
+    options=(
+        Option("gain", "N/m, N s/m", "use this K instead of designing one (four numbers for "
+               "a quarter car; C rows of 2 (D + C) numbers)"),
+        Option("suboptimality", "1", "design γ / γ_opt (default 1.05, our choice)"),
+        *limit_options(),
+    ),
+    build=build,
+    law=lambda controller, n_corners, n_dofs: controller.law(n_corners, n_dofs),
+)

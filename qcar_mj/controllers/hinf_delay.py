@@ -61,7 +61,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
@@ -73,6 +74,7 @@ from qcar_mj.controllers.delay_margin import (
     dynamic_delay_margin,
     pade_delay,
 )
+from qcar_mj.controllers.entry import ControllerEntry, Option, option_number
 from qcar_mj.controllers.hinf import (
     GAMMA_SUBOPTIMALITY,
     HInfinityDesign,
@@ -87,10 +89,13 @@ from qcar_mj.controllers.linear_model import (
     LinearVehicle,
     OutputScales,
     gain_summary,
+    limit_options,
+    limits_from_options,
     linear_vehicle,
     nominal_dict,
     state_from_measurement,
 )
+from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
 #: Order of the Padé approximant of the delay (our choice; module docstring).
@@ -385,3 +390,44 @@ def peak_delay_s(delay_estimate: object) -> float:
         delay_estimate if isinstance(delay_estimate, Sequence) else (delay_estimate,)
     )
     return max(float(p.max_delay_s) for p in profiles)
+
+
+def build(nominal: VehicleParams, delay_estimate: object,
+          options: Mapping[str, Any]) -> DelayAwareHInfinityController:  # fmt: skip
+    """The ``hinf-delay`` of a scenario: h_max given or the estimate's peak."""
+    name = "hinf-delay"
+    if "h_max_s" in options:
+        h_max = option_number(name, "h_max_s", options["h_max_s"])
+        if h_max < 0.0:
+            raise InputError(f"controller '{name}': option 'h_max_s' must be >= 0 s, got {h_max}")
+    else:
+        h_max = peak_delay_s(delay_estimate)
+    order = options.get("pade_order", PADE_ORDER)
+    if (isinstance(order, bool) or not isinstance(order, int)
+            or not 1 <= order <= MAX_PADE_ORDER):  # fmt: skip
+        raise InputError(
+            f"controller '{name}': option 'pade_order' must be an integer from 1 to "
+            f"{MAX_PADE_ORDER}, got {order!r}"
+        )
+    ratio = option_number(name, "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY))
+    if not ratio > 1.0:
+        raise InputError(f"controller '{name}': option 'suboptimality' must be > 1, got {ratio}")
+    return DelayAwareHInfinityController(nominal, h_max, limits_from_options(name, options),
+                                         ratio, order)  # fmt: skip
+
+
+ENTRY = ControllerEntry(
+    name="hinf-delay",
+    description="the H∞ design on the plant with a Padé model of an input delay h_max (a "
+    "dynamic law)",
+    cls=DelayAwareHInfinityController,
+    options=(
+        Option("h_max_s", "s", "the delay designed for (default: the delay estimate's peak)"),
+        Option("pade_order", "1", "the Padé approximant's order, 1-6 (default 2)"),
+        Option("suboptimality", "1", "design γ / γ_opt (default 1.05, our choice)"),
+        *limit_options(),
+    ),
+    build=build,
+    no_law_reason="a dynamic law: its Padé states are memory (advanced in Python with "
+    "numpy's matrix products), which the compiled laws do not carry",
+)

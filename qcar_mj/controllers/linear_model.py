@@ -69,11 +69,16 @@ from a `Measurement` as p_q = J⁺ (zs - zu), p_t = zu - zr, v_q = q_dot, v_u = 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from scipy.linalg import null_space
 
 from qcar_mj.controllers.base import CommandHistory, Measurement
+from qcar_mj.controllers.entry import Option, option_number
+from qcar_mj.controllers.laws import LAW_FEEDBACK, LAW_FLOAT_WIDTH, LawParams, vehicle_law
+from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import DOF_UNITS, QuarterCarParams, VehicleParams, as_vehicle
 
 #: Standard gravity (m/s^2), CGPM 1901 / ISO 80000-3.
@@ -462,15 +467,58 @@ class StateFeedback:
         pass
 
     def __call__(self, measurement: Measurement, history: CommandHistory) -> np.ndarray:
-        x = state_from_measurement(measurement, self.J_pinv)
-        k = self.K
-        u = k[:, 0] * x[0]
-        for j in range(1, x.shape[0]):  # left to right, as the quarter car always summed
-            u = u + k[:, j] * x[j]
-        return u
+        m = measurement
+        return vehicle_law(LAW_FEEDBACK, np.zeros((m.zs.size, LAW_FLOAT_WIDTH)), m.zs, m.zs_dot,
+                           m.zu, m.zu_dot, m.zr, m.q_dot, np.zeros(m.zs.size), 0.0, 0.0,
+                           self._gain(), self._j_pinv(), np.zeros((0, m.zs.size)))  # fmt: skip
+
+    def _gain(self) -> np.ndarray:
+        return np.ascontiguousarray(self.K, dtype=float).reshape(self.K.shape[0], -1)
+
+    def _j_pinv(self) -> np.ndarray:
+        return np.ascontiguousarray(self.J_pinv, dtype=float)
+
+    def law(self, n_corners: int, n_dofs: int) -> LawParams:
+        """The compiled law: u = K x (`qcar_mj.controllers.laws`, ``LAW_FEEDBACK``)."""
+        law = LawParams.empty(LAW_FEEDBACK, n_corners, n_dofs, self.name)
+        return dataclasses.replace(law, gain=self._gain().reshape(n_corners, -1),
+                                   j_pinv=self._j_pinv().reshape(n_dofs, n_corners))
 
     def internals(self) -> np.ndarray:
         return np.zeros((0, self.K.shape[0]))
+
+
+#: The design-limit options of ``hinf``, ``hinf-delay`` and ``lqr``: option -> field of
+#: `DesignLimits`, with its unit.
+LIMIT_OPTIONS = {
+    "acceleration_limit_m_per_s2": ("acceleration_m_per_s2", "m/s^2"),
+    "travel_limit_m": ("travel_m", "m"),
+    "tyre_deflection_limit_m": ("tyre_deflection_m", "m"),
+    "force_ref_N": ("force_N", "N"),
+}
+
+
+def limit_options() -> tuple[Option, ...]:
+    """The entries' descriptions of `LIMIT_OPTIONS`."""
+    return tuple(Option(key, unit, f"design limit: {field.replace('_', ' ')} (normalises "
+                        "that output)") for key, (field, unit) in LIMIT_OPTIONS.items())
+
+
+def limits_from_options(name: str, options: Mapping[str, Any]) -> DesignLimits | None:
+    """The `DesignLimits` the options give (None: the defaults); each > 0."""
+    given = {}
+    for key, (field, _unit) in LIMIT_OPTIONS.items():
+        if key in options:
+            value = option_number(name, key, options[key])
+            if value <= 0.0:
+                raise InputError(f"controller '{name}': option '{key}' must be > 0, got {value}")
+            given[field] = value
+    if not given:
+        return None
+    try:
+        return DesignLimits(**given)
+    except ValueError as exc:
+        raise InputError(f"controller '{name}': {exc}") from None
 
 
 def gain_summary(

@@ -28,6 +28,7 @@ import numpy as np
 from scipy.linalg import solve_continuous_are
 
 from qcar_mj.controllers.delay_margin import DelayMargin, delay_margin
+from qcar_mj.controllers.entry import ControllerEntry
 from qcar_mj.controllers.linear_model import (
     DesignLimits,
     LinearVehicle,
@@ -35,6 +36,8 @@ from qcar_mj.controllers.linear_model import (
     StateFeedback,
     gain_summary,
     is_regular,
+    limit_options,
+    limits_from_options,
     linear_vehicle,
     nominal_dict,
     normalised_outputs,
@@ -138,3 +141,15 @@ class LQRController(StateFeedback):
             "design": self.design.as_dict(),
             "nominal_params": nominal_dict(self.nominal),
         }
+
+
+ENTRY = ControllerEntry(
+    name="lqr",
+    description="LQR state feedback on the linearised vehicle (Bryson's rule), delay-free "
+    "design",
+    cls=LQRController,
+    options=limit_options(),
+    build=lambda nominal, delay_estimate, options: LQRController(
+        nominal, limits_from_options("lqr", options)),
+    law=lambda controller, n_corners, n_dofs: controller.law(n_corners, n_dofs),
+)

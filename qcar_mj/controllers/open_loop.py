@@ -8,6 +8,10 @@ from collections.abc import Callable
 import numpy as np
 
 from qcar_mj.controllers.base import CommandHistory, Measurement
+from qcar_mj.controllers.entry import ControllerEntry
+from qcar_mj.controllers.laws import LAW_PASSIVE, LawParams
+
+__all__ = ["ENTRY", "OpenLoopForce", "PassiveController"]
 
 
 @dataclasses.dataclass
@@ -21,13 +25,26 @@ class PassiveController:
         pass
 
     def __call__(self, measurement: Measurement, history: CommandHistory) -> np.ndarray:
-        return np.zeros_like(measurement.zs)
+        return np.zeros_like(measurement.zs)  # the law u = 0 (`LAW_PASSIVE`)
+
+    def law(self, n_corners: int, n_dofs: int) -> LawParams:
+        return LawParams.empty(LAW_PASSIVE, n_corners, n_dofs, self.name)
 
     def internals(self) -> np.ndarray:
         return np.zeros((0, 0))
 
     def describe(self) -> dict:
         return {"name": self.name}
+
+
+ENTRY = ControllerEntry(
+    name="passive",
+    description="u = 0 at every corner: the passive suspension",
+    cls=PassiveController,
+    options=(),
+    build=lambda nominal, delay_estimate, options: PassiveController(),
+    law=lambda controller, n_corners, n_dofs: controller.law(n_corners, n_dofs),
+)
 
 
 @dataclasses.dataclass

@@ -22,12 +22,24 @@ and acts on the body's vertical velocity at its strut: u_i = -c_sky,i ż_s,i.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from qcar_mj.controllers.base import CommandHistory, Measurement
+from qcar_mj.controllers.entry import ControllerEntry, Option, option_number
+from qcar_mj.controllers.laws import LAW_SKYHOOK, LawParams, vehicle_law
+from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
+
+__all__ = [
+    "ENTRY",
+    "SKYHOOK_DAMPING_RATIO",
+    "SkyhookController",
+    "ride_rate_N_per_m",
+    "skyhook_coefficient_N_s_per_m",
+]
 
 #: Skyhook damping ratio of the sprung mode: 1/√2, the maximally flat transmissibility
 #: (Karnopp et al. 1974; a Butterworth second-order response).
@@ -85,10 +97,19 @@ class SkyhookController:
     def reset(self) -> None:
         pass
 
+    def law(self, n_corners: int, n_dofs: int) -> LawParams:
+        """The compiled law (``LAW_SKYHOOK``, `qcar_mj.controllers.laws`)."""
+        law = LawParams.empty(LAW_SKYHOOK, n_corners, n_dofs, self.name)
+        law.corner[:, 0] = np.broadcast_to(self.c_sky_N_s_per_m, (n_corners,))
+        law.corner[:, 1] = np.broadcast_to(self.c_ground_N_s_per_m, (n_corners,))
+        return law
+
     def __call__(self, measurement: Measurement, history: CommandHistory) -> np.ndarray:
-        return -self.c_sky_N_s_per_m * measurement.zs_dot - (
-            self.c_ground_N_s_per_m * measurement.zu_dot
-        )
+        m = measurement
+        n = m.zs.size
+        return vehicle_law(LAW_SKYHOOK, self.law(n, 1).corner, m.zs, m.zs_dot, m.zu, m.zu_dot,
+                           m.zr, m.q_dot, np.zeros(n), 0.0, 0.0, np.zeros((n, 0)),
+                           np.zeros((0, n)), np.zeros((0, n)))  # fmt: skip
 
     def internals(self) -> np.ndarray:
         return np.zeros((0, self.c_sky_N_s_per_m.size))
@@ -112,3 +133,37 @@ def _gains(name: str, value: float | Sequence[float]) -> np.ndarray:
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"SkyhookController: {name} must be finite and >= 0, got {v!r}")
     return np.array(values, dtype=float)
+
+
+def build(nominal: VehicleParams, delay_estimate: object,
+          options: Mapping[str, Any]) -> SkyhookController:  # fmt: skip
+    """The ``skyhook`` of a scenario: c_sky given or derived at the damping ratio."""
+    name = "skyhook"
+    ground = option_number(name, "c_ground_N_s_per_m", options.get("c_ground_N_s_per_m", 0.0))
+    if "c_sky_N_s_per_m" in options:
+        if "damping_ratio" in options:
+            raise InputError(
+                "controller 'skyhook': give 'c_sky_N_s_per_m' or 'damping_ratio', not both"
+            )
+        return SkyhookController(option_number(name, "c_sky_N_s_per_m",
+                                               options["c_sky_N_s_per_m"]), ground)
+    ratio = option_number(name, "damping_ratio", options.get("damping_ratio",
+                                                             SKYHOOK_DAMPING_RATIO))
+    if ratio < 0.0:
+        raise InputError(f"controller 'skyhook': option 'damping_ratio' must be >= 0, got {ratio}")
+    return SkyhookController.from_params(nominal, ratio, ground)
+
+
+ENTRY = ControllerEntry(
+    name="skyhook",
+    description="active skyhook damping u = -c_sky ż_s - c_gnd ż_u per corner (Karnopp 1974)",
+    cls=SkyhookController,
+    options=(
+        Option("c_sky_N_s_per_m", "N s/m", "the skyhook gain, instead of the derived one"),
+        Option("damping_ratio", "1", "the body mode's damping ratio c_sky is derived for "
+               "(default 1/√2)"),
+        Option("c_ground_N_s_per_m", "N s/m", "the groundhook gain on ż_u (default 0)"),
+    ),
+    build=build,
+    law=lambda controller, n_corners, n_dofs: controller.law(n_corners, n_dofs),
+)

@@ -60,13 +60,40 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from qcar_mj.controllers.base import CommandHistory, Measurement
-from qcar_mj.inputs.delay import DelayProfile
+from qcar_mj.controllers.entry import ControllerEntry, Option, option_number, option_numbers
+from qcar_mj.controllers.laws import (
+    LAW_SMC,
+    N_SMC_INTERNALS,
+    SMC_K1,
+    SMC_K4,
+    SMC_LAYER,
+    SMC_M_S,
+    SMC_M_U,
+    SMC_PHI1,
+    SMC_SIGN,
+    LawParams,
+    vehicle_law,
+)
+from qcar_mj.errors import InputError
+from qcar_mj.inputs.delay import ConstantDelay, DelayProfile
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
+
+__all__ = [
+    "ENTRY",
+    "GAIN_UNITS",
+    "PAPER_GAINS",
+    "Z_UNITS",
+    "SlidingModeController",
+    "SmcSettings",
+    "corner_coupling",
+    "zero_reference",
+]
 
 #: The paper's gains (section 4): k_1 = k_2 = k_3 = k_4 = 1.
 PAPER_GAINS = (1.0, 1.0, 1.0, 1.0)
@@ -76,21 +103,6 @@ GAIN_UNITS = ("m/s", "m/s^2", "m/s", "m/s^2")
 Z_UNITS = ("m", "m/s", "m", "m/s")
 
 Reference = Callable[[float], tuple[float, float]]
-
-
-def sgn(value: float | np.ndarray) -> float | np.ndarray:
-    """Sign with sgn(0) = 0 (elementwise for arrays)."""
-    if isinstance(value, np.ndarray):
-        return np.sign(value)
-    v = float(value)
-    return float((v > 0.0) - (v < 0.0))
-
-
-def sat(value: float | np.ndarray) -> float | np.ndarray:
-    """Saturation: value clipped to [-1, 1] (elementwise for arrays)."""
-    if isinstance(value, np.ndarray):
-        return np.clip(value, -1.0, 1.0)
-    return max(-1.0, min(1.0, value))
 
 
 def zero_reference(t_s: float) -> tuple[float, float]:
@@ -258,8 +270,7 @@ class SlidingModeController:
         self.nominal = nominal
         self.delay_estimates = estimates
         self.reference: Reference = reference if reference is not None else zero_reference
-        self._m_s = np.array(self.settings.m_s_kg)
-        self._m_u = np.array(self.settings.m_u_kg)
+        self._params: np.ndarray | None = None  # the law's rows, made at the first call
         self._latest = np.zeros((len(self.internal_names), n))
 
     @property
@@ -275,28 +286,43 @@ class SlidingModeController:
     def reset(self) -> None:
         self._latest = np.zeros_like(self._latest)
 
-    def _switch(self, i: int, z: np.ndarray) -> np.ndarray:
-        layer = self.settings.boundary_layer
-        return np.sign(z) if layer is None else np.clip(z / layer[i], -1.0, 1.0)
+    def law_rows(self, n_corners: int) -> np.ndarray:
+        """The law's per-corner parameters (C, `LAW_FLOAT_WIDTH`): m̂_s, m̂_u, the gains,
+        the boundary layers and the z_4 sign (`qcar_mj.controllers.laws`)."""
+        law = LawParams.empty(LAW_SMC, n_corners, 1, self.name)
+        s = self.settings
+        law.corner[:, SMC_M_S] = s.m_s_kg
+        law.corner[:, SMC_M_U] = s.m_u_kg
+        law.corner[:, SMC_K1 : SMC_K4 + 1] = s.gains
+        if s.boundary_layer is not None:
+            law.corner[:, SMC_PHI1 : SMC_PHI1 + 4] = s.boundary_layer
+            law.corner[:, SMC_LAYER] = 1.0
+        law.corner[:, SMC_SIGN] = s.z4_zu_sign
+        return law.corner
+
+    def law(self, n_corners: int, n_dofs: int) -> LawParams | None:
+        """The compiled law (``LAW_SMC``); None with a reference other than zero (a Python
+        function: the class's ``__call__`` then evaluates it and calls the same law)."""
+        if self.reference is not zero_reference:
+            return None
+        law = LawParams.empty(LAW_SMC, n_corners, n_dofs, self.name)
+        return dataclasses.replace(law, corner=self.law_rows(n_corners),
+                                   estimates=tuple(self.delay_estimates))
 
     def __call__(self, measurement: Measurement, history: CommandHistory) -> np.ndarray:
-        s = self.settings
-        m_s, m_u = self._m_s, self._m_u
-        k1, k2, k3, k4 = s.gains
-        t = measurement.t_s
+        m = measurement
+        t = m.t_s
         y_d, y_d_dot = self.reference(t)
-        u_integral_Ns = history.integral(t, [e.delay_s(t) for e in self.delay_estimates])
-        z1 = measurement.zs - y_d
-        alpha1 = y_d_dot - k1 * self._switch(0, z1)
-        z2 = measurement.zs_dot - alpha1 + u_integral_Ns / m_s
-        z3 = measurement.zu
-        alpha2 = -k3 * self._switch(2, z3)
-        z4 = measurement.zu_dot - alpha2 + s.z4_zu_sign * u_integral_Ns / m_u
-        u1 = m_s * (-z1 - k2 * self._switch(1, z2))
-        u2 = m_u * (z3 + k4 * self._switch(3, z4))
-        V = 0.5 * (z1 * z1 + z2 * z2 + z3 * z3 + z4 * z4)
-        self._latest = np.array((z1, z2, z3, z4, V, u_integral_Ns, u1, u2, alpha1, alpha2))
-        return u1 + u2
+        u_integral_Ns = np.asarray(
+            history.integral(t, [e.delay_s(t) for e in self.delay_estimates]), dtype=float)
+        if self._params is None or self._params.shape[0] != m.zs.size:
+            self._params = self.law_rows(m.zs.size)
+        internals = np.zeros((N_SMC_INTERNALS, m.zs.size))
+        u = vehicle_law(LAW_SMC, self._params, m.zs, m.zs_dot, m.zu, m.zu_dot, m.zr, m.q_dot,
+                        u_integral_Ns, float(y_d), float(y_d_dot), np.zeros((m.zs.size, 0)),
+                        np.zeros((0, m.zs.size)), internals)  # fmt: skip
+        self._latest = internals
+        return u
 
     def internals(self) -> np.ndarray:
         return self._latest
@@ -316,3 +342,51 @@ class SlidingModeController:
         if self.nominal.n_corners > 1:
             out["coupling_ignored"] = corner_coupling(self.nominal)
         return out
+
+
+def build(nominal: VehicleParams, delay_estimate: DelayProfile | Sequence[DelayProfile],
+          options: Mapping[str, Any]) -> SlidingModeController:  # fmt: skip
+    """The ``smc`` of a scenario: the paper's gains unless given (`ENTRY`'s options)."""
+    name = "smc"
+    gains = {
+        key: option_number(name, key, options.get(key, default))
+        for key, default in zip(("k1", "k2", "k3", "k4"), PAPER_GAINS, strict=True)
+    }
+    layer: float | list[float] | None = None
+    if "boundary_layer" in options:
+        value = options["boundary_layer"]
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            layer = option_number(name, "boundary_layer", value)
+        else:
+            layer = option_numbers(name, "boundary_layer", value, 4)
+    if "delay_estimate_s" in options:
+        estimate_s = option_number(name, "delay_estimate_s", options["delay_estimate_s"])
+        if estimate_s < 0.0:
+            raise InputError(
+                f"controller 'smc': option 'delay_estimate_s' must be >= 0 s, got {estimate_s}"
+            )
+        delay_estimate = ConstantDelay(estimate_s)
+    sign = option_number(name, "z4_zu_sign", options.get("z4_zu_sign", 1.0))
+    return SlidingModeController(
+        nominal, delay_estimate, boundary_layer=layer, z4_zu_sign=sign, **gains
+    )
+
+
+ENTRY = ControllerEntry(
+    name="smc",
+    description="the paper's sliding-mode / backstepping law, eq. (5), (9), (11), per corner",
+    cls=SlidingModeController,
+    options=(
+        Option("k1", "m/s", "gain k_1 (the paper's 1)"),
+        Option("k2", "m/s^2", "gain k_2 (the paper's 1)"),
+        Option("k3", "m/s", "gain k_3 (the paper's 1)"),
+        Option("k4", "m/s^2", "gain k_4 (the paper's 1)"),
+        Option("boundary_layer", "m, m/s", "sat(z_i / φ_i) instead of sgn: one φ or four "
+               "(off by default)"),
+        Option("delay_estimate_s", "s", "a constant delay estimate ĥ instead of [controller] "
+               "delay_estimate"),
+        Option("z4_zu_sign", "1", "+1 as eq. (5) prints z_4, -1 as eq. (7) uses it"),
+    ),
+    build=build,
+    law=lambda controller, n_corners, n_dofs: controller.law(n_corners, n_dofs),
+)

@@ -29,13 +29,26 @@ keys plus the derived ``max_delay_s`` and ``max_rate``.
 
 import abc
 import math
-from bisect import bisect_left, bisect_right
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from qcar_mj.checks import finite, nonnegative
 from qcar_mj.errors import InputError
+from qcar_mj.inputs.delay_kernel import (
+    DELAY_CONSTANT,
+    DELAY_NONE,
+    DELAY_PYTHON,
+    DELAY_SINUSOIDAL,
+    DELAY_STEPS,
+    DelayRow,
+    Delays,
+    DelayTable,
+    arrival,
+    delay_rate,
+    delay_rows,
+    delay_value,
+)
 
 __all__ = [
     "STAGE_TIME_TOL_S",
@@ -57,9 +70,6 @@ STAGE_TIME_TOL_S = 1e-12
 RATE_DIFF_STEP_S = 1e-6
 #: Allowed excess of a finite-difference rate over the declared ``max_rate``.
 RATE_DIFF_SLACK = 1e-6
-#: Absolute tolerance (s) of the arrival-time solve, plus a few ulp of the time itself.
-ARRIVAL_TOL_S = 1e-15
-_ARRIVAL_MAX_ITER = 200
 
 
 class DelayBoundsError(ValueError):
@@ -84,27 +94,63 @@ class DelayProfile(abc.ABC):
         max_rate: declared bound on |dh/dt| on smooth pieces (dimensionless, < 1).
         breakpoints_s: sorted times (s) where h itself jumps; empty if h is continuous.
             h is right-continuous there; :meth:`left_delay_s` gives the left limit.
+
+    The bundled profiles are compiled rows (`qcar_mj.inputs.delay_kernel`) and their
+    methods evaluate those rows, as every simulation path does. A profile written in
+    Python (`CallableDelay`, or a subclass that defines ``delay_s`` and ``rate``) is
+    called from the compiled paths through a C function pointer
+    (`qcar_mj.inputs.python_functions`).
     """
 
     max_delay_s: float
     max_rate: float
     breakpoints_s: tuple[float, ...] = ()
 
-    @abc.abstractmethod
+    def compiled_row(self) -> DelayRow | None:
+        """The profile as a compiled row, or None for a profile written in Python."""
+        return None
+
+    def table_row(self) -> DelayRow:
+        """The profile's row of a compiled delay table: its compiled row, or a Python row
+        that calls its methods (with its breakpoints)."""
+        row = self.compiled_row()
+        if row is not None:
+            return row
+        return DelayRow(DELAY_PYTHON, data=(0.0, *self.breakpoints_s), python=self)
+
+    def _own_rows(self) -> Delays:
+        """This profile alone as a compiled table (made once, kept with the profile)."""
+        delays = self.__dict__.get("_delay_rows")
+        if delays is None:
+            delays = delay_rows([self])
+            object.__setattr__(self, "_delay_rows", delays)
+        return delays
+
+    def _compiled_table(self) -> DelayTable:
+        if self.compiled_row() is None:
+            raise NotImplementedError(
+                f"{type(self).__name__}: a delay profile written in Python defines delay_s "
+                "and rate"
+            )
+        return self._own_rows().table
+
     def delay_s(self, t_s: float) -> float:
         """Delay h(t) (s) at time ``t_s`` (s); the right limit at a breakpoint."""
+        return delay_value(float(t_s), 0, self._compiled_table(), False)
 
-    @abc.abstractmethod
+    def left_delay_s(self, t_s: float) -> float:
+        """Left limit h(t⁻) (s); equal to :meth:`delay_s` for continuous profiles."""
+        if self.compiled_row() is None:
+            return self.delay_s(t_s)
+        return delay_value(float(t_s), 0, self._compiled_table(), True)
+
     def rate(self, t_s: float) -> float:
         """Rate dh/dt (dimensionless) at ``t_s`` (s); 0 at a breakpoint of a step profile."""
+        return delay_rate(float(t_s), 0, self._compiled_table())
 
     @abc.abstractmethod
     def describe(self) -> dict[str, Any]:
         """JSON-able description: ``type``, the parameters, ``max_delay_s``, ``max_rate``."""
-
-    def left_delay_s(self, t_s: float) -> float:
-        """Left limit h(t⁻) (s); equal to :meth:`delay_s` for continuous profiles."""
-        return self.delay_s(t_s)
 
     def read_time_s(self, t_s: float) -> float:
         """Read time t - h(t) (s): the command instant the actuator applies at ``t_s``."""
@@ -115,43 +161,14 @@ class DelayProfile(abc.ABC):
 
         ``(lo_s, hi_s]`` must contain no breakpoint, so s - h(s) is continuous and strictly
         increasing there. Returns None if the read time is already >= ``t_push_s`` at
-        ``lo_s`` or still < ``t_push_s`` at ``hi_s``. This generic version is a Newton
-        iteration safeguarded by bisection on g(s) = s - h(s) - t_push, converged to about
-        1e-15 s plus a few ulp of s.
+        ``lo_s`` or still < ``t_push_s`` at ``hi_s``
+        (`qcar_mj.inputs.delay_kernel.arrival`: closed form where h is constant, else
+        Newton safeguarded by bisection, converged to about 1e-15 s plus a few ulp of s).
         """
-        lo, hi, target = float(lo_s), float(hi_s), float(t_push_s)
-        if not hi > lo:
-            return None
-        g_lo = lo - self.delay_s(lo) - target
-        if g_lo >= 0.0:
-            return None
-        g_hi = hi - self.left_delay_s(hi) - target
-        if g_hi < 0.0:
-            return None
-        if g_hi == 0.0:
-            return hi
-        a, b = lo, hi  # g(a) < 0 <= g(b)
-        s = lo + (hi - lo) * (-g_lo / (g_hi - g_lo))
-        for _ in range(_ARRIVAL_MAX_ITER):
-            g = s - self.delay_s(s) - target
-            if g == 0.0:
-                return s
-            if g < 0.0:
-                a = s
-            else:
-                b = s
-            tol = ARRIVAL_TOL_S + 4.0 * math.ulp(s)
-            if b - a <= tol:
-                break
-            step = g / (1.0 - self.rate(s))
-            s_new = s - step
-            if not a < s_new < b:
-                s_new = 0.5 * (a + b)
-            elif abs(step) <= tol:
-                # Converged; the last Newton step lands within tol of the root.
-                return s_new
-            s = s_new
-        return b
+        delays = self._own_rows()
+        s = arrival(float(t_push_s), float(lo_s), float(hi_s), 0, delays.table)
+        delays.errors.raise_first()  # an exception of a profile written in Python
+        return None if math.isnan(s) else s
 
 
 @dataclass(frozen=True)
@@ -161,17 +178,8 @@ class NoDelay(DelayProfile):
     max_delay_s: float = field(default=0.0, init=False, repr=False, compare=False)
     max_rate: float = field(default=0.0, init=False, repr=False, compare=False)
 
-    def delay_s(self, t_s: float) -> float:
-        return 0.0
-
-    def rate(self, t_s: float) -> float:
-        return 0.0
-
-    def read_time_s(self, t_s: float) -> float:
-        return t_s
-
-    def arrival_time_s(self, t_push_s: float, lo_s: float, hi_s: float) -> float | None:
-        return t_push_s if lo_s < t_push_s <= hi_s else None
+    def compiled_row(self) -> DelayRow:
+        return DelayRow(DELAY_NONE)
 
     def describe(self) -> dict[str, Any]:
         return {"type": "none", "max_delay_s": 0.0, "max_rate": 0.0}
@@ -194,15 +202,8 @@ class ConstantDelay(DelayProfile):
     def max_delay_s(self) -> float:
         return self.value_s
 
-    def delay_s(self, t_s: float) -> float:
-        return self.value_s
-
-    def rate(self, t_s: float) -> float:
-        return 0.0
-
-    def arrival_time_s(self, t_push_s: float, lo_s: float, hi_s: float) -> float | None:
-        s = t_push_s + self.value_s
-        return s if lo_s < s <= hi_s else None
+    def compiled_row(self) -> DelayRow:
+        return DelayRow(DELAY_CONSTANT, (self.value_s,))
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -261,12 +262,9 @@ class SinusoidalDelay(DelayProfile):
     def max_rate(self) -> float:
         return self._omega_rad_s * abs(self.amplitude_s)
 
-    def delay_s(self, t_s: float) -> float:
-        return self.mean_s + self.amplitude_s * math.sin(self._omega_rad_s * t_s + self.phase_rad)
-
-    def rate(self, t_s: float) -> float:
-        w = self._omega_rad_s
-        return self.amplitude_s * w * math.cos(w * t_s + self.phase_rad)
+    def compiled_row(self) -> DelayRow:
+        return DelayRow(DELAY_SINUSOIDAL,
+                        (self.mean_s, self.amplitude_s, self._omega_rad_s, self.phase_rad))
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -326,20 +324,8 @@ class StepDelay(DelayProfile):
     def breakpoints_s(self) -> tuple[float, ...]:
         return self.times_s[1:]
 
-    def delay_s(self, t_s: float) -> float:
-        i = bisect_right(self.times_s, t_s) - 1
-        return self.delays_s[i if i > 0 else 0]
-
-    def left_delay_s(self, t_s: float) -> float:
-        i = bisect_left(self.times_s, t_s) - 1
-        return self.delays_s[i if i > 0 else 0]
-
-    def rate(self, t_s: float) -> float:
-        return 0.0
-
-    def arrival_time_s(self, t_push_s: float, lo_s: float, hi_s: float) -> float | None:
-        s = t_push_s + self.delay_s(0.5 * (lo_s + hi_s))  # h is constant on (lo_s, hi_s]
-        return s if lo_s < s <= hi_s else None
+    def compiled_row(self) -> DelayRow:
+        return DelayRow(DELAY_STEPS, data=(*self.times_s, *self.delays_s))
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -385,6 +371,9 @@ class CallableDelay(DelayProfile):
                 f"[0, max_delay_s = {self.max_delay_s!r}] s"
             )
         return h
+
+    def left_delay_s(self, t_s: float) -> float:
+        return self.delay_s(t_s)  # continuous
 
     def rate(self, t_s: float) -> float:
         if self.rate_fn is not None:

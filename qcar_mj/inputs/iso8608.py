@@ -1,4 +1,14 @@
-"""ISO 8608 random roads by harmonic superposition, and the standard's displacement PSD."""
+"""ISO 8608 random roads by harmonic superposition, the standard's displacement PSD, and
+the road's FFT table.
+
+`IsoRoad` evaluates the exact sum of its sinusoids in numpy (``__call__``, ``profile``).
+A single run uses that sum: the compiled paths call it as a road written in Python
+(`qcar_mj.inputs.python_functions`), because numpy's order of addition (BLAS) cannot be
+repeated bit for bit in compiled code. The batch engine evaluates instead the road's
+table (`iso_table`: the sum on a 5 mm distance grid by an inverse FFT, exact to rounding,
+with its exact slope, and cubic Hermite interpolation between the nodes: below 1e-9 m
+from the sum on the default band), a compiled row of `qcar_mj.inputs.road_kernel`.
+"""
 
 from __future__ import annotations
 
@@ -13,15 +23,18 @@ import numpy.typing as npt
 
 from qcar_mj.checks import nonnegative, positive
 from qcar_mj.errors import InputError
-from qcar_mj.inputs.roads import _TWO_PI, Road, _as_times, _set, _smootherstep, _smootherstep_array
+from qcar_mj.inputs.road_kernel import KIND_ISO_TABLE, RoadRow, smootherstep, smootherstep_times
+from qcar_mj.inputs.roads import TWO_PI, Road, as_times, set_derived
 
 __all__ = [
     "ISO8608_CLASS_G_D_N0_M3",
     "ISO8608_N0_CYCLES_PER_M",
     "ISO8608_WAVINESS",
+    "ISO_TABLE_MAX_SPACING_M",
     "IsoRoad",
     "iso8608_band_rms_m",
     "iso8608_displacement_psd_m3",
+    "iso_table",
 ]
 
 #: ISO 8608 reference spatial frequency n0 (cycles/m).
@@ -163,12 +176,12 @@ class IsoRoad(Road):
     def __post_init__(self) -> None:
         owner = type(self).__name__
         g0 = _iso_class_g0(owner, self.road_class)
-        _set(self, "speed_m_per_s", positive(owner, "speed_m_per_s", self.speed_m_per_s))
+        set_derived(self, "speed_m_per_s", positive(owner, "speed_m_per_s", self.speed_m_per_s))
         for name in ("seed", "n_components"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer):
                 raise InputError(f"{owner}: {name} must be an integer, got {value!r}")
-            _set(self, name, int(value))
+            set_derived(self, name, int(value))
         if self.seed < 0:
             raise InputError(f"{owner}: seed must be >= 0, got {self.seed!r}")
         if not 1 <= self.n_components <= ISO8608_MAX_N_COMPONENTS:
@@ -177,16 +190,16 @@ class IsoRoad(Road):
                 f"{self.n_components!r} (each evaluation costs ∝ n_components)"
             )
         n_min, n_max = _check_band(owner, self.n_min_cycles_per_m, self.n_max_cycles_per_m)
-        _set(self, "n_min_cycles_per_m", n_min)
-        _set(self, "n_max_cycles_per_m", n_max)
-        _set(self, "fade_in_s", nonnegative(owner, "fade_in_s", self.fade_in_s))
+        set_derived(self, "n_min_cycles_per_m", n_min)
+        set_derived(self, "n_max_cycles_per_m", n_max)
+        set_derived(self, "fade_in_s", nonnegative(owner, "fade_in_s", self.fade_in_s))
 
         dn = (n_max - n_min) / self.n_components
         n_i = n_min + (np.arange(self.n_components) + 0.5) * dn
         g_i = g0 * (n_i / ISO8608_N0_CYCLES_PER_M) ** (-ISO8608_WAVINESS)
         amp = np.sqrt(2.0 * g_i * dn)
-        phase = np.random.default_rng(self.seed).uniform(0.0, _TWO_PI, self.n_components)
-        omega = _TWO_PI * n_i * self.speed_m_per_s
+        phase = np.random.default_rng(self.seed).uniform(0.0, TWO_PI, self.n_components)
+        omega = TWO_PI * n_i * self.speed_m_per_s
         for name, arr in (
             ("_n_cycles_per_m", n_i),
             ("_amplitude_m", amp),
@@ -195,7 +208,7 @@ class IsoRoad(Road):
             ("_minus_amp_omega", -amp * omega),
         ):
             arr.setflags(write=False)
-            _set(self, name, arr)
+            set_derived(self, name, arr)
 
     @property
     def spatial_frequencies_cycles_per_m(self) -> np.ndarray:
@@ -233,12 +246,12 @@ class IsoRoad(Road):
         z = float(np.dot(self._amplitude_m, np.cos(arg)))
         zd = float(np.dot(self._minus_amp_omega, np.sin(arg)))
         if fade > 0.0 and t_s < fade:
-            w, dw_ds = _smootherstep(t_s / fade)
+            w, dw_ds = smootherstep(t_s / fade)
             return w * z, dw_ds / fade * z + w * zd
         return z, zd
 
     def profile(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        t = _as_times(t_s)
+        t = as_times(t_s)
         flat = t.reshape(-1)
         z = np.empty_like(flat)
         zd = np.empty_like(flat)
@@ -250,6 +263,73 @@ class IsoRoad(Road):
             zd[start : start + block] = np.sin(arg) @ self._minus_amp_omega
         if self.fade_in_s > 0.0:
             s = np.clip(flat / self.fade_in_s, 0.0, 1.0)
-            w, dw_ds = _smootherstep_array(s)
+            w, dw_ds = np.empty_like(s), np.empty_like(s)
+            smootherstep_times(s, w, dw_ds)
             z, zd = w * z, dw_ds / self.fade_in_s * z + w * zd
         return z.reshape(t.shape), zd.reshape(t.shape)
+
+    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow | None:
+        """None for the exact sum (numpy: evaluated in Python, `iso_table` module note);
+        the FFT table of `iso_table` over the distance driven in ``time_range_s`` (s)
+        otherwise."""
+        if exact:
+            return None
+        t_lo, t_hi = time_range_s
+        v = self.speed_m_per_s
+        x0, dx, nodes = iso_table(self, min(0.0, v * t_lo), max(0.0, v * t_hi))
+        return RoadRow(KIND_ISO_TABLE, (v, self.fade_in_s, x0, dx), nodes, nodes.shape[1])
+
+
+# ------------------------------------------------------------------ the FFT table
+
+#: The ISO table's largest node spacing (m): our choice, a 5 mm grid; with cubic Hermite
+#: interpolation the error stays below 1e-9 m on the default band (tests measure it).
+ISO_TABLE_MAX_SPACING_M = 0.005
+#: Extra nodes kept beyond each end of the distance range an ISO table must cover.
+ISO_TABLE_MARGIN_NODES = 4
+
+
+def _iso_coefficients(road: IsoRoad) -> tuple[np.ndarray, float, float]:
+    """Complex amplitudes c_j = A_j e^{i φ_j}, the bin width Δn and the first frequency."""
+    n = road.spatial_frequencies_cycles_per_m
+    dn = (road.n_max_cycles_per_m - road.n_min_cycles_per_m) / road.n_components
+    return road.amplitudes_m * np.exp(1j * road.phases_rad), dn, float(n[0])
+
+
+def iso_table(road: IsoRoad, x_min_m: float, x_max_m: float) -> tuple[float, float, np.ndarray]:
+    """Heights and slopes of an ISO 8608 road on a uniform distance grid covering a range.
+
+    With n_j = n_0 + j Δn, z(x) = Re[e^{i 2π n_0 x} S(x)], S(x) = Σ c_j e^{i 2π j Δn x}
+    periodic in x with period P = 1/Δn. On the grid x_m = m P / M (M a power of two, at
+    least the number of components and fine enough for `ISO_TABLE_MAX_SPACING_M`),
+    S(x_m) = M ifft(c)_m and S'(x_m) = M ifft(i 2π j Δn c_j)_m exactly (to rounding), and
+    z, dz/dx follow at every node m of the range (S taken at m mod M).
+
+    Returns:
+        (x0_m, dx_m, nodes): the first node's distance (m), the spacing (m) and an array
+        (2, n) of heights z (m) and slopes dz/dx (m/m) at the nodes.
+    """
+    c, dn, n0 = _iso_coefficients(road)
+    period_m = 1.0 / dn
+    size = 1
+    while size < road.n_components or period_m / size > ISO_TABLE_MAX_SPACING_M:
+        size *= 2
+    dx = period_m / size
+    padded = np.zeros(size, dtype=complex)
+    padded[: c.size] = c
+    s = np.fft.ifft(padded) * size
+    j = np.arange(c.size)
+    padded_slope = np.zeros(size, dtype=complex)
+    padded_slope[: c.size] = 2j * math.pi * j * dn * c
+    s_slope = np.fft.ifft(padded_slope) * size
+    first = math.floor(x_min_m / dx) - ISO_TABLE_MARGIN_NODES
+    last = math.ceil(x_max_m / dx) + ISO_TABLE_MARGIN_NODES
+    m = np.arange(first, last + 1)
+    x = m * dx
+    # e^{i 2π n0 x} with the phase reduced exactly in cycles before the 2π.
+    cycles = np.mod(n0 * dx * m.astype(float), 1.0)
+    carrier = np.exp(2j * math.pi * cycles)
+    index = np.mod(m, size)
+    height = (carrier * s[index]).real
+    slope = (carrier * (2j * math.pi * n0 * s[index] + s_slope[index])).real
+    return float(x[0]), dx, np.vstack([height, slope])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import hashlib
 import math
@@ -11,13 +10,13 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-import numpy.typing as npt
 from scipy.interpolate import CubicSpline
 
 from qcar_mj.checks import positive
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.files import MAX_CSV_BYTES, read_text
-from qcar_mj.inputs.roads import Road, _as_times, _set
+from qcar_mj.inputs.road_kernel import KIND_CSV, RoadRow
+from qcar_mj.inputs.roads import Road, set_derived
 
 __all__ = ["MEASURED_MIN_ROWS", "MeasuredRoad"]
 
@@ -55,9 +54,6 @@ class MeasuredRoad(Road):
     speed_m_per_s: float
     source: str | None = None
     _knots_m: tuple[float, ...] = dataclasses.field(init=False, repr=False)
-    _coeffs: tuple[tuple[float, float, float, float], ...] = dataclasses.field(
-        init=False, repr=False
-    )
     _coeff_array: np.ndarray = dataclasses.field(init=False, repr=False)
     _end_heights_m: tuple[float, float] = dataclasses.field(init=False, repr=False)
 
@@ -87,21 +83,20 @@ class MeasuredRoad(Road):
                 f"{owner}: distance_m must be strictly increasing, but "
                 f"distance_m[{bad}] = {x[bad]!r} <= distance_m[{bad - 1}] = {x[bad - 1]!r}"
             )
-        _set(self, "speed_m_per_s", positive(owner, "speed_m_per_s", self.speed_m_per_s))
+        set_derived(self, "speed_m_per_s", positive(owner, "speed_m_per_s", self.speed_m_per_s))
         if self.source is not None:
-            _set(self, "source", str(self.source))
+            set_derived(self, "source", str(self.source))
         x.setflags(write=False)
         h.setflags(write=False)
-        _set(self, "distance_m", x)
-        _set(self, "height_m", h)
+        set_derived(self, "distance_m", x)
+        set_derived(self, "height_m", h)
         spline = CubicSpline(x, h, bc_type="clamped")
         # Rows of c: coefficients of dx³, dx², dx, 1 on each interval, dx = x - x_i.
         coeff_array = np.ascontiguousarray(spline.c, dtype=float)
         coeff_array.setflags(write=False)
-        _set(self, "_coeff_array", coeff_array)
-        _set(self, "_knots_m", tuple(x.tolist()))
-        _set(self, "_end_heights_m", (float(h[0]), float(h[-1])))
-        _set(self, "_coeffs", tuple(zip(*(row.tolist() for row in coeff_array), strict=True)))
+        set_derived(self, "_coeff_array", coeff_array)
+        set_derived(self, "_knots_m", tuple(x.tolist()))
+        set_derived(self, "_end_heights_m", (float(h[0]), float(h[-1])))
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike[str], speed_m_per_s: float) -> MeasuredRoad:
@@ -183,34 +178,11 @@ class MeasuredRoad(Road):
             self._knots_m[-1] / self.speed_m_per_s,
         )
 
-    def __call__(self, t_s: float) -> tuple[float, float]:
-        x = self.speed_m_per_s * t_s
-        knots = self._knots_m
-        if x <= knots[0]:
-            return self._end_heights_m[0], 0.0
-        if x >= knots[-1]:
-            return self._end_heights_m[1], 0.0
-        i = bisect.bisect_right(knots, x) - 1
-        c3, c2, c1, c0 = self._coeffs[i]
-        dx = x - knots[i]
-        z = ((c3 * dx + c2) * dx + c1) * dx + c0
-        dz_dx = (3.0 * c3 * dx + 2.0 * c2) * dx + c1
-        return z, self.speed_m_per_s * dz_dx
-
-    def profile(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        x = self.speed_m_per_s * _as_times(t_s)
-        knots = self.distance_m
-        inside = (x > knots[0]) & (x < knots[-1])
-        xc = np.clip(x, knots[0], knots[-1])
-        i = np.clip(np.searchsorted(knots, xc, side="right") - 1, 0, knots.size - 2)
-        c3, c2, c1, c0 = (row[i] for row in self._coeff_array)
-        dx = xc - knots[i]
-        z = ((c3 * dx + c2) * dx + c1) * dx + c0
-        dz_dx = (3.0 * c3 * dx + 2.0 * c2) * dx + c1
-        z = np.where(
-            x <= knots[0], self.height_m[0], np.where(x >= knots[-1], self.height_m[-1], z)
-        )
-        return z, np.where(inside, self.speed_m_per_s * dz_dx, 0.0)
+    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+        knots = np.asarray(self._knots_m, dtype=float)
+        data = np.concatenate([knots, self._coeff_array.reshape(-1)])
+        first, last = self._end_heights_m
+        return RoadRow(KIND_CSV, (self.speed_m_per_s, first, last), data, knots.size)
 
     def describe(self) -> dict[str, Any]:
         """Provenance: path, speed, table size and range, and the table's SHA-256.

@@ -3,10 +3,14 @@
 Every road is a frozen dataclass derived from :class:`Road` and offers
 
 ``road(t_s) -> (z_r_m, z_r_dot_m_per_s)``
-    the scalar hot path (Python floats in, Python floats out), evaluated by the
-    simulation inside a MuJoCo callback at every Runge–Kutta stage;
+    the value at one time (Python floats in, Python floats out);
 ``road.profile(t_s) -> (z_r_m, z_r_dot_m_per_s)``
-    the same, vectorised over an array of times (outputs have the shape of ``t_s``);
+    the same over an array of times (outputs have the shape of ``t_s``);
+``road.table_row(time_range_s, exact)``
+    the road as a row of the compiled road table (`qcar_mj.inputs.road_kernel`), which
+    every simulation path evaluates (the callbacks at every Runge–Kutta stage, the
+    drivers, the batch engine). ``road(t)`` and ``road.profile(t)`` evaluate that same
+    row, so there is one implementation of each road's formula;
 ``road.breakpoints_s``
     the times (s) at which the piecewise definition of the road changes, so that z_r or
     one of its low derivatives is not smooth there (bump start and end, table ends, ...);
@@ -19,6 +23,10 @@ The roads are :class:`FlatRoad`, :class:`BumpRoad` (the paper's eq. (23)),
 :class:`SineRoad` (eq. (24)), :class:`SmoothStepRoad`, :class:`MeasuredRoad` (a table of
 distance and height driven at constant speed) and :class:`IsoRoad` (an ISO 8608 random
 road by harmonic superposition).
+
+A road of the user's own is a subclass that defines ``__call__`` (and, optionally, a
+vectorised ``profile``) in Python: the compiled paths call it through a C function
+pointer (`qcar_mj.inputs.python_functions`).
 
 Every error of use (a bad parameter, a bad CSV file, a bad ``[road]`` table) raises
 :class:`qcar_mj.errors.InputError`, a subclass of ``ValueError``. The ISO 8608 road is in
@@ -37,14 +45,29 @@ import numpy as np
 import numpy.typing as npt
 
 from qcar_mj.checks import finite, nonnegative, positive
+from qcar_mj.inputs.road_kernel import (
+    KIND_BUMP,
+    KIND_FLAT,
+    KIND_PYTHON,
+    KIND_SINE,
+    KIND_STEP,
+    RoadRow,
+    RoadTable,
+    evaluate,
+    evaluate_times,
+    road_rows,
+)
 
 __all__ = [
     "KM_PER_H_IN_M_PER_S",
+    "TWO_PI",
     "BumpRoad",
     "FlatRoad",
     "Road",
     "SineRoad",
     "SmoothStepRoad",
+    "as_times",
+    "set_derived",
 ]
 
 # --------------------------------------------------------------------------- constants
@@ -61,28 +84,19 @@ PAPER_BUMP_SPEED_KM_PER_H = 45.0
 PAPER_SINE_AMPLITUDE_M = 0.2
 PAPER_SINE_FREQUENCY_HZ = 3.0
 
-_TWO_PI = 2.0 * math.pi
+#: 2π, the radians of one cycle.
+TWO_PI = 2.0 * math.pi
 
 # ------------------------------------------------------------------------ helpers
 
 
-def _set(obj: object, name: str, value: object) -> None:
+def set_derived(obj: object, name: str, value: object) -> None:
     """Assign a (normalised or derived) attribute of a frozen dataclass."""
     object.__setattr__(obj, name, value)
 
 
-def _smootherstep(s: float) -> tuple[float, float]:
-    """Quintic smootherstep S(s) = 10s³ - 15s⁴ + 6s⁵ and dS/ds = 30 s² (1 - s)², s in [0, 1]."""
-    s2 = s * s
-    return s2 * s * (10.0 + s * (-15.0 + 6.0 * s)), 30.0 * s2 * (1.0 - s) * (1.0 - s)
-
-
-def _smootherstep_array(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    s2 = s * s
-    return s2 * s * (10.0 + s * (-15.0 + 6.0 * s)), 30.0 * s2 * (1.0 - s) * (1.0 - s)
-
-
-def _as_times(t_s: npt.ArrayLike) -> np.ndarray:
+def as_times(t_s: npt.ArrayLike) -> np.ndarray:
+    """Times (s) as a float array."""
     return np.asarray(t_s, dtype=float)
 
 
@@ -93,18 +107,53 @@ class Road(abc.ABC):
     """A road height z_r(t) (m) under the wheel, with its exact time derivative (m/s).
 
     Subclasses are frozen dataclasses. ``type_name`` is the ``type`` key of the road in a
-    scenario's ``[road]`` table and in :meth:`describe`.
+    scenario's ``[road]`` table and in :meth:`describe`. The bundled roads define
+    :meth:`compiled_row`; a road written in Python defines ``__call__`` instead (module
+    docstring).
     """
 
     type_name: ClassVar[str]
 
-    @abc.abstractmethod
+    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow | None:
+        """The road as a compiled row (`qcar_mj.inputs.road_kernel`), or None for a road
+        written in Python. ``time_range_s`` (s) bounds the times a table must cover;
+        ``exact`` asks for the exact form where a tabulated one exists."""
+        return None
+
+    def table_row(self, time_range_s: tuple[float, float] = (0.0, 0.0),
+                  exact: bool = True) -> RoadRow:  # fmt: skip
+        """The road's row of a compiled road table: its compiled row, or a Python row
+        that calls ``__call__``."""
+        row = self.compiled_row(time_range_s, exact)
+        return row if row is not None else RoadRow(KIND_PYTHON, python=self.__call__)
+
+    def _own_table(self) -> RoadTable:
+        """This road alone as a compiled table (made once, kept with the road)."""
+        table = self.__dict__.get("_road_table")
+        if table is None:
+            if self.compiled_row((0.0, 0.0), True) is None:
+                raise NotImplementedError(
+                    f"{type(self).__name__}: a road written in Python defines __call__"
+                )
+            table = road_rows([self]).table
+            set_derived(self, "_road_table", table)
+        return table
+
     def __call__(self, t_s: float) -> tuple[float, float]:
         """Return (z_r in m, ż_r in m/s) at the scalar time ``t_s`` (s), as Python floats."""
+        return evaluate(float(t_s), 0, self._own_table())
 
-    @abc.abstractmethod
     def profile(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Return (z_r in m, ż_r in m/s) at the times ``t_s`` (s); both have its shape."""
+        t = as_times(t_s)
+        flat = np.ascontiguousarray(t.reshape(-1))
+        z, zd = np.empty_like(flat), np.empty_like(flat)
+        if self.compiled_row((0.0, 0.0), True) is None:  # a Python road: its own calls
+            for i, ti in enumerate(flat.tolist()):
+                z[i], zd[i] = self(ti)
+        else:
+            evaluate_times(flat, 0, self._own_table(), z, zd)
+        return z.reshape(t.shape), zd.reshape(t.shape)
 
     @property
     def breakpoints_s(self) -> tuple[float, ...]:
@@ -112,9 +161,13 @@ class Road(abc.ABC):
         return ()
 
     def describe(self) -> dict[str, Any]:
-        """JSON-able parameters: ``{"type": type_name, <field>: <value>, ...}``."""
-        out: dict[str, Any] = {"type": self.type_name}
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+        """JSON-able parameters: ``{"type": type_name, <field>: <value>, ...}`` (a road
+        of the user's own that is not a dataclass: its type and class)."""
+        out: dict[str, Any] = {"type": getattr(self, "type_name", type(self).__name__)}
+        if not dataclasses.is_dataclass(self):
+            out["class"] = f"{type(self).__module__}.{type(self).__qualname__}"
+            return out
+        for f in dataclasses.fields(self):
             if f.init:
                 out[f.name] = getattr(self, f.name)
         return out
@@ -129,13 +182,8 @@ class FlatRoad(Road):
 
     type_name: ClassVar[str] = "flat"
 
-    def __call__(self, t_s: float) -> tuple[float, float]:
-        return 0.0, 0.0
-
-    def profile(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        t = _as_times(t_s)
-        return np.zeros_like(t), np.zeros_like(t)
-
+    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+        return RoadRow(KIND_FLAT)
 
 @dataclasses.dataclass(frozen=True)
 class BumpRoad(Road):
@@ -164,12 +212,12 @@ class BumpRoad(Road):
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        _set(self, "height_m", nonnegative(owner, "height_m", self.height_m))
-        _set(self, "length_m", positive(owner, "length_m", self.length_m))
-        _set(self, "speed_m_per_s", positive(owner, "speed_m_per_s", self.speed_m_per_s))
-        _set(self, "start_s", finite(owner, "start_s", self.start_s))
-        _set(self, "_omega_rad_per_s", _TWO_PI * self.speed_m_per_s / self.length_m)
-        _set(self, "_end_s", self.start_s + self.duration_s)
+        set_derived(self, "height_m", nonnegative(owner, "height_m", self.height_m))
+        set_derived(self, "length_m", positive(owner, "length_m", self.length_m))
+        set_derived(self, "speed_m_per_s", positive(owner, "speed_m_per_s", self.speed_m_per_s))
+        set_derived(self, "start_s", finite(owner, "start_s", self.start_s))
+        set_derived(self, "_omega_rad_per_s", TWO_PI * self.speed_m_per_s / self.length_m)
+        set_derived(self, "_end_s", self.start_s + self.duration_s)
 
     @property
     def duration_s(self) -> float:
@@ -180,22 +228,9 @@ class BumpRoad(Road):
     def breakpoints_s(self) -> tuple[float, ...]:
         return (self.start_s, self._end_s)
 
-    def __call__(self, t_s: float) -> tuple[float, float]:
-        if t_s < self.start_s or t_s > self._end_s:
-            return 0.0, 0.0
-        phase = self._omega_rad_per_s * (t_s - self.start_s)
-        half_h = 0.5 * self.height_m
-        return half_h * (1.0 - math.cos(phase)), half_h * self._omega_rad_per_s * math.sin(phase)
-
-    def profile(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        t = _as_times(t_s)
-        inside = (t >= self.start_s) & (t <= self._end_s)
-        phase = self._omega_rad_per_s * (t - self.start_s)
-        half_h = 0.5 * self.height_m
-        z = np.where(inside, half_h * (1.0 - np.cos(phase)), 0.0)
-        zd = np.where(inside, half_h * self._omega_rad_per_s * np.sin(phase), 0.0)
-        return z, zd
-
+    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+        return RoadRow(KIND_BUMP, (self.start_s, self._end_s, self._omega_rad_per_s,
+                                   0.5 * self.height_m))  # fmt: skip
 
 @dataclasses.dataclass(frozen=True)
 class SineRoad(Road):
@@ -218,25 +253,14 @@ class SineRoad(Road):
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        _set(self, "amplitude_m", nonnegative(owner, "amplitude_m", self.amplitude_m))
-        _set(self, "frequency_hz", positive(owner, "frequency_hz", self.frequency_hz))
-        _set(self, "phase_rad", finite(owner, "phase_rad", self.phase_rad))
-        _set(self, "_omega_rad_per_s", _TWO_PI * self.frequency_hz)
+        set_derived(self, "amplitude_m", nonnegative(owner, "amplitude_m", self.amplitude_m))
+        set_derived(self, "frequency_hz", positive(owner, "frequency_hz", self.frequency_hz))
+        set_derived(self, "phase_rad", finite(owner, "phase_rad", self.phase_rad))
+        set_derived(self, "_omega_rad_per_s", TWO_PI * self.frequency_hz)
 
-    def __call__(self, t_s: float) -> tuple[float, float]:
-        phase = self._omega_rad_per_s * t_s + self.phase_rad
-        return (
-            self.amplitude_m * math.sin(phase),
-            self.amplitude_m * self._omega_rad_per_s * math.cos(phase),
-        )
-
-    def profile(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        phase = self._omega_rad_per_s * _as_times(t_s) + self.phase_rad
-        return (
-            self.amplitude_m * np.sin(phase),
-            self.amplitude_m * self._omega_rad_per_s * np.cos(phase),
-        )
-
+    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+        return RoadRow(KIND_SINE, (self.amplitude_m, self._omega_rad_per_s, self.phase_rad,
+                                   self.amplitude_m * self._omega_rad_per_s))  # fmt: skip
 
 @dataclasses.dataclass(frozen=True)
 class SmoothStepRoad(Road):
@@ -264,10 +288,10 @@ class SmoothStepRoad(Road):
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
-        _set(self, "height_m", finite(owner, "height_m", self.height_m))
-        _set(self, "start_s", finite(owner, "start_s", self.start_s))
-        _set(self, "rise_time_s", nonnegative(owner, "rise_time_s", self.rise_time_s))
-        _set(self, "_end_s", self.start_s + self.rise_time_s)
+        set_derived(self, "height_m", finite(owner, "height_m", self.height_m))
+        set_derived(self, "start_s", finite(owner, "start_s", self.start_s))
+        set_derived(self, "rise_time_s", nonnegative(owner, "rise_time_s", self.rise_time_s))
+        set_derived(self, "_end_s", self.start_s + self.rise_time_s)
 
     @property
     def breakpoints_s(self) -> tuple[float, ...]:
@@ -275,18 +299,5 @@ class SmoothStepRoad(Road):
             return (self.start_s,)
         return (self.start_s, self._end_s)
 
-    def __call__(self, t_s: float) -> tuple[float, float]:
-        if t_s < self.start_s:
-            return 0.0, 0.0
-        if t_s >= self._end_s:
-            return self.height_m, 0.0
-        s_val, ds = _smootherstep((t_s - self.start_s) / self.rise_time_s)
-        return self.height_m * s_val, self.height_m * ds / self.rise_time_s
-
-    def profile(self, t_s: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        t = _as_times(t_s)
-        if self.rise_time_s == 0.0:
-            return np.where(t >= self.start_s, self.height_m, 0.0), np.zeros_like(t)
-        s = np.clip((t - self.start_s) / self.rise_time_s, 0.0, 1.0)
-        s_val, ds = _smootherstep_array(s)
-        return self.height_m * s_val, self.height_m * ds / self.rise_time_s
+    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+        return RoadRow(KIND_STEP, (self.height_m, self.start_s, self._end_s, self.rise_time_s))

@@ -2,7 +2,7 @@ r"""The reference for half and full cars: the equations of motion derived by han
 
 Like `qcar_mj.reference.quarter_car`, this module shares no code with the MuJoCo path:
 it never reads MuJoCo's mass matrix, bias forces or ``qfrc_*``, and it does not use
-`qcar_mj.vehicle.plant` or `qcar_mj.vehicle.forces`. It shares with MuJoCo only the
+`qcar_mj.vehicle.plant` or `qcar_mj.vehicle.laws`. It shares with MuJoCo only the
 definition of the scenario: the vehicle's parameters (`VehicleParams`), the road under
 each corner, each corner's delay profile and the commands the controller issued. Any
 `VehicleParams` works: 1..N corners and the chassis dofs heave, heave + pitch or
@@ -137,7 +137,7 @@ from qcar_mj.reference.quarter_car import (
     ForceSchedule,
     applied_force_schedule,
 )
-from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
+from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance
 from qcar_mj.vehicle.params import VehicleParams
 
 __all__ = [

@@ -35,7 +35,7 @@ from scipy.optimize import brentq
 
 from qcar_mj.inputs.delay import DelayProfile, NoDelay
 from qcar_mj.inputs.roads import Road
-from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
+from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance
 from qcar_mj.vehicle.params import QuarterCarParams
 
 #: Default relative and absolute tolerances of the reference (-, m or m/s).

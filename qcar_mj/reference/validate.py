@@ -50,7 +50,8 @@ from qcar_mj.reference.multibody import (
     replay_multibody,
 )
 from qcar_mj.reference.quarter_car import REFERENCE_RTOL, replay
-from qcar_mj.sim.simulate import SimSettings, simulate
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.simulate import simulate
 from qcar_mj.vehicle.description import half_car_of, load_description
 from qcar_mj.vehicle.model import build_vehicle, load_vehicle
 from qcar_mj.vehicle.params import (

@@ -5,10 +5,11 @@ or gains. `run_batch` builds one MjModel holding every run as a replica of the v
 file (`replica_model`: the file's own MjSpec, each replica with its own masses and
 coefficients applied as `qcar_mj.vehicle.model.load_vehicle` applies overrides, read
 back and checked after compiling), and steps them together: one compiled passive
-callback for all replicas (`qcar_mj.vehicle.compiled`), one compiled loop per block of
-control periods that measures every replica, runs its controller (the array laws of
-`qcar_mj.controllers.array_laws`), pushes the command into its delay queues
-(`qcar_mj.inputs.delay_arrays`) and calls MuJoCo's C functions directly. A replica is a
+callback for all replicas (`qcar_mj.vehicle.plant`), one compiled loop per block of
+control periods that measures every replica (`qcar_mj.sim.periods.measure`, as the
+single-run driver does), runs its controller (the compiled laws of
+`qcar_mj.controllers.laws`), pushes the command into its delay queues (ring buffers,
+`qcar_mj.inputs.delay_ring`) and calls MuJoCo's C functions directly. A replica is a
 vehicle: quarter, half and full cars all work. A replica that diverges is parked (its
 forces off, its state at rest) and reported as diverged at that instant, with the
 quantity, exactly as the single-car driver words it; the others go on.
@@ -21,7 +22,7 @@ keeps it close to MuJoCo's native-spring speed). Instead:
 
 - the delayed force over each step is applied as the force **linear in time with the
   same impulse and first moment** as the exact piecewise-constant force
-  (`qcar_mj.inputs.delay_arrays.force_pieces`, `linear_force`: both moments computed
+  (`qcar_mj.inputs.delay_ring.force_pieces`, `linear_force`: both moments computed
   exactly from the pieces between the arrivals of the pushes). RK4 integrates a force
   linear in time exactly, so each step changes velocity and position as the staircase
   would, up to the spring coupling within the step (third order in h). Holding the mean
@@ -33,9 +34,9 @@ keeps it close to MuJoCo's native-spring speed). Instead:
   it, as the exact driver records them: MuJoCo's first RK4 stage gives them with the
   step's initial linear force, and the difference M⁻¹ Jᵀ (u(t⁺) - α) is added
   (``mj_solveM``);
-- a damper kink (d' = 0 inside a step) and a road or delay breakpoint inside a step are
-  stepped across: RK4 loses its order there, as it does in the exact driver with
-  ``locate_damper_kinks = false``.
+- a damper kink (d' = 0 inside a step), a unilateral tyre's lift-off or touch-down and a
+  road or delay breakpoint inside a step are stepped across: RK4 loses its order there,
+  as it does in the exact driver with ``locate_damper_kinks = false``.
 
 The differences this makes are measured, on every bundled scenario with every controller,
 by ``scripts/bench_sweep.py --agreement`` (the README's table); a test checks a small
@@ -50,12 +51,13 @@ checks batches of different sizes and orders bit for bit).
 
 from __future__ import annotations
 
-import ctypes
+import concurrent.futures
 import dataclasses
 import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import mujoco
 import numba
@@ -72,45 +74,46 @@ from qcar_mj.analysis.batch_metrics import (
 )
 from qcar_mj.analysis.result import RunResult, max_travel_m
 from qcar_mj.analysis.verdict import judge
-from qcar_mj.controllers.array_laws import LAW_SMC, corner_law, law_of
 from qcar_mj.controllers.base import Controller
+from qcar_mj.controllers.entry import ControllerEntry
+from qcar_mj.controllers.laws import LAW_SMC, N_SMC_INTERNALS, corner_law
+from qcar_mj.controllers.registry import entries, law_of
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile
-from qcar_mj.inputs.delay_arrays import (
+from qcar_mj.inputs.delay_kernel import DelayTable, delay_rows, delay_value
+from qcar_mj.inputs.delay_ring import (
     MAX_PIECES,
-    DelayTable,
     antiderivative,
-    delay_rows,
-    delay_value,
     force_pieces,
     last_at_or_before,
     linear_force,
-    queue_push,
     ring_length,
+    ring_push,
     start_index,
 )
-from qcar_mj.inputs.road_tables import evaluate, road_rows
+from qcar_mj.inputs.road_kernel import KIND_PYTHON, RoadTable, evaluate_all, road_rows
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads
-from qcar_mj.sim.simulate import SimSettings
-from qcar_mj.vehicle import callbacks, compiled
-from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
+from qcar_mj.sim.periods import first_beyond, measure
+from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.simulate import divergence_message
+from qcar_mj.sim.stepping import INTEGRATOR_CODES
+from qcar_mj.vehicle import cabi, callbacks, plant
+from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance
 from qcar_mj.vehicle.model import (
     CHASSIS_BODY,
     INTEGRATORS,
-    _apply_to_spec,
+    Vehicle,
+    apply_to_spec,
     load_vehicle,
     resolve_model_path,
 )
-from qcar_mj.vehicle.params import (
-    CORNER_COEFFICIENTS,
-    TYRE_LINEAR,
-    VehicleParams,
-)
+from qcar_mj.vehicle.params import CORNER_COEFFICIENTS, VehicleParams
 
 __all__ = [
     "ATTACH_GROUP_SIZE",
     "BatchRun",
+    "check_batchable",
     "replica_model",
     "run_batch",
 ]
@@ -122,14 +125,8 @@ ATTACH_GROUP_SIZE = 32
 #: Control periods per compiled call: between calls Python may take a Ctrl-C.
 PERIODS_PER_CALL = 500
 
-# Replica status codes, and the quantities a divergence names.
+# Replica status codes.
 RUNNING, COMPLETED, DIVERGED_STATE, DIVERGED_FORCE = range(4)
-QUANTITIES = ("zs", "zu", "zs_dot", "zu_dot", "u")
-_INTEGRATOR_CODES = {"rk4": 0, "euler": 1, "implicit": 2, "implicitfast": 2}
-# Columns of the per-corner integer table.
-G_WHEEL_Q, G_WHEEL_V, G_UNUSED, G_ROAD, G_DELAY, G_ESTIMATE, G_REPLICA, G_CORNER = range(8)
-# Measurement scratch rows.
-M_ZS, M_ZS_DOT, M_ZU, M_ZU_DOT, M_ZR, M_ZR_DOT = range(6)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -169,8 +166,8 @@ class ReplicaIndex:
     prefix: str
     chassis_qpos: tuple[int, ...]
     chassis_dof: tuple[int, ...]
-    corners: tuple[compiled.CornerHandle, ...]  # replica, road and disturbance set later
-    bars: tuple[compiled.BarHandle, ...]
+    corners: tuple[plant.CornerHandle, ...]  # replica, road and disturbance set later
+    bars: tuple[plant.BarHandle, ...]
 
 
 #: MuJoCo stages a batch model turns off, each after checking it has nothing to do there:
@@ -255,7 +252,7 @@ def replica_model(
         j = start // ATTACH_GROUP_SIZE
         for k, p in enumerate(params[start : start + ATTACH_GROUP_SIZE]):
             child = source.copy()
-            _apply_to_spec(child, path, p)
+            apply_to_spec(child, path, p)
             group.attach(child, prefix=f"r{k}_", frame=group.worldbody.add_frame())
             prefixes.append(f"g{j}_r{k}_")
         root.attach(group, prefix=f"g{j}_", frame=root.worldbody.add_frame())
@@ -268,115 +265,152 @@ def replica_model(
     return compiled_model, index
 
 
-def _id(model: mujoco.MjModel, kind: int, name: str) -> int:
-    i = mujoco.mj_name2id(model, kind, name)
-    if i < 0:
-        raise RuntimeError(f"batch model: no {mujoco.mjtObj(kind).name} '{name}'")
-    return i
-
-
-def _tendon_wraps(base, tendon: int) -> list[tuple[str, float]]:
-    """(joint name, coefficient) of a tendon of the vehicle file, in its order."""
-    m = base.model
-    adr, num = int(m.tendon_adr[tendon]), int(m.tendon_num[tendon])
-    return [(m.joint(int(m.wrap_objid[w])).name, float(m.wrap_prm[w]))
-            for w in range(adr, adr + num)]  # fmt: skip
-
-
-def _replica_index(model: mujoco.MjModel, prefix: str, base, p: VehicleParams) -> ReplicaIndex:
+def _replica_index(model: mujoco.MjModel, prefix: str, base: Vehicle,
+                   p: VehicleParams) -> ReplicaIndex:  # fmt: skip
+    """The replica's addresses and handles (`qcar_mj.vehicle.plant.vehicle_handles`, the
+    one derivation of the corner rows), checked to hold the parameters given."""
     obj = mujoco.mjtObj
-    chassis = _id(model, obj.mjOBJ_BODY, prefix + CHASSIS_BODY)
+    chassis = mujoco.mj_name2id(model, obj.mjOBJ_BODY, prefix + CHASSIS_BODY)
     inertia = model.body_inertia[chassis].tolist()
     if (float(model.body_mass[chassis]), inertia) != (p.m_s, [p.i_roll, p.i_pitch, p.i_yaw]):
         raise RuntimeError(f"batch model: replica {prefix} does not hold the sprung mass given")
     first, count = int(model.body_jntadr[chassis]), int(model.body_jntnum[chassis])
     chassis_qpos = tuple(int(model.jnt_qposadr[j]) for j in range(first, first + count))
     chassis_dof = tuple(int(model.jnt_dofadr[j]) for j in range(first, first + count))
-
-    def joint(name: str) -> tuple[int, int]:
-        j = _id(model, obj.mjOBJ_JOINT, prefix + name)
-        return int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
-
-    corners = []
-    for c, corner in zip(base.corners, p.corners, strict=True):
-        wheel = _id(model, obj.mjOBJ_JOINT, f"{prefix}wheel_{c.name}_z")
+    corners, bars = plant.vehicle_handles(model, base, p, prefix)
+    for c, handle, corner in zip(base.corners, corners, p.corners, strict=True):
+        wheel = mujoco.mj_name2id(model, obj.mjOBJ_JOINT, f"{prefix}wheel_{c.name}_z")
         if float(model.body_mass[model.jnt_bodyid[wheel]]) != corner.m_u:
             raise RuntimeError(f"batch model: replica {prefix} does not hold m_u given")
-        values = []
-        for key in CORNER_COEFFICIENTS:
-            numeric = _id(model, obj.mjOBJ_NUMERIC, f"{prefix}{c.name}_{key}")
-            value = float(model.numeric_data[model.numeric_adr[numeric]])
+        for key, value in zip(CORNER_COEFFICIENTS, handle.coefficients, strict=True):
             if value != getattr(corner, key):
                 raise RuntimeError(f"batch model: replica {prefix} does not hold {key} given")
-            values.append(value)
-        wraps = tuple((*joint(name), coef) for name, coef in _tendon_wraps(base, c.tendon_id))
-        wheel_q, wheel_v = joint(f"wheel_{c.name}_z")
-        sprung = tuple((dof, coef) for _q, dof, coef in wraps if dof != wheel_v)
-        if [s[1] for s in sprung] != list(c.sprung_coefs):
+        if [s[1] for s in handle.sprung] != list(c.sprung_coefs):
             raise RuntimeError(f"batch model: replica {prefix} corner {c.name} tendon differs")
-        corners.append(compiled.CornerHandle(
-            0, -1, wheel_q, wheel_v, sprung, tuple(values), 0, NoDisturbance(), wraps,
-        ))  # fmt: skip
-    bars = []
     for bar in p.anti_roll_bars:
-        numeric = _id(model, obj.mjOBJ_NUMERIC, f"{prefix}anti_roll_{bar.axle}_k")
+        numeric = mujoco.mj_name2id(model, obj.mjOBJ_NUMERIC, f"{prefix}anti_roll_{bar.axle}_k")
         if float(model.numeric_data[model.numeric_adr[numeric]]) != bar.k_N_m_per_rad:
             raise RuntimeError(f"batch model: replica {prefix} does not hold k_arb given")
-        track = p.corner(bar.left).y_m - p.corner(bar.right).y_m
-        tendon = mujoco.mj_name2id(base.model, obj.mjOBJ_TENDON, f"anti_roll_{bar.axle}")
-        pairs = [(*joint(name), coef) for name, coef in _tendon_wraps(base, tendon)]
-        bars.append(compiled.BarHandle(
-            0, -1, bar.k_N_m_per_rad / (track * track),
-            tuple((dof, coef) for _q, dof, coef in pairs), tuple(q for q, _d, _c in pairs),
-        ))  # fmt: skip
-    return ReplicaIndex(prefix, chassis_qpos, chassis_dof, tuple(corners), tuple(bars))
+    return ReplicaIndex(prefix, chassis_qpos, chassis_dof, corners, bars)
 
 
 # ----------------------------------------------------------------------------- the loop
 
 
+class BatchLayout(NamedTuple):
+    """Where the replicas are: chassis qpos/dof addresses (R, D), wheel qpos/dof
+    addresses (R, C), the lever arms (C, D); per corner row g (replica r, corner c,
+    g = r C + c) its sprung dofs and lever arms (G, 3), their count (G,), its delay and
+    delay-estimate rows (G,)."""
+
+    cq: np.ndarray
+    cv: np.ndarray
+    wq: np.ndarray
+    wv: np.ndarray
+    lever: np.ndarray
+    sprung_dof: np.ndarray
+    sprung_coef: np.ndarray
+    n_sprung: np.ndarray
+    delay_row: np.ndarray
+    estimate_row: np.ndarray
+
+
+class BatchLaw(NamedTuple):
+    """The replicas' compiled law: its kind, per corner row g its parameters (G, W), per
+    replica the gain (R, C, n) and J⁺ (R, D, C)."""
+
+    kind: int
+    corner: np.ndarray
+    gain: np.ndarray
+    j_pinv: np.ndarray
+
+
+class BatchState(NamedTuple):
+    """Per replica: status (R, 4) (code, quantity group, corner, instant k), the value a
+    divergence passed (R,), the rows accumulated (R,); the bounds (R, 4): |z| (m), |ż|
+    (m/s), |u| (N), the force limit (N, NaN for none); the parked flag (R,) the plant
+    reads (`qcar_mj.vehicle.plant.PlantTables.active`)."""
+
+    status: np.ndarray
+    status_value: np.ndarray
+    n_rows: np.ndarray
+    bounds: np.ndarray
+    active: np.ndarray
+
+
+class BatchForces(NamedTuple):
+    """Per corner row (G,): the command u, after the limit, the force just after the
+    step start, and the step's linear force alpha + beta (t - start) the plant applies;
+    the step start (1,); the acceleration correction's input and output (nv,)."""
+
+    u_cmd: np.ndarray
+    u_lim: np.ndarray
+    u_start: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    start: np.ndarray
+    corr_in: np.ndarray
+    corr_out: np.ndarray
+
+
+class BatchMetrics(NamedTuple):
+    """The accumulators (R, width), the tyre rows (R, C, 4) and the weighting filters'
+    matrices (`qcar_mj.analysis.batch_metrics`)."""
+
+    acc: np.ndarray
+    tyre: np.ndarray
+    mats: np.ndarray
+    vecs: np.ndarray
+
+
 @numba.njit(cache=True, nogil=True)
-def _park(r, cq, cv, gi, n_corners, qpos, qvel, active):
+def _park(r: int, layout: BatchLayout, qpos: np.ndarray, qvel: np.ndarray,
+          active: np.ndarray) -> None:  # fmt: skip
+    """A diverged replica: its forces off, its state at rest."""
     active[r] = 0
-    for j in range(cq.shape[1]):
-        qpos[cq[r, j]] = 0.0
-        qvel[cv[r, j]] = 0.0
-    for c in range(n_corners):
-        g = r * n_corners + c
-        qpos[gi[g, G_WHEEL_Q]] = 0.0
-        qvel[gi[g, G_WHEEL_V]] = 0.0
+    for j in range(layout.cq.shape[1]):
+        qpos[layout.cq[r, j]] = 0.0
+        qvel[layout.cv[r, j]] = 0.0
+    for c in range(layout.wq.shape[1]):
+        qpos[layout.wq[r, c]] = 0.0
+        qvel[layout.wv[r, c]] = 0.0
 
 
 @numba.njit(cache=True, nogil=True)
 def _run_periods(
-    k_begin, k_end, n_periods, period, n_sub, integrator, m_ptr, d_ptr, time_view,
-    qpos, qvel, qacc, cq, cv, gi, sprung_dof, sprung_coef, n_sprung, lever, bounds,
-    law_kind, law_corner, gain, j_pinv, road_ints, road_floats, road_heap, delay_ints,
-    delay_floats, delay_heap, values, cumulative, active, status, status_value,
-    meas, u_cmd, u_lim, u_start, alpha, beta, start, corr_in, corr_out, acc, tyre, mats,
-    vecs, n_rows,
-):  # fmt: skip
+    k_begin: int, k_end: int, n_periods: int, period: float, n_sub: int, integrator: int,
+    m_ptr: int, d_ptr: int, time_view: np.ndarray, qpos: np.ndarray, qvel: np.ndarray,
+    qacc: np.ndarray, layout: BatchLayout, law: BatchLaw, roads: RoadTable,
+    road_index: np.ndarray, delays: DelayTable, values: np.ndarray, cumulative: np.ndarray,
+    state: BatchState, forces: BatchForces, metrics: BatchMetrics,
+) -> int:  # fmt: skip
     """Step control periods k_begin .. k_end - 1 (module docstring); returns the next k.
 
-    The queues are ring buffers (instant first, `qcar_mj.inputs.delay_arrays`) and the
-    metrics accumulate as the run goes (`qcar_mj.analysis.batch_metrics`), so memory
-    does not grow with the run; what depends only on a road or a delay profile (the
-    road's height, the delay's pieces) is computed once per row, not per corner.
+    The queues are ring buffers (`qcar_mj.inputs.delay_ring`: ``values``, ``cumulative``
+    (L, G)) and the metrics accumulate as the run goes (`qcar_mj.analysis.batch_metrics`),
+    so memory does not grow with the run; what depends only on a road or a delay profile
+    (the road's height, the delay's pieces) is computed once per row, not per corner.
     """
-    n_rep, n_dofs = cq.shape
-    n_corners = lever.shape[0]
-    n_g = gi.shape[0]
-    n_delays = delay_ints.shape[0]
+    n_rep, n_dofs = layout.cq.shape
+    n_corners = layout.lever.shape[0]
+    n_g = layout.delay_row.shape[0]
+    n_delays = delays.ints.shape[0]
+    lever = layout.lever
     h = period / n_sub
-    mp = compiled.as_pointer(m_ptr)
-    dp = compiled.as_pointer(d_ptr)
+    mp = cabi.as_pointer(m_ptr)
+    dp = cabi.as_pointer(d_ptr)
+    status, status_value, n_rows, bounds, active = state
+    u_cmd, u_lim, u_start, alpha, beta, start, corr_in, corr_out = forces
     zs = np.empty(n_corners)
     zs_dot = np.empty(n_corners)
     zu = np.empty(n_corners)
     zu_dot = np.empty(n_corners)
-    zr = np.empty(n_corners)
+    zr = np.empty((n_rep, n_corners))
+    zr_dot = np.empty((n_rep, n_corners))
+    meas = np.empty((4, n_g))  # zs, zu, zs_dot, zu_dot of every corner row at t_k
     q_dot = np.empty(n_dofs)
-    road_value = np.empty((road_ints.shape[0], 2))
+    internals = np.zeros(N_SMC_INTERNALS)
+    road_value = np.empty((roads.ints.shape[0], 2))
     window_at = np.empty(n_delays)  # per delay row: t - ĥ(t) and the push before it
     window_index = np.empty(n_delays, dtype=np.int64)
     first_index = np.empty(n_delays, dtype=np.int64)
@@ -393,15 +427,11 @@ def _run_periods(
     while k < k_end:
         t = k * period
         time_view[0] = t
-        for row in range(road_ints.shape[0]):
-            z, zd = evaluate(t, road_ints[row, 0], road_ints[row, 1], road_ints[row, 2],
-                             road_floats[row], road_heap)  # fmt: skip
-            road_value[row, 0], road_value[row, 1] = z, zd
-        if law_kind == LAW_SMC:
+        evaluate_all(t, roads, road_value)
+        if law.kind == LAW_SMC:
             i_t = last_at_or_before(k, t, period, ring)
             for e in range(n_delays):
-                window = delay_value(t, delay_ints[e, 0], delay_ints[e, 1], delay_ints[e, 2],
-                                     delay_floats[e], delay_heap, False)  # fmt: skip
+                window = delay_value(t, e, delays, False)
                 window_at[e] = t - window if window != 0.0 else math.nan
                 if window != 0.0:
                     window_index[e] = last_at_or_before(k, t - window, period, ring)
@@ -409,55 +439,37 @@ def _run_periods(
             if active[r] == 0:
                 continue
             base = r * n_corners
+            measure(qpos, qvel, layout.cq[r], layout.cv[r], layout.wq[r], layout.wv[r], lever,
+                    zs, zs_dot, zu, zu_dot)  # fmt: skip
             for c in range(n_corners):
                 g = base + c
-                a = lever[c, 0] * qpos[cq[r, 0]]
-                b = lever[c, 0] * qvel[cv[r, 0]]
-                for j in range(1, n_dofs):
-                    a += lever[c, j] * qpos[cq[r, j]]
-                    b += lever[c, j] * qvel[cv[r, j]]
-                row = gi[g, G_ROAD]
-                meas[M_ZS, g], meas[M_ZS_DOT, g] = a, b
-                meas[M_ZU, g] = qpos[gi[g, G_WHEEL_Q]]
-                meas[M_ZU_DOT, g] = qvel[gi[g, G_WHEEL_V]]
-                meas[M_ZR, g], meas[M_ZR_DOT, g] = road_value[row, 0], road_value[row, 1]
-            # divergence: positions (zs then zu), then velocities, first beyond its bound
-            bad = -1
-            for group in range(4):
-                bound = bounds[r, 0] if group < 2 else bounds[r, 1]
-                rows = (M_ZS, M_ZU, M_ZS_DOT, M_ZU_DOT)[group]
-                for c in range(n_corners):
-                    value = meas[rows, base + c]
-                    if not -bound <= value <= bound:
-                        bad = group * n_corners + c
-                        status_value[r] = value
-                        break
-                if bad >= 0:
-                    break
-            if bad >= 0:
+                meas[0, g], meas[1, g], meas[2, g], meas[3, g] = zs[c], zu[c], zs_dot[c], zu_dot[c]
+                zr[r, c] = road_value[road_index[g], 0]
+                zr_dot[r, c] = road_value[road_index[g], 1]
+            group, corner, value = first_beyond(zs, zu, zs_dot, zu_dot, bounds[r, 0],
+                                                bounds[r, 1])  # fmt: skip
+            if group >= 0:
+                status_value[r] = value
                 status[r, 0], status[r, 1], status[r, 2], status[r, 3] = (
-                    DIVERGED_STATE, bad // n_corners, bad % n_corners, k,
+                    DIVERGED_STATE, group, corner, k,
                 )  # fmt: skip
-                _park(r, cq, cv, gi, n_corners, qpos, qvel, active)
+                _park(r, layout, qpos, qvel, active)
                 continue
-            for c in range(n_corners):
-                zs[c], zs_dot[c] = meas[M_ZS, base + c], meas[M_ZS_DOT, base + c]
-                zu[c], zu_dot[c] = meas[M_ZU, base + c], meas[M_ZU_DOT, base + c]
-                zr[c] = meas[M_ZR, base + c]
             for j in range(n_dofs):
-                q_dot[j] = qvel[cv[r, j]]
+                q_dot[j] = qvel[layout.cv[r, j]]
             for c in range(n_corners):
                 g = base + c
                 u_integral = 0.0
-                if law_kind == LAW_SMC:
-                    e = gi[g, G_ESTIMATE]
+                if law.kind == LAW_SMC:
+                    e = layout.estimate_row[g]
                     if window_at[e] == window_at[e]:  # a window of nonzero length
                         u_integral = antiderivative(g, k, i_t, t, period, values, cumulative) - (
                             antiderivative(g, k, window_index[e], window_at[e], period, values,
                                            cumulative)
                         )  # fmt: skip
-                u_cmd[g] = corner_law(law_kind, c, law_corner[g], zs, zs_dot, zu, zu_dot, zr,
-                                      q_dot, u_integral, gain[r], j_pinv[r])  # fmt: skip
+                u_cmd[g] = corner_law(law.kind, c, law.corner[g], zs, zs_dot, zu, zu_dot, zr[r],
+                                      q_dot, u_integral, 0.0, 0.0, law.gain[r], law.j_pinv[r],
+                                      internals)  # fmt: skip
             bad = -1
             for c in range(n_corners):
                 if not abs(u_cmd[base + c]) <= bounds[r, 2]:
@@ -468,7 +480,7 @@ def _run_periods(
                 status[r, 0], status[r, 1], status[r, 2], status[r, 3] = (
                     DIVERGED_FORCE, 4, bad, k,
                 )  # fmt: skip
-                _park(r, cq, cv, gi, n_corners, qpos, qvel, active)
+                _park(r, layout, qpos, qvel, active)
                 continue
             limit = bounds[r, 3]
             for c in range(n_corners):  # (a parked replica keeps its last, unused, entries)
@@ -476,7 +488,7 @@ def _run_periods(
                 if limit == limit:  # a force limit is set
                     u = min(max(u, -limit), limit)
                 u_lim[base + c] = u
-        queue_push(k, period, u_lim, values, cumulative)
+        ring_push(k, period, u_lim, values, cumulative)
         n_pushed = k + 1
         for s in range(n_sub):
             a = t + s * h
@@ -485,18 +497,15 @@ def _run_periods(
                 time_view[0] = a
             start[0] = a
             for e in range(n_delays):
-                kind, off, cnt = delay_ints[e, 0], delay_ints[e, 1], delay_ints[e, 2]
                 if s == 0:
-                    first_index[e] = start_index(n_pushed, a, kind, off, cnt, delay_floats[e],
-                                                 delay_heap, period, ring)  # fmt: skip
-                piece_count[e] = force_pieces(n_pushed, a, b, kind, off, cnt, delay_floats[e],
-                                              delay_heap, period, ring, piece_index[e],
-                                              piece_w0[e], piece_w1[e])  # fmt: skip
+                    first_index[e] = start_index(n_pushed, a, e, delays, period, ring)
+                piece_count[e] = force_pieces(n_pushed, a, b, e, delays, period, ring,
+                                              piece_index[e], piece_w0[e], piece_w1[e])  # fmt: skip
             for g in range(n_g):
-                if active[gi[g, G_REPLICA]] == 0:
+                if active[g // n_corners] == 0:
                     alpha[g] = beta[g] = 0.0
                     continue
-                e = gi[g, G_DELAY]
+                e = layout.delay_row[g]
                 if s == 0:
                     i = first_index[e]
                     u_start[g] = values[i & (ring - 1), g] if i >= 0 else 0.0
@@ -508,20 +517,20 @@ def _run_periods(
                     i0_moment += value * piece_w0[e, m]
                     i1_moment += value * piece_w1[e, m]
                 alpha[g], beta[g] = linear_force(i0_moment, i1_moment, b - a)
-            compiled.mj_forward(mp, dp)
+            cabi.mj_forward(mp, dp)
             if s == 0:
                 for i in range(corr_in.shape[0]):
                     corr_in[i] = 0.0
                 for g in range(n_g):
-                    if active[gi[g, G_REPLICA]] == 0:
+                    if active[g // n_corners] == 0:
                         continue
                     du = u_start[g] - alpha[g]
                     if du != 0.0:
-                        for j in range(n_sprung[g]):
-                            corr_in[sprung_dof[g, j]] += sprung_coef[g, j] * du
-                        corr_in[gi[g, G_WHEEL_V]] -= du
-                compiled.mj_solveM(mp, dp, compiled.as_pointer(corr_out.ctypes.data),
-                                   compiled.as_pointer(corr_in.ctypes.data), 1)
+                        for j in range(layout.n_sprung[g]):
+                            corr_in[layout.sprung_dof[g, j]] += layout.sprung_coef[g, j] * du
+                        corr_in[layout.wv[g // n_corners, g % n_corners]] -= du
+                cabi.mj_solveM(mp, dp, cabi.as_pointer(corr_out.ctypes.data),
+                               cabi.as_pointer(corr_in.ctypes.data), 1)
                 for r in range(n_rep):
                     if active[r] == 0:
                         continue
@@ -530,30 +539,30 @@ def _run_periods(
                         g = base + c
                         zs_ddot = 0.0
                         for j in range(n_dofs):
-                            dof = cv[r, j]
+                            dof = layout.cv[r, j]
                             term = lever[c, j] * (qacc[dof] + corr_out[dof])
                             zs_ddot = term if j == 0 else zs_ddot + term
-                        corner_values[c, 0] = meas[M_ZS, g] - meas[M_ZU, g]
-                        corner_values[c, 1] = meas[M_ZU, g] - meas[M_ZR, g]
+                        corner_values[c, 0] = meas[0, g] - meas[1, g]
+                        corner_values[c, 1] = meas[1, g] - zr[r, c]
                         corner_values[c, 2] = zs_ddot
                         corner_values[c, 3] = u_start[g]
                         corner_values[c, 4] = u_cmd[g]
-                        corner_values[c, 5] = meas[M_ZU_DOT, g] - meas[M_ZR_DOT, g]
+                        corner_values[c, 5] = meas[3, g] - zr_dot[r, c]
                     for j in range(n_metric_dofs):
-                        dof = cv[r, j]
+                        dof = layout.cv[r, j]
                         dof_values[j] = qacc[dof] + corr_out[dof]
-                    accumulate(acc[r], k, t, n_periods + 1, n_corners, n_metric_dofs,
-                               corner_values, dof_values, tyre[r], mats, vecs,
-                               metric_scratch)  # fmt: skip
+                    accumulate(metrics.acc[r], k, t, n_periods + 1, n_corners, n_metric_dofs,
+                               corner_values, dof_values, metrics.tyre[r], metrics.mats,
+                               metrics.vecs, metric_scratch)  # fmt: skip
                     n_rows[r] = k + 1
                 if k == n_periods:
                     break
             if integrator == 0:
-                compiled.mj_RungeKutta(mp, dp, 4)
+                cabi.mj_RungeKutta(mp, dp, 4)
             elif integrator == 1:
-                compiled.mj_Euler(mp, dp)
+                cabi.mj_Euler(mp, dp)
             else:
-                compiled.mj_implicit(mp, dp)
+                cabi.mj_implicit(mp, dp)
         if k == n_periods:
             for r in range(n_rep):
                 if active[r] != 0:
@@ -582,6 +591,41 @@ def _check_same(runs: Sequence[BatchRun]) -> SimSettings:
     return first
 
 
+def _entry_of(controller: Controller) -> ControllerEntry | None:
+    return next((e for e in entries() if type(controller) is e.cls), None)
+
+
+def check_batchable(controller: Controller, roads: Sequence[Road],
+                    delays: Sequence[DelayProfile], disturbance: Disturbance,
+                    n_corners: int, n_dofs: int) -> None:  # fmt: skip
+    """Refuse what the batch engine cannot run: a controller without a compiled law (its
+    entry's reason), a road or delay profile written in Python (no GIL in the batch's
+    threads), a disturbance without a compiled row.
+
+    Raises:
+        InputError: naming the controller, road, delay or disturbance and why.
+    """
+    if law_of(controller, n_corners, n_dofs) is None:
+        found = _entry_of(controller)
+        why = (found.no_law_reason if found is not None and found.no_law_reason else
+               "it is written in Python (or, for smc, has a reference signal)")  # fmt: skip
+        raise InputError(f"controller '{controller.name}' cannot run in a batch: it has no "
+                         f"compiled law ({why}); run it alone with qcar-mj run")  # fmt: skip
+    for road in roads:
+        if road.table_row((0.0, 0.0), False).kind == KIND_PYTHON:
+            name = getattr(road, "type_name", type(road).__name__)
+            raise InputError(f"road type '{name}' is written in Python: the batch engine "
+                             "evaluates compiled roads only (flat, bump, sine, step, csv, "
+                             "iso8608)")  # fmt: skip
+    for profile in delays:
+        if profile.compiled_row() is None:
+            raise InputError(f"delay profile {type(profile).__name__} is written in Python: the "
+                             "batch engine reads compiled profiles only (none, constant, "
+                             "sinusoidal, steps)")  # fmt: skip
+    if not hasattr(disturbance, "row"):
+        raise InputError(f"disturbance {disturbance!r} has no compiled row")
+
+
 def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
               ) -> list[RunResult]:  # fmt: skip
     """Run ``runs`` together as replicas of ``model`` (module docstring).
@@ -599,31 +643,26 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
         the runs go).
 
     Raises:
-        InputError: runs that cannot share a batch, a road, delay, disturbance or
-            controller without an array form, or a unilateral tyre (``tyre``).
-        compiled.CompiledUnavailableError: the compiled callbacks cannot be used here.
+        InputError: runs that cannot share a batch, or a controller, road, delay or
+            disturbance the batch cannot run (`check_batchable`).
+        cabi.CompiledUnavailableError: the compiled callbacks cannot be used here.
     """
     if not runs:
         return []
     if threads > 1 and len(runs) > 1:
-        import concurrent.futures
-
         size = math.ceil(len(runs) / threads)
         parts = [runs[i : i + size] for i in range(0, len(runs), size)]
         with concurrent.futures.ThreadPoolExecutor(max_workers=len(parts)) as pool:
             done = list(pool.map(lambda part: run_batch(model, part), parts))
         return [outcome for part in done for outcome in part]
     settings = _check_same(runs)
-    unilateral = next((run for run in runs if run.params.tyre != TYRE_LINEAR), None)
-    if unilateral is not None:
-        raise InputError(
-            f"[vehicle] tyre = \"{unilateral.params.tyre}\": the batch engine has the "
-            "linear tyre only (its lift-off events need the exact driver: qcar-mj run)"
-        )
-    n_rep = len(runs)
-    model_obj, index = replica_model(model, [run.params for run in runs])
     base_params = runs[0].params
     n_corners, n_dofs = base_params.n_corners, len(base_params.dofs)
+    for run in runs:
+        check_batchable(run.controller, run.roads.roads, run.delays, run.disturbance,
+                        n_corners, n_dofs)  # fmt: skip
+    n_rep = len(runs)
+    model_obj, index = replica_model(model, [run.params for run in runs])
     lever = np.ascontiguousarray(base_params.lever_arms())
     period = settings.control_period_s
     n_periods = settings.n_periods
@@ -656,16 +695,19 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
             profiles.append(profile)
         return delay_keys[key]
 
+    n_g = n_rep * n_corners
     corner_handles, bar_handles = [], []
-    gi = np.zeros((n_rep * n_corners, 8), dtype=np.int64)
-    sprung_dof = np.zeros((n_rep * n_corners, 3), dtype=np.int64)
-    sprung_coef = np.zeros((n_rep * n_corners, 3))
-    n_sprung = np.zeros(n_rep * n_corners, dtype=np.int64)
+    sprung_dof = np.zeros((n_g, 3), dtype=np.int64)
+    sprung_coef = np.zeros((n_g, 3))
+    n_sprung = np.zeros(n_g, dtype=np.int64)
+    delay_of, estimate_of, road_of = (np.zeros(n_g, dtype=np.int64) for _ in range(3))
     cq = np.zeros((n_rep, n_dofs), dtype=np.int64)
     cv = np.zeros((n_rep, n_dofs), dtype=np.int64)
+    wq = np.zeros((n_rep, n_corners), dtype=np.int64)
+    wv = np.zeros((n_rep, n_corners), dtype=np.int64)
     bounds = np.zeros((n_rep, 4))
     laws = []
-    tyre = np.zeros((n_rep, n_corners, 3))  # W (N), k_f, b_f: `tyre_rows`
+    tyre = np.zeros((n_rep, n_corners, 4))  # W (N), k_f, b_f, unilateral: `tyre_rows`
     for r, (run, rep) in enumerate(zip(runs, index, strict=True)):
         if run.roads.corners != base_params.corner_names:
             raise InputError("a run's roads are for other corners than the model's")
@@ -683,94 +725,85 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
                                          road=road_row(run.roads.roads[c]),
                                          disturbance=run.disturbance)  # fmt: skip
             corner_handles.append(handle)
-            gi[g] = (handle.wheel_qpos_adr, handle.wheel_dof_adr, -1, handle.road,
-                     delay_row(run.delays[c]), delay_row(estimates[c]), r, c)  # fmt: skip
+            wq[r, c], wv[r, c] = handle.wheel_qpos_adr, handle.wheel_dof_adr
+            road_of[g] = handle.road
+            delay_of[g], estimate_of[g] = delay_row(run.delays[c]), delay_row(estimates[c])
             n_sprung[g] = len(handle.sprung)
             for j, (dof, coef) in enumerate(handle.sprung):
                 sprung_dof[g, j], sprung_coef[g, j] = dof, coef
         bar_handles.extend(dataclasses.replace(b, replica=r) for b in rep.bars)
-    kinds = {law.kind for law in laws}
-    if len(kinds) != 1:
+    if len({law.kind for law in laws}) != 1:
         raise InputError("a batch's runs must share the controller")
-    law_corner = np.ascontiguousarray(np.concatenate([law.corner for law in laws]))
-    gain = np.ascontiguousarray(np.stack([law.gain for law in laws]))
-    j_pinv = np.ascontiguousarray(np.stack([law.j_pinv for law in laws]))
 
     end_s = settings.duration_s
     lag_max = max((getattr(road, "lag_s", 0.0) for road in roads), default=0.0)
-    road_table = road_rows(roads, (-lag_max - period, end_s + period))
-    tables = compiled.corner_rows(corner_handles, bar_handles, road_table, n_rep)
-    delays: DelayTable = delay_rows(profiles)
+    road_table = road_rows(roads, (-lag_max - period, end_s + period), exact=False).table
+    tables = plant.plant_tables(corner_handles, bar_handles, n_rep)
+    delays = delay_rows(profiles).table
 
     data = mujoco.MjData(model_obj)
-    layout = compiled.data_layout(data)
-    time_view = np.ctypeslib.as_array(
-        (ctypes.c_double * 1).from_address(data._address + 8 * layout.offsets[0])
-    )
+    time_view = cabi.time_view(data)
     n_metric_dofs = 0 if (n_corners == 1 and n_dofs == 1) else n_dofs
-    layout_metrics = MetricLayout(n_corners, n_metric_dofs)
-    acc = layout_metrics.new_rows(n_rep, [run.metrics_window_s for run in runs])
+    acc = MetricLayout(n_corners, n_metric_dofs).new_rows(
+        n_rep, [run.metrics_window_s for run in runs])  # fmt: skip
     mats, vecs = weighting_matrices(period)
     longest = max([p.max_delay_s for p in profiles] + [0.0]) + 2.0 * period
     ring = ring_length(longest, period)
-    values = np.zeros((ring, n_rep * n_corners))
-    cumulative = np.zeros((ring, n_rep * n_corners))
-    status = np.zeros((n_rep, 4), dtype=np.int64)
-    status_value = np.zeros(n_rep)
-    n_rows = np.zeros(n_rep, dtype=np.int64)
-    meas = np.zeros((6, n_rep * n_corners))
-    u_cmd, u_lim, u_start, alpha, beta = (np.zeros(n_rep * n_corners) for _ in range(5))
-    start = np.zeros(1)
-    corr_in, corr_out = np.zeros(model_obj.nv), np.zeros(model_obj.nv)
-    context = compiled.passive_context(model_obj, tables, (alpha, beta, start))
-    code = _INTEGRATOR_CODES[integrator]
-    with compiled.registered(data, passive=context):
-        with callbacks.installed(data, passive=compiled.PASSIVE_CALLBACK):
+    values = np.zeros((ring, n_g))
+    cumulative = np.zeros((ring, n_g))
+    layout = BatchLayout(cq, cv, wq, wv, lever, sprung_dof, sprung_coef, n_sprung, delay_of,
+                         estimate_of)  # fmt: skip
+    batch_law = BatchLaw(
+        laws[0].kind, np.ascontiguousarray(np.concatenate([law.corner for law in laws])),
+        np.ascontiguousarray(np.stack([law.gain for law in laws])),
+        np.ascontiguousarray(np.stack([law.j_pinv for law in laws])),
+    )  # fmt: skip
+    state = BatchState(np.zeros((n_rep, 4), dtype=np.int64), np.zeros(n_rep),
+                       np.zeros(n_rep, dtype=np.int64), bounds, tables.active)  # fmt: skip
+    forces = BatchForces(*(np.zeros(n_g) for _ in range(5)), np.zeros(1),
+                         np.zeros(model_obj.nv), np.zeros(model_obj.nv))  # fmt: skip
+    metrics = BatchMetrics(acc, tyre, mats, vecs)
+    road_values = np.zeros((max(1, road_table.ints.shape[0]), 2))
+    context = plant.passive_context(model_obj, tables, road_table, road_values,
+                                    (forces.alpha, forces.beta, forces.start))  # fmt: skip
+    code = INTEGRATOR_CODES[integrator]
+    with cabi.registered(data, passive=context):
+        with callbacks.installed(data, passive=plant.PASSIVE_CALLBACK):
             k = 0
             while k <= n_periods:
                 k = _run_periods(
                     k, min(k + PERIODS_PER_CALL, n_periods + 1), n_periods, period, n_sub,
                     code, model_obj._address, data._address, time_view, data.qpos,
-                    data.qvel, data.qacc, cq, cv, gi, sprung_dof, sprung_coef,
-                    n_sprung, lever, bounds, laws[0].kind, law_corner, gain, j_pinv,
-                    road_table.ints, road_table.floats, road_table.heap, delays.ints,
-                    delays.floats, delays.heap, values, cumulative, tables.active,
-                    status, status_value, meas, u_cmd, u_lim, u_start, alpha, beta, start,
-                    corr_in, corr_out, acc, tyre, mats, vecs, n_rows,
+                    data.qvel, data.qacc, layout, batch_law, road_table, road_of, delays,
+                    values, cumulative, state, forces, metrics,
                 )  # fmt: skip
     del context
 
-    outcomes = []
+    results = []
     corners = base_params.corner_names
     suffixes = ["" if n_corners == 1 else f"_{c}" for c in corners]
-    for r in range(n_rep):
-        n = int(n_rows[r])
-        metrics = metrics_from_row(acc[r], corners, base_params.dofs)
-        code_r = int(status[r, 0])
+    for r, run in enumerate(runs):
+        n = int(state.n_rows[r])
+        metrics_r = metrics_from_row(acc[r], corners, base_params.dofs)
+        code_r = int(state.status[r, 0])
         diverged = code_r in (DIVERGED_STATE, DIVERGED_FORCE)
         at = quantity = None
         status_text = "completed"
         if diverged:
-            at = int(status[r, 3]) * period
-            quantity = QUANTITIES[int(status[r, 1])] + suffixes[int(status[r, 2])]
-            value = float(status_value[r])
-            if code_r == DIVERGED_STATE:
-                bound = bounds[r, 0] if status[r, 1] < 2 else bounds[r, 1]
-                status_text = (f"run diverged at t = {at:.6g} s: {quantity} = {value:.6g} "
-                               f"(bound {bound:g})")  # fmt: skip
-            else:
-                status_text = f"controller output {quantity} = {value:.6g} N at t = {at:.6g} s"
-                if math.isfinite(value):
-                    status_text += f" (bound {bounds[r, 2]:g} N)"
+            at = int(state.status[r, 3]) * period
+            quantity, status_text = divergence_message(
+                int(state.status[r, 1]), suffixes[int(state.status[r, 2])],
+                float(state.status_value[r]), at, run.settings,
+            )  # fmt: skip
         elif code_r != COMPLETED:
             raise RuntimeError(f"batch: replica {r} neither completed nor diverged")
         growth = growth_ratio_from_row(acc[r], diverged)
-        travel = max_travel_m(metrics)
+        travel = max_travel_m(metrics_r)
         verdict = judge(status=status_text, diverged=diverged, growth_ratio=growth,
                         max_travel_m=travel)  # fmt: skip
-        outcomes.append(RunResult(
-            scenario=runs[r].scenario, controller=runs[r].controller.name, metrics=metrics,
+        results.append(RunResult(
+            scenario=run.scenario, controller=run.controller.name, metrics=metrics_r,
             verdict=verdict, status=status_text, samples=n, growth_ratio=growth,
             max_travel_m=travel, diverged_at_s=at, diverged_quantity=quantity,
         ))  # fmt: skip
-    return outcomes
+    return results

@@ -1,24 +1,29 @@
-"""The stepping loop: model, road, delay, controller and settings in, `Trajectory` out.
+"""One run of one vehicle: model, road, delay, controller and settings in, `Trajectory` out.
 
-One control period [t_k, t_{k+1}] at a time:
+`simulate` prepares the compiled pieces of a run and steps it in blocks of control
+periods through the one compiled driver loop (`qcar_mj.sim.periods`), between which
+Python reports progress, streams blocks to a recording and takes Ctrl-C:
 
-1. read the state at t_k and call the controller; limit the force if a limit is set;
-   push the command into the delay queue;
-2. evaluate the model once at t_k (``mj_forward``, callbacks included) to record the
-   accelerations and the applied force u(t_k - h(t_k));
-3. integrate to t_{k+1} with MuJoCo, in steps no longer than the physics timestep,
-   split exactly at the instants inside the period where the applied force jumps, the
-   road's derivatives jump, or the delay jumps, so that RK4 never steps across a
-   discontinuity and keeps its order (MuJoCo lets the timestep change between steps).
+- the roads under the corners as a compiled road table (`qcar_mj.inputs.road_kernel`),
+  the delay of each corner and the controller's delay estimates as a delay table
+  (`qcar_mj.inputs.delay_kernel`), and one delay queue per corner
+  (`qcar_mj.inputs.delay_queue`) that the driver pushes into and the control callback
+  reads;
+- the plant's compiled callbacks (`qcar_mj.vehicle.plant`): eq. (1)'s forces at every
+  integrator stage, the delayed commands;
+- the controller's compiled law, or, for a controller written in Python, a C function
+  pointer that calls it once per control instant with a `Measurement` and the queues as
+  its history (`qcar_mj.inputs.python_functions`: the one way Python code enters the
+  compiled path; roads and delay profiles written in Python enter the same way).
 
-A divergent run (NaN, Inf, or a state beyond the stated bounds) raises
+A divergent run (NaN, Inf, or a state or force beyond the stated bounds) raises
 `DivergenceError`, carrying the trajectory up to the last good instant; any other
 failure raises `SimulationError` (Ctrl-C: `SimulationInterrupted`) with the same.
 """
 
 from __future__ import annotations
 
-import bisect
+import ctypes
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
@@ -27,125 +32,56 @@ import mujoco
 import numpy as np
 
 from qcar_mj.analysis.trajectory import Trajectory
-from qcar_mj.checks import boolean, choice, integer, positive, text
 from qcar_mj.controllers.base import Controller, Measurement
-from qcar_mj.controllers.linear_model import ordered_product
+from qcar_mj.controllers.laws import LAW_PYTHON, LAW_SMC, N_SMC_INTERNALS
+from qcar_mj.controllers.registry import law_of
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile, NoDelay
-from qcar_mj.inputs.delay_queue import DEFAULT_HISTORY_MARGIN_S, ActuatorQueues, DelayedActuator
+from qcar_mj.inputs.delay_kernel import delay_rows
+from qcar_mj.inputs.delay_queue import (
+    DEFAULT_HISTORY_MARGIN_S,
+    ActuatorQueues,
+    QueueHistoryError,
+    new_queue_state,
+)
+from qcar_mj.inputs.python_functions import PYTHON_CONTROLLER, PythonErrors
+from qcar_mj.inputs.road_kernel import road_rows
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads, unique_roads
-from qcar_mj.sim import compiled_driver
-from qcar_mj.sim.stepping import CompiledStepper, IntervalStepper
-from qcar_mj.vehicle import callbacks, compiled
-from qcar_mj.vehicle.forces import Disturbance, NoDisturbance
+from qcar_mj.sim import periods as loop
+from qcar_mj.sim.settings import InitialState, SimSettings
+from qcar_mj.sim.stepping import COUNT_KINKS, COUNT_TYRE, INTEGRATOR_CODES, new_stepper_state
+from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance
 from qcar_mj.vehicle.model import INTEGRATORS, Vehicle
-from qcar_mj.vehicle.params import TYRE_LINEAR
+from qcar_mj.vehicle.params import TYRE_LINEAR, TYRE_UNILATERAL
 from qcar_mj.vehicle.plant import Plant
 from qcar_mj.version import __version__
 
-#: The largest run accepted by default (`SimSettings.max_samples`, ``max_steps``): 1000 s
-#: at 1 kHz control (≈ 150 MB of trajectory for a quarter car, 4× for a full car) and
-#: 10⁴ s of 1 ms physics steps.
-MAX_SAMPLES = 1_000_001
-MAX_STEPS = 10_000_000
-#: Events closer than this are merged (s): far below any physics timestep.
-EVENT_MERGE_TOLERANCE_S = 1e-12
+__all__ = [
+    "DivergenceError",
+    "SimulationError",
+    "SimulationInterrupted",
+    "divergence_message",
+    "simulate",
+]
+
+#: The unit of each quantity a divergence names (`qcar_mj.sim.periods.QUANTITIES`).
+QUANTITY_UNITS = {"zs": "m", "zu": "m", "zs_dot": "m/s", "zu_dot": "m/s", "u": "N"}
 
 
-@dataclasses.dataclass(frozen=True)
-class SimSettings:
-    """How to run (SI units).
-
-    Attributes:
-        duration_s: end time; a whole number of control periods.
-        control_rate_hz: controller calls per second (the output is held in between).
-        timestep_s: longest physics step; None keeps the model file's.
-        integrator: ``"rk4"``, ``"euler"``, ``"implicit"``, ``"implicitfast"``; None
-            keeps the file's.
-        split_at_jumps: split steps at force, road and delay discontinuities.
-        locate_damper_kinks: end a step where the suspension's relative velocity crosses
-            zero and the damper switches between b_e and b_c (`qcar_mj.sim.stepping`).
-        locate_tyre_events: with a unilateral tyre (``VehicleParams.tyre``), end a step
-            where a wheel lifts off or touches down (the kink of its contact force).
-        force_limit_N: actuator force limit |u| <= limit applied before the delay
-            queue (None: unlimited).
-        max_displacement_m, max_velocity_m_per_s: divergence bounds on |z_s|, |z_u| and
-            |z_s'|, |z_u'|; a quarter car beyond them is not a suspension any more.
-        max_force_N: divergence bound on the controller output |u|; MuJoCo itself
-            replaces a ctrl above 1e10 by zero with only a warning, which would hide it.
-        max_samples, max_steps: the largest run accepted, in samples (control periods
-            + 1) and in physics steps (duration / timestep, before any splitting); a run
-            beyond them is refused before it starts (raise them to allow it).
-    """
-
-    duration_s: float = 5.0
-    control_rate_hz: float = 1000.0
-    timestep_s: float | None = None
-    integrator: str | None = None
-    split_at_jumps: bool = True
-    locate_damper_kinks: bool = True
-    locate_tyre_events: bool = True
-    force_limit_N: float | None = None
-    max_displacement_m: float = 10.0
-    max_velocity_m_per_s: float = 1000.0
-    max_force_N: float = 1e9
-    max_samples: int = MAX_SAMPLES
-    max_steps: int = MAX_STEPS
-
-    def __post_init__(self) -> None:
-        for name in (
-            "duration_s", "control_rate_hz", "max_displacement_m", "max_velocity_m_per_s",
-            "max_force_N",
-        ):  # fmt: skip
-            positive("sim", name, getattr(self, name))
-        for name in ("timestep_s", "force_limit_N"):
-            if getattr(self, name) is not None:
-                positive("sim", name, getattr(self, name))
-        for name in ("split_at_jumps", "locate_damper_kinks", "locate_tyre_events"):
-            boolean("sim", name, getattr(self, name))
-        for name in ("max_samples", "max_steps"):
-            if integer("sim", name, getattr(self, name)) < 1:
-                raise InputError(f"sim: {name} must be >= 1, got {getattr(self, name)!r}")
-        if self.integrator is not None:
-            choice("sim", "integrator", text("sim", "integrator", self.integrator).lower(),
-                   tuple(INTEGRATORS))  # fmt: skip
-        periods = self.duration_s * self.control_rate_hz
-        if periods + 1 > self.max_samples:
-            raise InputError(
-                f"sim: duration_s × control_rate_hz = {self.duration_s:g} s × "
-                f"{self.control_rate_hz:g} Hz is {periods + 1:.3g} samples, more than "
-                f"max_samples = {self.max_samples} (raise [sim] max_samples to allow it)"
-            )
-        if abs(periods - round(periods)) > 1e-6 * max(1.0, periods):
-            raise InputError(
-                f"sim: duration_s = {self.duration_s} is not a whole number of control "
-                f"periods (1/{self.control_rate_hz} s)"
-            )
-        if self.timestep_s is not None:
-            self.check_steps(self.timestep_s)
-
-    def check_steps(self, timestep_s: float) -> None:
-        """Refuse a run of more than ``max_steps`` physics steps of ``timestep_s`` (s).
-
-        Raises:
-            InputError: naming duration_s, timestep_s and max_steps.
-        """
-        steps = self.duration_s / timestep_s
-        if steps > self.max_steps:
-            raise InputError(
-                f"sim: duration_s / timestep_s = {self.duration_s:g} s / {timestep_s:g} s is "
-                f"{steps:.3g} physics steps, more than max_steps = {self.max_steps} "
-                "(raise [sim] max_steps to allow it)"
-            )
-
-    @property
-    def control_period_s(self) -> float:
-        return 1.0 / self.control_rate_hz
-
-    @property
-    def n_periods(self) -> int:
-        return round(self.duration_s * self.control_rate_hz)
+def divergence_message(group: int, corner_suffix: str, value: float, t_s: float,
+                       settings: SimSettings) -> tuple[str, str]:  # fmt: skip
+    """(quantity, message) of a divergence of `qcar_mj.sim.periods.QUANTITIES` [group]
+    at one corner, with the bound it passed: the one wording of every path (the exact
+    driver's status and exception, the batch's rows)."""
+    base = loop.QUANTITIES[group]
+    bound = (settings.max_displacement_m if group < 2 else
+             settings.max_velocity_m_per_s if group < 4 else settings.max_force_N)  # fmt: skip
+    quantity = base + corner_suffix
+    unit = QUANTITY_UNITS[base]
+    what = "controller output " if base == "u" else ""
+    return quantity, (f"diverged at t = {t_s:.6g} s: {what}{quantity} = {value:.6g} {unit}, "
+                      f"beyond its bound {bound:g} {unit}")  # fmt: skip
 
 
 class SimulationError(RuntimeError):
@@ -177,37 +113,6 @@ class SimulationInterrupted(KeyboardInterrupt):
         self.trajectory = trajectory
 
 
-@dataclasses.dataclass(frozen=True)
-class InitialState:
-    """Initial deviations from equilibrium (SI); zero by default.
-
-    ``q``, ``q_dot``: chassis coordinates (heave m, pitch rad, roll rad: the vehicle's
-    dofs), ``zu``, ``zu_dot``: each corner's wheel (m, m/s). ``zs``, ``zs_dot`` are a
-    quarter car's heave and its rate, for short (they set ``q[0]``, ``q_dot[0]``).
-    """
-
-    zs: float = 0.0
-    zs_dot: float = 0.0
-    zu: float | Sequence[float] = 0.0
-    zu_dot: float | Sequence[float] = 0.0
-    q: Sequence[float] | None = None
-    q_dot: Sequence[float] | None = None
-
-    def arrays(self, n_dofs: int, n_corners: int) -> tuple[np.ndarray, ...]:
-        """(q (D,), q_dot (D,), zu (C,), zu_dot (C,))."""
-        q = np.zeros(n_dofs) if self.q is None else np.asarray(self.q, dtype=float)
-        q_dot = np.zeros(n_dofs) if self.q_dot is None else np.asarray(self.q_dot, dtype=float)
-        if self.q is None:
-            q[0] = self.zs
-        if self.q_dot is None:
-            q_dot[0] = self.zs_dot
-        zu = np.broadcast_to(np.asarray(self.zu, dtype=float), (n_corners,)).copy()
-        zu_dot = np.broadcast_to(np.asarray(self.zu_dot, dtype=float), (n_corners,)).copy()
-        if q.shape != (n_dofs,) or q_dot.shape != (n_dofs,):
-            raise InputError(f"initial state: q and q_dot need {n_dofs} values")
-        return q, q_dot, zu, zu_dot
-
-
 def simulate(
     vehicle: Vehicle,
     road: Road | Tracks | CornerRoads,
@@ -220,9 +125,8 @@ def simulate(
     progress: Callable[[float], None] | None = None,
     on_block: Callable[[Trajectory], None] | None = None,
     block_size: int = 1000,
-    callbacks_mode: str = "auto",
 ) -> Trajectory:
-    """Run one vehicle on its road under one controller.
+    """Run one vehicle on its road under one controller (module docstring).
 
     Args:
         vehicle: a compiled vehicle (`qcar_mj.vehicle.model.load_vehicle`), any corners.
@@ -230,7 +134,7 @@ def simulate(
             each corner (`qcar_mj.inputs.tracks.corner_roads`); trailing axles meet the
             profile wheelbase / speed later.
         controller: called at each control instant (`qcar_mj.controllers.Controller`),
-            returns one force per corner.
+            returns one force per corner (N).
         delay: the actuator delay h(t) between controller and actuator: one profile for
             every corner or one per corner (none by default).
         settings: duration, rates, timestep, integrator, limits.
@@ -240,13 +144,7 @@ def simulate(
         on_block: called with each new block of ``block_size`` samples as a
             `Trajectory` (for streaming to a recording), and with the last, shorter
             block when the run ends, also when it stops early (before the exception).
-        block_size: samples per block.
-        callbacks_mode: ``"auto"`` steps with the compiled callbacks
-            (`qcar_mj.vehicle.compiled.CompiledPlant`: the same forces bit for bit) when
-            every road, delay and disturbance has a compiled form and the Python ones
-            otherwise (an ISO 8608 road's exact sum, a `CallableDelay`, a user's road);
-            ``"python"`` always the Python callbacks; ``"compiled"`` refuses to fall back.
-            A unilateral tyre has no compiled form: ``"auto"`` runs it in Python.
+        block_size: samples per block (the compiled loop returns to Python after each).
 
     Returns:
         The trajectory at every control instant, t = 0 .. duration inclusive.
@@ -269,31 +167,28 @@ def simulate(
     initial_state = initial_state or InitialState()
     model = vehicle.model
     settings.check_steps(settings.timestep_s or float(model.opt.timestep))
+    if block_size < 1:
+        raise InputError(f"block_size must be >= 1, got {block_size!r}")
+    n_periods = settings.n_periods
+    period = settings.control_period_s
     data = mujoco.MjData(model)
+    errors = PythonErrors()  # what Python roads, delays or a Python controller raise
+
+    distinct, road_index = unique_roads(roads.roads)
+    road_table = road_rows(distinct, (0.0, settings.duration_s), errors=errors)
+    law = law_of(controller, n_corners, n_dofs)
+    estimates = (law.estimates if law is not None and law.estimates else None) or delays
+    delay_table = delay_rows([*delays, *estimates], errors)
     # The history covers the longest look-back of any reader: the plant's delay and the
     # controller's estimate (the SMC integrates its own output over [t - ĥ, t]).
     look_back_s = float(getattr(controller, "history_needed_s", 0.0))
-    queues = ActuatorQueues(
-        [
-            DelayedActuator(
-                profile,
-                history_s=max(profile.max_delay_s, look_back_s) + DEFAULT_HISTORY_MARGIN_S,
-            )
-            for profile in delays
-        ]
+    queue_state = new_queue_state(
+        [max(p.max_delay_s, look_back_s) + DEFAULT_HISTORY_MARGIN_S for p in delays],
+        n_periods + 1,
     )
-    if callbacks_mode not in ("auto", "python", "compiled"):
-        raise InputError(f"callbacks_mode must be auto, python or compiled, not {callbacks_mode!r}")
-    plant: Plant | compiled.CompiledPlant = Plant(vehicle, roads.roads, queues.queues, disturbance)
-    if callbacks_mode != "python":
-        try:
-            compiled.data_layout(data)
-            plant = compiled.CompiledPlant(vehicle, roads.roads, queues.queues, disturbance,
-                                           settings.n_periods + 1)  # fmt: skip
-        except compiled.CompiledUnavailableError:
-            if callbacks_mode == "compiled":
-                raise
-    distinct_roads, road_index = unique_roads(roads.roads)
+    history = ActuatorQueues.over(delays, delay_table, queue_state)
+    plant = Plant(vehicle, road_table.table, road_index, delay_table.table, queue_state,
+                  disturbance)  # fmt: skip
     controller.reset()
 
     saved_options = (model.opt.timestep, model.opt.integrator)
@@ -302,50 +197,71 @@ def simulate(
     if settings.integrator is not None:
         model.opt.integrator = INTEGRATORS[settings.integrator.lower()]
     max_step_s = float(model.opt.timestep)
+    integrator = next(k for k, v in INTEGRATORS.items() if v == model.opt.integrator)
     kink_dofs = [
         [*zip(c.sprung_dofs, c.sprung_coefs, strict=True), (c.wheel_dof_adr, -1.0)]
         for c, p in zip(vehicle.corners, params.corners, strict=True)
         if settings.locate_damper_kinks and p.b_e != p.b_c
     ]
-    if isinstance(plant, compiled.CompiledPlant):
-        stepper: IntervalStepper | CompiledStepper = CompiledStepper(
-            model, data, plant, max_step_s, kink_dofs
-        )
-    else:
-        stepper = IntervalStepper(model, data, plant, max_step_s, kink_dofs,
-                                  locate_tyre_events=settings.locate_tyre_events)  # fmt: skip
+    tyres = [(h.wheel_qpos_adr, h.wheel_dof_adr, h.road, h.coefficients[4], h.coefficients[5],
+              h.static_load_N) for h in plant.corners
+             if params.tyre == TYRE_UNILATERAL and settings.locate_tyre_events]  # fmt: skip
     metadata = _metadata(vehicle, roads, controller, delays, disturbance, settings, max_step_s)
 
-    chassis_q, chassis_v = list(vehicle.chassis_qpos_adr), list(vehicle.chassis_dof_adr)
-    wheel_q = [c.wheel_qpos_adr for c in vehicle.corners]
-    wheel_v = [c.wheel_dof_adr for c in vehicle.corners]
-    actuators = [c.actuator_id for c in vehicle.corners]
-    lever_arms = params.lever_arms()
     q0, q0_dot, zu0, zu0_dot = initial_state.arrays(n_dofs, n_corners)
-    data.qpos[chassis_q], data.qvel[chassis_v] = q0, q0_dot
-    data.qpos[wheel_q], data.qvel[wheel_v] = zu0, zu0_dot
+    layout = loop.Layout(
+        cq=np.array(vehicle.chassis_qpos_adr, dtype=np.int64),
+        cv=np.array(vehicle.chassis_dof_adr, dtype=np.int64),
+        wq=np.array([c.wheel_qpos_adr for c in vehicle.corners], dtype=np.int64),
+        wv=np.array([c.wheel_dof_adr for c in vehicle.corners], dtype=np.int64),
+        act=plant.actuators, lever=np.ascontiguousarray(params.lever_arms()),
+    )  # fmt: skip
+    data.qpos[layout.cq], data.qvel[layout.cv] = q0, q0_dot
+    data.qpos[layout.wq], data.qvel[layout.wv] = zu0, zu0_dot
 
-    period = settings.control_period_s
-    n_periods = settings.n_periods
-    limit = settings.force_limit_N
-    z_bound, v_bound = settings.max_displacement_m, settings.max_velocity_m_per_s
-    u_bound = settings.max_force_N
-    static_events = sorted(
-        set(roads.breakpoints_s) | {b for profile in delays for b in profile.breakpoints_s}
-    )
     internal_names = tuple(controller.internal_names)
     suffixes = [f"_{c}" if n_corners > 1 else "" for c in vehicle.corner_names]
-    layout = _RowLayout(n_dofs, n_corners)
-    rows = np.empty((n_periods + 1, layout.width))
-    internal_rows = np.empty((n_periods + 1, len(internal_names), n_corners))
-    progress_every = max(1, n_periods // 100)
+    rows_layout = _RowLayout(n_dofs, n_corners)
+    record = loop.Record(
+        rows=np.empty((n_periods + 1, rows_layout.width)),
+        internal_rows=np.empty((n_periods + 1, len(internal_names), n_corners)),
+        **{name: np.zeros(n_corners) for name in ("zs", "zs_dot", "zu", "zu_dot", "zr",
+                                                   "zr_dot")},
+        q=np.zeros(n_dofs), q_dot=np.zeros(n_dofs), u=np.zeros(n_corners),
+        u_limited=np.zeros(n_corners), info=np.zeros(3),
+    )  # fmt: skip
+    if law is not None and law.kind == LAW_SMC and internal_names and (
+        len(internal_names) != N_SMC_INTERNALS
+    ):
+        raise InputError(f"controller '{controller.name}': {len(internal_names)} internal "
+                         f"signals, its law writes {N_SMC_INTERNALS}")  # fmt: skip
+    step = _python_step(controller, record, history, period, n_corners, internal_names,
+                        errors) if law is None else None  # fmt: skip
+    driver_law = loop.DriverLaw(
+        kind=LAW_PYTHON if law is None else law.kind,
+        corner=np.ascontiguousarray(law.corner) if law is not None else np.zeros((n_corners, 1)),
+        gain=np.ascontiguousarray(law.gain) if law is not None else np.zeros((n_corners, 0)),
+        j_pinv=np.ascontiguousarray(law.j_pinv) if law is not None else np.zeros((0, n_corners)),
+        estimate_rows=np.arange(n_corners, 2 * n_corners, dtype=np.int64),
+        python_address=0 if step is None else step.address,
+    )  # fmt: skip
+    static_events = np.array(sorted(
+        set(roads.breakpoints_s) | {b for profile in delays for b in profile.breakpoints_s}
+    ), dtype=float)  # fmt: skip
+    dist_kind, dist_params = disturbance.row()
+    limit = settings.force_limit_N
+    bounds = loop.Bounds(settings.max_displacement_m, settings.max_velocity_m_per_s,
+                         settings.max_force_N, math.nan if limit is None else limit)  # fmt: skip
+    driver_roads = loop.DriverRoads(road_table.table, np.array(road_index, dtype=np.int64),
+                                    np.zeros((max(1, len(distinct)), 2)))  # fmt: skip
+
     n_rows = 0  # rows filled
     flushed = 0  # rows already handed to on_block
 
     def build(start: int, stop: int, status: str) -> Trajectory:
-        return layout.trajectory(
-            rows[start:stop], internal_rows[start:stop], internal_names, lever_arms,
-            vehicle.corner_names, params.dofs, metadata, status,
+        return rows_layout.trajectory(
+            record.rows[start:stop], record.internal_rows[start:stop], internal_names,
+            layout.lever, vehicle.corner_names, params.dofs, metadata, status,
         )  # fmt: skip
 
     def flush(status: str) -> None:
@@ -359,121 +275,48 @@ def simulate(
         flush(status)
         return build(0, n_rows, status)
 
-    mirror = plant.push if isinstance(plant, compiled.CompiledPlant) else None
-    compiled_stepper = isinstance(stepper, CompiledStepper)
-    exact = None
-    if compiled_stepper:
-        exact = compiled_driver.prepare(vehicle, data, plant, stepper, controller, queues,
-                                        delays, disturbance, settings, static_events)  # fmt: skip
     t_k = 0.0
     try:
-        with (plant.installed(data) if isinstance(plant, compiled.CompiledPlant)
-              else callbacks.installed(data, passive=plant.passive, control=plant.control)):
-            info = np.zeros(3)
+        stepper = new_stepper_state(model, data, plant.start, kink_dofs, tyres, errors.flag)
+        with plant.installed(data):
             k = 0
-            while exact is not None:  # the compiled loop, a block of periods per call
-                k, stop, kinks = exact.periods(k, min(k + block_size, n_periods + 1), rows,
-                                               internal_rows, info)  # fmt: skip
-                stepper.kinks_located += kinks
+            while True:
+                k, stop = loop.run_periods(
+                    k, min(k + block_size, n_periods + 1), n_periods, period,
+                    model._address, data._address, data.qacc, data.actuator_force, layout,
+                    bounds, driver_law, driver_roads, delay_table.table, queue_state,
+                    static_events, settings.split_at_jumps, max_step_s,
+                    INTEGRATOR_CODES[integrator], stepper, dist_kind,
+                    np.array(dist_params, dtype=float), record,
+                )  # fmt: skip
                 n_rows = k
                 t_k = min(k, n_periods) * period
-                if stop == compiled_driver.STOP_STATE:
-                    group, corner, value = int(info[0]), int(info[1]), float(info[2])
-                    name = ("zs", "zu", "zs_dot", "zu_dot")[group] + suffixes[corner]
-                    bound = z_bound if group < 2 else v_bound
-                    raise DivergenceError(
-                        f"run diverged at t = {t_k:.6g} s: {name} = {value:.6g} (bound {bound:g})",
-                        t_k, partial(f"diverged at t = {t_k:.6g} s: {name} = {value:.6g}"),
-                        name, value,
-                    )  # fmt: skip
-                if stop == compiled_driver.STOP_FORCE:
-                    corner, value = int(info[1]), float(info[2])
-                    message = (f"controller output u{suffixes[corner]} = {value:.6g} N at "
-                               f"t = {t_k:.6g} s")  # fmt: skip
-                    if math.isfinite(value):
-                        message += f" (bound {u_bound:g} N)"
-                    raise DivergenceError(message, t_k, partial(message), "u" + suffixes[corner],
-                                          value)  # fmt: skip
+                if stop in (loop.STOP_PYTHON, loop.STOP_QUEUE):
+                    t_k = float(record.info[1]) * period  # the period that failed
+                if stop == loop.STOP_PYTHON or errors.failed:
+                    exc = errors.errors[0][1] if errors.errors else RuntimeError(
+                        "a Python function failed")  # fmt: skip
+                    if isinstance(exc, KeyboardInterrupt):
+                        raise exc
+                    if isinstance(exc, _WrongForces):
+                        raise SimulationError(str(exc), t_k,
+                                              partial("failed: wrong number of forces"))
+                    raise exc
+                if stop == loop.STOP_QUEUE:
+                    raise QueueHistoryError("delay queue: a read older than the retained "
+                                            "history")  # fmt: skip
+                if stop in (loop.STOP_STATE, loop.STOP_FORCE):
+                    group, corner, value = (int(record.info[0]), int(record.info[1]),
+                                            float(record.info[2]))  # fmt: skip
+                    quantity, message = divergence_message(group, suffixes[corner], value, t_k,
+                                                           settings)  # fmt: skip
+                    raise DivergenceError(message, t_k, partial(message), quantity, value)
                 if progress is not None:
                     progress(min(n_rows, n_periods) / n_periods)
                 if on_block is not None and n_rows - flushed >= block_size:
                     flush("running")
-                if stop == compiled_driver.STOP_DONE:
+                if stop == loop.STOP_DONE:
                     break
-            for k in range(n_periods + 1 if exact is None else 0):
-                t_k = k * period
-                data.time = t_k
-                qpos = data.qpos.tolist()
-                qvel = data.qvel.tolist()
-                q = np.array([qpos[i] for i in chassis_q])
-                q_dot = np.array([qvel[i] for i in chassis_v])
-                zu = np.array([qpos[i] for i in wheel_q])
-                zu_dot = np.array([qvel[i] for i in wheel_v])
-                zs, zs_dot = ordered_product(lever_arms, q), ordered_product(lever_arms, q_dot)
-                positions = (("zs", zs.tolist()), ("zu", zu.tolist()))
-                velocities = (("zs_dot", zs_dot.tolist()), ("zu_dot", zu_dot.tolist()))
-                bad = _divergence(positions, velocities, z_bound, v_bound, suffixes)
-                if bad is not None:
-                    name, value, bound = bad
-                    raise DivergenceError(
-                        f"run diverged at t = {t_k:.6g} s: {name} = {value:.6g} (bound {bound:g})",
-                        t_k, partial(f"diverged at t = {t_k:.6g} s: {name} = {value:.6g}"),
-                        name, value,
-                    )  # fmt: skip
-                values = [r(t_k) for r in distinct_roads]
-                zr = np.array([values[i][0] for i in road_index])
-                zr_dot = np.array([values[i][1] for i in road_index])
-                measurement = Measurement(t_k, zs, zs_dot, zu, zu_dot, zr, zr_dot, q, q_dot)
-                u = np.asarray(controller(measurement, queues), dtype=float).reshape(-1)
-                if u.shape != (n_corners,):
-                    raise SimulationError(
-                        f"controller '{controller.name}' returned {u.size} forces for "
-                        f"{n_corners} corners", t_k, partial("failed: wrong number of forces"),
-                    )  # fmt: skip
-                if not np.all(np.abs(u) <= u_bound):  # also NaN
-                    i = int(np.flatnonzero(~(np.abs(u) <= u_bound))[0])
-                    message = f"controller output u{suffixes[i]} = {u[i]:.6g} N at t = {t_k:.6g} s"
-                    if math.isfinite(u[i]):
-                        message += f" (bound {u_bound:g} N)"
-                    raise DivergenceError(message, t_k, partial(message), "u" + suffixes[i], u[i])
-                u_limited = u if limit is None else np.clip(u, -limit, limit)
-                pushed = u_limited.tolist()
-                queues.push(t_k, pushed)
-                if mirror is not None:
-                    mirror(t_k, pushed)
-                plant.step_start_s = t_k
-                mujoco.mj_forward(model, data)
-                acc = data.qacc.tolist()
-                force = data.actuator_force.tolist()
-                rates = (zs_dot - zu_dot).tolist()
-                rows[k] = [
-                    t_k, *q.tolist(), *q_dot.tolist(), *[acc[i] for i in chassis_v],
-                    *zu.tolist(), *zu_dot.tolist(), *[acc[i] for i in wheel_v], *zr.tolist(),
-                    *zr_dot.tolist(), *u.tolist(), *u_limited.tolist(),
-                    *[force[i] for i in actuators], *[p.delay_s(t_k) for p in delays],
-                    *[disturbance(t_k, r) for r in rates],
-                ]  # the order of _RowLayout
-                if internal_names:
-                    internal_rows[k] = controller.internals()
-                n_rows = k + 1
-                if progress is not None and k % progress_every == 0:
-                    progress(k / n_periods)
-                if on_block is not None and n_rows - flushed >= block_size:
-                    flush("running")
-                if k == n_periods:
-                    break
-                t_next = (k + 1) * period
-                if settings.split_at_jumps:
-                    events = _events(t_k, t_next, static_events, queues)
-                else:
-                    events = [t_next]
-                start = t_k
-                for end in events:
-                    if compiled_stepper:  # the mj_forward above is its first stage
-                        stepper.advance(start, end, forward_done=start == t_k)
-                    else:
-                        stepper.advance(start, end)
-                    start = end
     except SimulationError:
         raise
     except KeyboardInterrupt:
@@ -486,10 +329,54 @@ def simulate(
     if progress is not None:
         progress(1.0)
     result = partial("completed")
-    diagnostics = {"damper_kinks_located": stepper.kinks_located}
+    diagnostics = {"damper_kinks_located": int(stepper.counts[COUNT_KINKS])}
     if params.tyre != TYRE_LINEAR:
-        diagnostics["tyre_events_located"] = stepper.tyre_events_located
+        diagnostics["tyre_events_located"] = int(stepper.counts[COUNT_TYRE])
     return dataclasses.replace(result, diagnostics=diagnostics)
+
+
+class _WrongForces(Exception):
+    """A Python controller returned the wrong number of forces."""
+
+
+class _PythonStep:
+    """A controller written in Python as the driver's C function: at instant k it reads
+    the measurement the loop wrote, calls the controller, and writes its forces and
+    internal signals back; an exception is recorded and stops the loop."""
+
+    def __init__(self, controller: Controller, record: loop.Record, history: ActuatorQueues,
+                 period: float, n_corners: int, internal_names: tuple[str, ...],
+                 errors: PythonErrors) -> None:  # fmt: skip
+        self.controller, self.record, self.history = controller, record, history
+        self.period, self.n_corners, self.errors = period, n_corners, errors
+        self.has_internals = bool(internal_names)
+
+        def step(k: int) -> int:
+            t_k = k * period
+            try:
+                r = record
+                measurement = Measurement(t_k, r.zs.copy(), r.zs_dot.copy(), r.zu.copy(),
+                                          r.zu_dot.copy(), r.zr.copy(), r.zr_dot.copy(),
+                                          r.q.copy(), r.q_dot.copy())  # fmt: skip
+                u = np.asarray(controller(measurement, history), dtype=float).reshape(-1)
+                if u.shape != (n_corners,):
+                    raise _WrongForces(f"controller '{controller.name}' returned {u.size} "
+                                       f"forces for {n_corners} corners")  # fmt: skip
+                r.u[:] = u
+                if self.has_internals:
+                    r.internal_rows[k] = controller.internals()
+                return 0
+            except BaseException as exc:
+                errors.record(t_k, exc)
+                return 1
+
+        self._pointer = PYTHON_CONTROLLER(step)
+        self.address = ctypes.cast(self._pointer, ctypes.c_void_p).value
+
+
+def _python_step(controller, record, history, period, n_corners, internal_names,
+                 errors) -> _PythonStep:  # fmt: skip
+    return _PythonStep(controller, record, history, period, n_corners, internal_names, errors)
 
 
 class _RowLayout:
@@ -540,42 +427,6 @@ def _per_corner(
     if len(delays) != n_corners or not all(isinstance(p, DelayProfile) for p in delays):
         raise InputError(f"delay: need one profile or {n_corners} (one per corner)")
     return delays
-
-
-def _divergence(
-    positions: Sequence[tuple[str, list[float]]],
-    velocities: Sequence[tuple[str, list[float]]],
-    z_bound: float,
-    v_bound: float,
-    suffixes: Sequence[str],
-) -> tuple[str, float, float] | None:
-    """The first quantity beyond its bound (name with the corner suffix, value, bound)."""
-    for group, bound in ((positions, z_bound), (velocities, v_bound)):
-        for name, values in group:
-            for i, value in enumerate(values):
-                if not -bound <= value <= bound:  # also NaN
-                    return name + suffixes[i], value, bound
-    return None
-
-
-def _events(
-    start_s: float, end_s: float, static_events: list[float], queues: ActuatorQueues
-) -> list[float]:
-    """Sorted instants in (start, end] to land a step on; ``end`` is always last."""
-    lo = bisect.bisect_right(static_events, start_s + EVENT_MERGE_TOLERANCE_S)
-    hi = bisect.bisect_left(static_events, end_s - EVENT_MERGE_TOLERANCE_S)
-    candidates = static_events[lo:hi]
-    candidates.extend(queues.jump_times(start_s, end_s))
-    if not candidates:
-        return [end_s]
-    events = []
-    last = start_s
-    for event in sorted(candidates):
-        if event - last > EVENT_MERGE_TOLERANCE_S and end_s - event > EVENT_MERGE_TOLERANCE_S:
-            events.append(event)
-            last = event
-    events.append(end_s)
-    return events
 
 
 def _metadata(

@@ -657,31 +657,23 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
 
 
 def _check_batchable(runs: Sequence[PlannedRun], where: str) -> None:
-    """Refuse, before any work, what the batch engine cannot run."""
-    from qcar_mj.controllers.array_laws import law_of
-    from qcar_mj.inputs.delay_arrays import delay_rows
-    from qcar_mj.inputs.road_tables import check_compilable
-    from qcar_mj.vehicle.compiled import CompiledUnavailableError, disturbance_row
+    """Refuse, before any work, what the batch engine cannot run
+    (`qcar_mj.sim.batch.check_batchable`)."""
+    from qcar_mj.sim.batch import check_batchable
 
-    seen: set[int] = set()
-    seen_controllers: set[int] = set()
+    seen: set[tuple[int, int]] = set()
     for run in runs:
-        if id(run.built) not in seen_controllers:  # a law without an array form (hinf-delay)
-            seen_controllers.add(id(run.built))
-            params = run.scenario.nominal_params()
-            try:
-                law_of(run.built, params.n_corners, len(params.dofs))
-            except InputError as exc:
-                raise InputError(f"{where}: the batch engine cannot run this: {exc}") from None
-        scenario = run.scenario
-        if id(scenario) in seen:
+        key = (id(run.built), id(run.scenario))
+        if key in seen:
             continue
-        seen.add(id(scenario))
+        seen.add(key)
+        scenario = run.scenario
+        params = scenario.nominal_params()
         try:
-            check_compilable(scenario.corner_roads().roads)
-            delay_rows([*scenario.delays, *scenario.delay_estimates])
-            disturbance_row(scenario.disturbance)
-        except (InputError, CompiledUnavailableError) as exc:
+            check_batchable(run.built, scenario.corner_roads().roads,
+                            [*scenario.delays, *scenario.delay_estimates],
+                            scenario.disturbance, params.n_corners, len(params.dofs))
+        except InputError as exc:
             raise InputError(f"{where}: the batch engine cannot run this: {exc}") from None
 
 

@@ -13,7 +13,7 @@ Usage::
         mujoco.mj_step(model, data)
 
 A handler may also be a `CompiledCallback`, a C function ``void f(const mjModel*,
-mjData*)`` (e.g. a numba ``cfunc``, `qcar_mj.vehicle.compiled`) that dispatches on the
+mjData*)`` (e.g. a numba ``cfunc``, `qcar_mj.vehicle.plant`) that dispatches on the
 data itself. When every registered data uses the same compiled function for a callback,
 that function is installed directly and MuJoCo calls it without Python (or the GIL);
 otherwise the Python trampoline is installed and calls the compiled function through

@@ -186,7 +186,7 @@ def load_vehicle(
         # Overrides go into the file's own spec before compiling again: changing
         # body_mass of a compiled model is not enough (MuJoCo keeps derived constants).
         params = params.replace(**dict(overrides))
-        _apply_to_spec(spec, path, params)
+        apply_to_spec(spec, path, params)
         model = _compile(spec, path)
     return _finish(model, path, timestep_s, integrator)
 
@@ -447,7 +447,7 @@ def _read_tyre(model: mujoco.MjModel, path: Path) -> str:
     return TYRE_UNILATERAL if value == 1.0 else TYRE_LINEAR
 
 
-def _apply_to_spec(spec: mujoco.MjSpec, path: Path, params: VehicleParams) -> None:
+def apply_to_spec(spec: mujoco.MjSpec, path: Path, params: VehicleParams) -> None:
     """Write masses, inertias, coefficients and anti-roll stiffness into ``spec``."""
 
     def element(kind: str, name: str):

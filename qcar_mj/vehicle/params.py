@@ -39,7 +39,7 @@ y, x, z through the centre of mass) and, per axle with an anti-roll bar, ``k_arb
 
 The tyre model (``tyre``, one for every corner; `TYRE_MODELS`): ``"linear"`` (the
 paper's, the default) or ``"unilateral"`` (the wheel can leave the road; see
-`VehicleParams.static_tyre_loads_N` and `qcar_mj.vehicle.forces.tyre_contact_force_N`).
+`VehicleParams.static_tyre_loads_N` and `qcar_mj.vehicle.laws.wheel_force_N`).
 It is stored in the MJCF as the numeric ``tyre_unilateral`` (1: unilateral; absent or 0:
 linear) and is a string key of `VehicleParams.replace`, not of `flat_dict` (whose values
 are numbers).

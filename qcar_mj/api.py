@@ -1,0 +1,168 @@
+"""The Python API: what ``qcar-mj`` does, as functions a researcher scripts.
+
+``import qcar_mj as qm`` gives these names (the package's face re-exports them)::
+
+    scenario = qm.load_scenario("paper-2")            # or a TOML path, or qm.make_scenario(...)
+    result = qm.run(scenario, controller="smc")       # a registered name or your own object
+    result.verdict                                    # kept stability, growing, ... (its figure)
+    result.metrics["itae_suspension"]                 # m s^2; result.metrics_units
+    result.to_pandas()                                # one row per control instant
+
+Everything is in SI units (s, m, m/s, N, rad). Each function says which command it is
+the Python side of.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from qcar_mj.analysis.result import RunResult
+from qcar_mj.analysis.trajectory import Trajectory
+from qcar_mj.controllers.base import Controller
+from qcar_mj.errors import InputError
+from qcar_mj.experiment import run_scenario
+from qcar_mj.reference.validate import CaseResult, ValidationCase, run_validation
+from qcar_mj.scenarios import Scenario, load_scenario
+from qcar_mj.vehicle.builder import write_model
+from qcar_mj.vehicle.description import VehicleDescription, load_description
+from qcar_mj.vehicle.model import Vehicle, build_vehicle
+from qcar_mj.vehicle.model import load_vehicle as load_model
+
+__all__ = ["build_model", "load_vehicle", "reproduce", "run", "sweep", "validate"]
+
+
+def load_vehicle(
+    name_or_path: str | Path = "quarter_car",
+    overrides: Mapping[str, Any] | None = None,
+    *,
+    timestep_s: float | None = None,
+    integrator: str | None = None,
+) -> Vehicle:
+    """A compiled vehicle: a bundled name (``quarter_car``, ``half_car``, ``full_car``),
+    a vehicle description (``.toml``, `qcar_mj.vehicle.description`) or an MJCF file.
+
+    Args:
+        overrides: parameter overrides (``m_s``, ``k_s1``, ``k_s1_fl``, ``tyre``, ...).
+        timestep_s, integrator: the physics timestep (s) and integrator to compile with
+            (default the file's).
+
+    Raises:
+        InputError: an unknown name, a bad file, a bad override (named).
+    """
+    path = Path(name_or_path)
+    if path.suffix == ".toml":
+        description = load_description(path)
+        params = description.params.replace(**dict(overrides or {}))
+        return build_vehicle(description, params, timestep_s=timestep_s, integrator=integrator)
+    return load_model(name_or_path, overrides, timestep_s=timestep_s, integrator=integrator)
+
+
+def build_model(description: VehicleDescription | str | Path, path: str | Path, *,
+                force: bool = False) -> Path:  # fmt: skip
+    """Write the MJCF model of a vehicle description (``qcar-mj model build``).
+
+    Args:
+        description: a `VehicleDescription` (built in Python) or a description file.
+        path: the ``.xml`` file to write; an existing file needs ``force``.
+
+    Returns:
+        The path written.
+    """
+    if not isinstance(description, VehicleDescription):
+        description = load_description(description)
+    path = Path(path)
+    if path.exists() and not force:
+        raise InputError(f"{path} exists: give force=True to overwrite it")
+    return write_model(description, path)
+
+
+def run(
+    scenario: Scenario | str | Path,
+    controller: str | Controller | None = None,
+    *,
+    on_block: Callable[[Trajectory], None] | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> RunResult:
+    """One scenario with one controller (``qcar-mj run``).
+
+    Args:
+        scenario: a `Scenario` (`load_scenario`, `qcar_mj.scenarios.make_scenario`), a
+            bundled scenario name or a TOML path.
+        controller: a registered name (``"smc"``, ``"hinf"``, ...), ``"FILE.py:Class"``,
+            a controller object (the `Controller` protocol), or None for the scenario's.
+        on_block, progress: streaming and progress hooks (`qcar_mj.sim.simulate`).
+
+    Returns:
+        The `RunResult`: ``.metrics``, ``.verdict``, ``.trajectory``, ``.to_pandas()``. A
+        run that diverges is a result (verdict ``diverged``), not an exception.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    return run_scenario(scenario, controller, on_block=on_block, progress=progress)
+
+
+def sweep(
+    spec: str | Path,
+    out_dir: str | Path | None = None,
+    *,
+    workers: int | None = None,
+    executor: str = "process",
+    batch_size: int | None = None,
+    progress: bool = False,
+):  # -> pandas.DataFrame
+    """A sweep or Monte Carlo study (``qcar-mj sweep``): its results table.
+
+    Args:
+        spec: a bundled sweep name or a sweep TOML path.
+        out_dir: where the results go (``results.parquet``, ``.csv``, ``sweep.md``);
+            default ``qcar_mj_sweep_<name>``. Finished runs found there are not redone.
+        workers, executor, batch_size: as the command's options.
+
+    Returns:
+        The results table as a `pandas.DataFrame`, one row per run (metrics, verdict,
+        status, the axes' values); ``.attrs["sweep"]`` holds the summary (runs, failed,
+        paths, times).
+    """
+    import pandas as pd
+
+    from qcar_mj.studies.sweep import load_sweep, plan_sweep, run_sweep
+
+    loaded = load_sweep(spec)
+    out = Path(out_dir) if out_dir is not None else Path(f"qcar_mj_sweep_{loaded.name}")
+    result = run_sweep(plan_sweep(loaded), out, workers=workers, executor=executor,
+                       batch_size=batch_size, progress=progress)  # fmt: skip
+    table = pd.read_parquet(result.table)
+    table.attrs["sweep"] = result.as_json()
+    return table
+
+
+def validate(cases: Sequence[ValidationCase] | None = None,
+             progress: Callable[[CaseResult], None] | None = None) -> tuple[CaseResult, ...]:
+    """MuJoCo against the independent SciPy references (``qcar-mj validate``): one
+    `CaseResult` per case (errors in m, the observed convergence order, passed)."""
+    return run_validation(cases, progress)
+
+
+def reproduce(out_dir: str | Path = "qcar_mj_reproduction", *, quick: bool = False,
+              progress: Callable[[str, str, RunResult], None] | None = None):  # fmt: skip
+    """The paper's Tables 1-2 and its claims (``qcar-mj reproduce`` without the
+    recording): the `qcar_mj.studies.reproduce.Reproduction`; ``out_dir`` receives
+    ``report.md`` and the range sweeps' tables. ``quick``: 2 s windows and the smallest
+    grids, a smoke test whose numbers are not the study's."""
+    from qcar_mj.studies.ranges import QUICK
+    from qcar_mj.studies.report import write_report
+    from qcar_mj.studies.reproduce import reproduce as run_study
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"reproduce: {out} is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    if quick:
+        reproduction = run_study(progress=progress, window_s=2.0, short_window_s=1.0,
+                                 ranges_dir=str(out / "sweeps"), range_settings=QUICK)  # fmt: skip
+    else:
+        reproduction = run_study(progress=progress, ranges_dir=str(out / "sweeps"))
+    write_report(reproduction, out)
+    return reproduction
