@@ -12,8 +12,9 @@ scenario = qm.make_scenario("full-car-iso-c", vehicle="full_car", road=qm.Tracks
 for controller in ("passive", "skyhook", "lqr"):
     result = qm.run(scenario, controller)
     m = result.metrics
+    travel = max(m[f"max_suspension_travel_{c}"] for c in ("fl", "fr", "rl", "rr"))
     print(f"{controller:8} {result.verdict.word:15} ISO 2631 a_v {m.rms_weighted_acc:.3f} m/s²  "
           f"pitch {m.rms_pitch_acc:.3f} rad/s²  roll {m.rms_roll_acc:.3f} rad/s²  "
-          f"worst travel {max(m[f'max_suspension_travel_{c}'] for c in ('fl', 'fr', 'rl', 'rr')):.3f} m")
+          f"worst travel {travel:.3f} m")
 frame = result.to_pandas()  # one row per control instant, per-corner columns suffixed _fl ...
 print(frame[["heave", "pitch", "roll", "zs_fl", "u_fl"]].describe().loc[["mean", "std"]])
