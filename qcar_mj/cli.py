@@ -395,7 +395,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """``qcar-mj sweep``: plan (every combination resolved and checked), then run."""
-    from qcar_mj.studies.sweep import load_sweep, plan_sweep, run_sweep
+    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")

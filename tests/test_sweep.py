@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from qcar_mj.cli import main
-from qcar_mj.studies.sweep import _jobs, load_sweep, plan_sweep, run_sweep, worker_context
+from qcar_mj.studies.sweeps import batch_jobs, load_sweep, plan_sweep, run_sweep, worker_context
 
 #: A small sweep: the paper's bump with a constant delay, 1 s (our choice, to be quick),
 #: H∞ (whose force bound is lowered so the longest delay diverges) and passive.
@@ -241,7 +241,7 @@ def test_a_worker_that_dies_loses_only_its_batch(tmp_path):
     failed = [r for r in rows if r["failed"]]
     assert always.failed == len(failed) == 2  # batch 1 held two runs
     assert all("worker died" in r["error"] for r in failed)
-    (job,) = [j for j in _jobs(plan, plan.runs, 2, 2) if j.number == 1]
+    (job,) = [j for j in batch_jobs(plan, plan.runs, 2, 2) if j.number == 1]
     assert {r["run"] for r in failed} == set(job.indices)
     assert len(rows) == 16 and all(r["verdict"] != "failed" for r in rows if not r["failed"])
 

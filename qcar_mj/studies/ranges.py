@@ -2,7 +2,7 @@
 
 The claims of the paper are checked once on the documented design (`reproduce`). Several
 verdicts depend on choices the paper does not make for us; this module reruns them over
-those choices with the batch engine (`qcar_mj.studies.sweep`, in parallel) and gives
+those choices with the batch engine (`qcar_mj.studies.sweeps`, in parallel) and gives
 each claim the range of its verdict:
 
 - the H∞ design: γ / γ_opt in `HINF_GAMMA_RATIOS`, the design model's tyre damping b_f
@@ -118,7 +118,7 @@ def run_rows(
     settings: RangeSettings = RangeSettings(),
 ) -> list[dict[str, Any]]:
     """Run one sweep (a sweep file's content as a mapping) and return its rows."""
-    from qcar_mj.studies.sweep import _parse_sweep, plan_sweep, read_rows, run_sweep
+    from qcar_mj.studies.sweeps import parse_sweep, plan_sweep, read_rows, run_sweep
 
     folder = out_dir / name
     folder.mkdir(parents=True, exist_ok=True)
@@ -129,7 +129,7 @@ def run_rows(
         "grid": [dict(g) for g in grid],
     }  # fmt: skip
     (folder / "sweep.json").write_text(json.dumps(table, indent=2), encoding="utf-8")
-    spec = _parse_sweep(table, folder / "sweep.toml")
+    spec = parse_sweep(table, folder / "sweep.toml")
     plan = plan_sweep(spec)
     result = run_sweep(plan, folder, workers=settings.workers, executor=settings.executor,
                        report=False)  # fmt: skip

@@ -2,7 +2,8 @@
 
 Sections, as the sweep's axes allow:
 
-- verdicts per controller (ok, growing, unbounded, diverged: `qcar_mj.studies.reproduce`);
+- verdicts per controller (kept stability, growing, unbounded, diverged, stopped:
+  `qcar_mj.analysis.verdict`);
 - a **stability map** over the grid axes of ``[sweep] map`` (one axis: a strip per
   controller and the largest value up to which every run kept stability; two axes: a
   heatmap per controller and, for each value of the first axis, that margin along the
@@ -40,6 +41,10 @@ from qcar_mj.analysis.verdict import (
 from qcar_mj.studies.figures import figures_available
 from qcar_mj.version import __version__
 
+__all__ = ["FIGURES", "MIN_RUNS_FOR_CORRELATION", "REPORT", "VERDICT_COLOURS", "write_sweep_report"]
+
+#: The report's file name in the sweep's folder.
+REPORT = "sweep.md"
 #: Verdict colours and order in the figures and tables.
 VERDICT_COLOURS = {KEPT_STABILITY: "#2e7d32", GROWING: "#f9a825", UNBOUNDED: "#c62828",
                    DIVERGED: "#212121", STOPPED: "#9e9e9e"}  # fmt: skip
@@ -178,7 +183,7 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
         lines += ["", "## Figures", ""] + [f"![{name}]({FIGURES}/{name})" for name in drawn]
     elif not figures:
         lines += ["", "Figures need matplotlib: `pip install \"qcar_mj[plots]\"`."]
-    path = out_dir / "sweep.md"
+    path = out_dir / REPORT
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 

@@ -1,0 +1,494 @@
+"""Running a sweep's plan: batches of replicas on a pool of workers, with retries,
+signals and resume.
+
+`run_sweep` runs the plan's runs not yet in the output folder's table. The runs go, in
+batches of replicas (`qcar_mj.sim.batch`), to a pool of workers (`concurrent.futures`
+processes by default, or threads, or Dask), and every finished run is a row of the
+results table (`qcar_mj.studies.sweeps.table`), written after every batch. A run that
+diverges is a row (its status says when and which quantity); a batch whose worker dies
+is retried once and otherwise recorded as failed rows. Ctrl-C or SIGTERM stops the
+workers and keeps the rows already written.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import json
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from qcar_mj.errors import InputError
+from qcar_mj.studies.sweeps.plan import PlannedRun, SweepPlan
+from qcar_mj.studies.sweeps.report import REPORT
+from qcar_mj.studies.sweeps.table import (
+    RESULTS_CSV,
+    RESULTS_PARQUET,
+    read_rows,
+    result_row,
+    write_table,
+)
+
+__all__ = [
+    "BATCH_ATTEMPTS",
+    "MAX_BATCH_DOFS",
+    "POLL_S",
+    "WORKER_PRELOAD",
+    "BatchJob",
+    "SweepResult",
+    "batch_jobs",
+    "run_job",
+    "run_sweep",
+    "worker_context",
+]
+
+#: A batch model holds at most this many dofs (MuJoCo allocates per model; 4000 full cars,
+#: 28 000 dofs, failed to allocate on the project's machine).
+MAX_BATCH_DOFS = 4000
+#: A failed batch is tried this many times in all.
+BATCH_ATTEMPTS = 2
+#: How often the pool is polled while waiting (s): Ctrl-C is seen within this.
+POLL_S = 0.5
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class BatchJob:
+    """What a worker receives: the model and the runs (picklable)."""
+
+    number: int
+    model: str
+    indices: tuple[int, ...]
+    runs: tuple  # of qcar_mj.sim.batch.BatchRun
+
+
+#: Modules a worker needs, imported once by the fork server its workers are forked from.
+WORKER_PRELOAD = ["qcar_mj.studies.sweeps.executor", "qcar_mj.sim.batch"]
+
+
+def worker_context():
+    """The multiprocessing context of the process pool: a fork server that has imported
+    qcar_mj (and loaded numba's cached code) once, so a worker (and a pool rebuilt after
+    a worker died) starts in milliseconds; on platforms without fork servers, spawn."""
+    import multiprocessing
+
+    try:
+        context = multiprocessing.get_context("forkserver")
+    except ValueError:
+        return multiprocessing.get_context("spawn")
+    context.set_forkserver_preload(WORKER_PRELOAD)
+    return context
+
+
+def _worker_init() -> None:  # pragma: no cover - runs in the workers
+    """Workers leave Ctrl-C to the parent, which stops them."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_job(job: BatchJob) -> list[dict[str, Any]]:
+    """Run one batch (in a worker): one result mapping per run, in the job's order."""
+    from qcar_mj.sim.batch import run_batch
+
+    cpu0 = time.process_time()
+    outcomes = run_batch(job.model, list(job.runs))
+    cpu = (time.process_time() - cpu0) / max(1, len(outcomes))  # the worker's CPU, per run
+    return [{
+        "status": o.status, "verdict": o.verdict.word, "diverged": o.diverged,
+        "diverged_at_s": o.diverged_at_s,
+        "diverged_quantity": o.diverged_quantity or "", "growth_ratio": o.growth_ratio,
+        "max_travel_m": o.max_travel_m, "samples": o.samples, "metrics": o.metrics.as_dict(),
+        "worker_cpu_s": cpu,
+    } for o in outcomes]  # fmt: skip
+
+
+def batch_jobs(plan: SweepPlan, todo: Sequence[PlannedRun], batch_size: int,
+          workers: int) -> list[BatchJob]:  # fmt: skip
+    """Runs grouped by what a batch must share, in plan order, cut into batches."""
+    from qcar_mj.sim.batch import BatchRun
+
+    groups: dict[tuple, list[PlannedRun]] = {}
+    for run in todo:
+        s = run.scenario.settings
+        key = (run.scenario.model, run.controller, s.duration_s, s.control_rate_hz, s.timestep_s,
+               s.integrator)  # fmt: skip
+        groups.setdefault(key, []).append(run)
+    interned: dict[str, object] = {}
+
+    def intern(obj: Any) -> Any:  # one object per distinct road or profile: smaller pickles
+        key = f"{type(obj).__name__}:{json.dumps(obj.describe(), sort_keys=True, default=repr)}"
+        return interned.setdefault(key, obj)
+
+    jobs: list[BatchJob] = []
+    for (model, *_), runs in groups.items():
+        n_dofs = len(runs[0].scenario.model_params.dofs) + runs[0].scenario.model_params.n_corners
+        size = max(1, min(batch_size, MAX_BATCH_DOFS // n_dofs,
+                          math.ceil(len(runs) / max(1, workers))))  # fmt: skip
+        for start in range(0, len(runs), size):
+            chunk = runs[start : start + size]
+            batch_runs = []
+            for run in chunk:
+                sc = run.scenario
+                roads = sc.corner_roads()
+                batch_runs.append(BatchRun(
+                    params=sc.model_params.replace(**sc.plant_overrides),
+                    roads=dataclasses.replace(roads, roads=tuple(intern(r) for r in roads.roads)),
+                    delays=tuple(intern(p) for p in sc.delays), controller=run.built,
+                    settings=sc.settings, disturbance=sc.disturbance,
+                    metrics_window_s=sc.metrics_window_s,
+                ))  # fmt: skip
+            jobs.append(BatchJob(len(jobs), model, tuple(r.index for r in chunk),
+                                 tuple(batch_runs)))  # fmt: skip
+    return jobs
+
+
+class _Pool:
+    """A pool of workers behind one interface: submit, wait for the next result, stop."""
+
+    def __init__(self, spec: str | Callable[[], cf.Executor], workers: int) -> None:
+        self.spec, self.workers = spec, workers
+        self.client = self.cluster = None
+        self.executor: cf.Executor | None = None
+        self.kind = "callable" if callable(spec) else str(spec)
+        self._start()
+
+    def _start(self) -> None:
+        spec = self.spec
+        if callable(spec):
+            self.executor = spec()
+        elif spec == "process":
+            self.executor = cf.ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=worker_context(), initializer=_worker_init,
+            )  # fmt: skip
+        elif spec == "thread":
+            self.executor = cf.ThreadPoolExecutor(max_workers=self.workers)
+        elif spec == "serial":
+            self.executor = None
+        elif spec == "dask-local" or spec.startswith("dask://") or spec.startswith("tcp://"):
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:
+                raise InputError("--executor dask needs the extra: pip install "
+                                 '"qcar_mj[dask]"') from None  # fmt: skip
+            if spec == "dask-local":
+                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                            processes=True, dashboard_address=None)  # fmt: skip
+                self.client = Client(self.cluster)
+            else:
+                address = spec.replace("dask://", "tcp://", 1)
+                try:
+                    self.client = Client(address, timeout=30)
+                except OSError as exc:
+                    raise InputError(f"--executor: cannot reach the Dask scheduler at "
+                                     f"{address}: {exc}") from None  # fmt: skip
+        else:
+            raise InputError(f"--executor: unknown executor '{spec}' (process, thread, serial, "
+                             "dask-local, dask://HOST:PORT)")  # fmt: skip
+
+    @property
+    def restartable(self) -> bool:
+        return self.kind == "process" or callable(self.spec)
+
+    def restart(self) -> None:
+        """A fresh pool after a worker died (a broken process pool takes all its futures)."""
+        self.stop(kill=True)
+        self._start()
+
+    @property
+    def window(self) -> int:
+        """How many jobs to keep submitted at once (the rest wait in the parent)."""
+        return 1 if self.executor is None and self.client is None else 2 * self.workers
+
+    def submit(self, job: BatchJob):
+        if self.client is not None:
+            return self.client.submit(run_job, job, pure=False)
+        if self.executor is None:
+            future: cf.Future = cf.Future()
+            future.job = job  # run when waited for, so rows are written as they come
+            return future
+        return self.executor.submit(run_job, job)
+
+    def wait(self, futures: Sequence) -> list:
+        """The futures done within `POLL_S` (maybe none)."""
+        if self.executor is None and self.client is None:
+            future = futures[0]
+            try:
+                future.set_result(run_job(future.job))
+            except Exception as exc:  # the serial pool records it like the others
+                future.set_exception(exc)
+            return [future]
+        if self.client is not None:
+            from distributed import wait
+
+            try:
+                done, _ = wait(list(futures), timeout=POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                return []
+            return list(done)
+        done, _ = cf.wait(list(futures), timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
+        return list(done)
+
+    def stop(self, kill: bool = False) -> None:
+        if self.client is not None:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+            self.client = self.cluster = None
+        if self.executor is not None:
+            if kill and isinstance(self.executor, cf.ProcessPoolExecutor):
+                processes = list(getattr(self.executor, "_processes", {}).values())
+                self.executor.shutdown(wait=False, cancel_futures=True)
+                for process in processes:  # the workers this pool started, by handle
+                    if process.is_alive():
+                        process.terminate()
+                for process in processes:
+                    process.join(timeout=5)
+            else:
+                self.executor.shutdown(wait=not kill, cancel_futures=kill)
+            self.executor = None
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepResult:
+    """What a sweep gave (the rows are in ``table``)."""
+
+    name: str
+    runs: int
+    completed: int
+    diverged: int
+    failed: int
+    resumed: int
+    stale_dropped: int
+    interrupted: bool
+    table: Path
+    csv: Path
+    report: Path
+    elapsed_s: float
+    cpu_s: float  # this process's and the workers' CPU time spent on the runs (s)
+    workers: int
+    executor: str
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "sweep": self.name, "runs": self.runs, "completed": self.completed,
+            "diverged": self.diverged, "failed": self.failed, "resumed": self.resumed,
+            "stale_rows_dropped": self.stale_dropped, "interrupted": self.interrupted,
+            "table": str(self.table), "csv": str(self.csv), "report": str(self.report),
+            "elapsed_s": self.elapsed_s, "cpu_s": self.cpu_s, "workers": self.workers,
+            "executor": self.executor,
+        }  # fmt: skip
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt in the main thread, so finished rows are kept
+    (unless a handler is already installed, e.g. the CLI's, which does the same)."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGTERM) not in (signal.SIG_DFL, None)):
+        yield
+        return
+
+    def handler(signum, frame):  # pragma: no cover - exercised by a subprocess test
+        raise KeyboardInterrupt("terminated")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _cpu_s() -> float:
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def run_sweep(
+    plan: SweepPlan,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    executor: str | Callable[[], cf.Executor] = "process",
+    batch_size: int | None = None,
+    progress: bool = False,
+    report: bool = True,
+) -> SweepResult:
+    """Run the plan's runs not yet in ``out_dir``'s table, writing rows as batches finish.
+
+    Args:
+        plan: from `plan_sweep`.
+        out_dir: the folder of ``results.parquet``, ``results.csv`` and ``sweep.md``.
+        workers: worker processes (threads); default one per core.
+        executor: ``"process"`` (concurrent.futures), ``"thread"``, ``"serial"``,
+            ``"dask-local"`` or ``"dask://HOST:PORT"``, or a callable returning a
+            `concurrent.futures.Executor`.
+        batch_size: runs per batch (default the sweep's).
+        progress: show a progress bar (tqdm) on stderr.
+        report: write ``sweep.md`` and its figures.
+
+    A Ctrl-C or SIGTERM stops the workers and keeps every row already written; the
+    result then says ``interrupted`` (and the caller exits 130).
+    """
+    started, cpu0 = time.perf_counter(), _cpu_s()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    workers = workers or os.cpu_count() or 1
+    by_id = {run.run_id: run for run in plan.runs}
+    existing = read_rows(out)
+    kept = {r["run_id"]: r for r in existing if r.get("run_id") in by_id and not r.get("failed")}
+    stale = sum(1 for r in existing if r.get("run_id") not in by_id)
+    rows: dict[str, dict[str, Any]] = {}
+    for run_id, row in kept.items():
+        row = dict(row)
+        row["run"] = by_id[run_id].index  # the plan's order, should the file have moved
+        rows[run_id] = row
+    todo = [run for run in plan.runs if run.run_id not in rows]
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="run", desc=plan.spec.name, file=sys.stderr)
+    interrupted = False
+    pool = None
+    worker_cpu = [0.0]
+    with _sigterm_as_interrupt():
+        try:
+            jobs = batch_jobs(plan, todo, batch_size or plan.spec.batch_size, workers)
+            write_table(plan, list(rows.values()), out)  # the kept rows, stale ones dropped
+            if jobs:
+                pool = _Pool(executor, workers)
+                _drive(plan, pool, jobs, rows, out, bar, worker_cpu)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            if bar is not None:
+                bar.close()
+            if pool is not None:
+                pool.stop(kill=True)
+        write_table(plan, list(rows.values()), out)
+        own = _cpu_s() - cpu0
+        if isinstance(executor, str) and executor in ("serial", "thread"):
+            worker_cpu[0] = 0.0  # the runs' CPU is this process's own
+        return _finish(plan, rows, kept, stale, interrupted, out, started, own + worker_cpu[0],
+                       workers, executor, report)
+
+
+def _finish(plan, rows, kept, stale, interrupted, out, started, cpu_s, workers, executor,
+            report) -> SweepResult:  # fmt: skip
+    elapsed = time.perf_counter() - started
+    result_rows = list(rows.values())
+    result = SweepResult(
+        name=plan.spec.name, runs=len(plan.runs),
+        completed=sum(1 for r in result_rows if not r["failed"]),
+        diverged=sum(1 for r in result_rows if r.get("diverged")),
+        failed=sum(1 for r in result_rows if r["failed"]), resumed=len(kept),
+        stale_dropped=stale, interrupted=interrupted, table=out / RESULTS_PARQUET,
+        csv=out / RESULTS_CSV, report=out / REPORT, elapsed_s=elapsed,
+        cpu_s=cpu_s, workers=workers,
+        executor=executor if isinstance(executor, str) else "callable",
+    )  # fmt: skip
+    if report:
+        from qcar_mj.studies.sweeps.report import write_sweep_report
+
+        try:
+            write_sweep_report(plan, result_rows, out, result)
+        except KeyboardInterrupt:  # the rows are written; the report is what stopped
+            result = dataclasses.replace(result, interrupted=True)
+    return result
+
+
+def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
+           rows: dict[str, dict[str, Any]], out: Path, bar,
+           worker_cpu: list[float]) -> None:  # fmt: skip
+    """Submit the jobs, collect results, retry a failed batch once, write after each.
+
+    A worker that dies breaks a process pool: every job it holds fails with it. The pool
+    is rebuilt; the jobs it was running become suspects and run again one at a time,
+    alone in the pool, so a job that breaks it alone is the one whose worker died: it
+    is retried once and then recorded as failed rows, and the others are not blamed.
+    """
+    attempts = {job.number: 0 for job in jobs}
+    queue: list[BatchJob] = list(jobs)
+    suspects: list[BatchJob] = []
+    pending: dict[Any, BatchJob] = {}
+    running: dict[int, bool] = {}
+
+    def submit(job: BatchJob) -> None:
+        attempts[job.number] += 1
+        try:
+            pending[pool.submit(job)] = job
+        except cf.process.BrokenProcessPool as exc:
+            # a worker died since the last wait: the pool refuses new jobs at once. This
+            # one never ran (not an attempt); it is handled with the jobs the pool lost.
+            attempts[job.number] -= 1
+            refused: cf.Future = cf.Future()
+            refused.set_exception(exc)
+            pending[refused] = job
+
+    def fail(job: BatchJob, error: str) -> None:
+        for index in job.indices:
+            run = plan.runs[index]
+            rows[run.run_id] = result_row(plan, run, None, error)
+        if bar is not None:
+            bar.update(len(job.indices))
+
+    while queue or suspects or pending:
+        if suspects:
+            if not pending:
+                submit(suspects.pop(0))
+        else:
+            while queue and len(pending) < pool.window:
+                submit(queue.pop(0))
+        for future, job in pending.items():
+            state = getattr(future, "running", None)
+            running[job.number] = bool(state()) if callable(state) else True
+        alone = len(pending) == 1
+        broken: list[BatchJob] = []
+        for future in pool.wait(list(pending)):
+            job = pending.pop(future)
+            try:
+                results = future.result()
+            except cf.process.BrokenProcessPool:
+                broken.append(job)
+                continue
+            except Exception as exc:  # the batch raised, or a Dask worker died
+                if attempts[job.number] < BATCH_ATTEMPTS:
+                    queue.append(job)
+                else:
+                    fail(job, f"{type(exc).__name__}: {exc}")
+                    write_table(plan, list(rows.values()), out)
+                continue
+            for index, result in zip(job.indices, results, strict=True):
+                run = plan.runs[index]
+                rows[run.run_id] = result_row(plan, run, result)
+                worker_cpu[0] += result["worker_cpu_s"]
+            if bar is not None:
+                bar.update(len(job.indices))
+            write_table(plan, list(rows.values()), out)
+        if not broken:
+            continue
+        lost = broken + list(pending.values())
+        pending.clear()
+        if pool.restartable:
+            pool.restart()
+        for job in lost:
+            if not pool.restartable:
+                fail(job, "a worker died (the pool broke)")
+            elif alone and job in broken:  # it broke the pool on its own
+                if attempts[job.number] < BATCH_ATTEMPTS:
+                    suspects.insert(0, job)
+                else:
+                    fail(job, "a worker died running this batch, twice")
+            else:
+                attempts[job.number] -= 1  # not attributed: it ran beside the culprit
+                (suspects if running.get(job.number, True) else queue).append(job)
+        write_table(plan, list(rows.values()), out)

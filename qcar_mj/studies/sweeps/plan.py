@@ -1,0 +1,336 @@
+"""Planning a sweep: every combination of its axes resolved into a scenario and a
+controller, checked, and keyed.
+
+`plan_sweep` turns a `SweepSpec` into a `SweepPlan`: the grid's product (in file order),
+then the random samples, then the controllers, each a fully resolved scenario built and
+checked by `qcar_mj.scenarios.parse_scenario` as ``qcar-mj run`` builds it, with its
+controller built as ``run`` builds it, before any run starts. Each run is keyed by a hash
+of everything that determines its result (`run_description`, `run_id_of`), which is how
+a second run of the same sweep into the same folder resumes. What the batch engine cannot
+run (a controller law without an array form, a road or delay without a compiled form) is
+refused here.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import functools
+import hashlib
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qcar_mj.errors import InputError
+from qcar_mj.inputs.files import read_toml
+from qcar_mj.scenarios import Scenario, parse_scenario
+from qcar_mj.studies.sweeps.spec import SweepSpec, finite_number
+from qcar_mj.version import __version__
+
+__all__ = [
+    "ENGINE",
+    "PlannedRun",
+    "SweepPlan",
+    "plan_sweep",
+    "run_description",
+    "run_id_of",
+]
+
+#: Tag of the engine that computed a row: part of the run key, so rows of another
+#: engine are not mistaken for this one's.
+ENGINE = "qcar_mj.sim.batch/1"
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PlannedRun:
+    """One run of a sweep, resolved.
+
+    Attributes:
+        index: position in the plan (rows are written in this order).
+        run_id: hash of the resolved scenario, the controller and the versions.
+        controller: the controller's name.
+        sample: the random sample's number, or None.
+        axis_values: swept key -> value (the row's axis columns).
+        scenario: the resolved scenario.
+        built: the controller, built as ``qcar-mj run`` builds it (shared between runs
+            with the same nominal model, options and, for smc, delay estimate).
+    """
+
+    index: int
+    run_id: str
+    controller: str
+    sample: int | None
+    axis_values: Mapping[str, Any]
+    scenario: Scenario
+    built: object
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SweepPlan:
+    """Every run of a sweep, resolved and checked."""
+
+    spec: SweepSpec
+    runs: tuple[PlannedRun, ...]
+
+    @property
+    def controllers(self) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(r.controller for r in self.runs))
+
+
+def _set_dotted(table: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    node = table
+    for i, part in enumerate(parts[:-1]):
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        elif not isinstance(child, dict):
+            raise InputError(f"'{'.'.join(parts[: i + 1])}' is not a table")
+        node = child
+    node[parts[-1]] = value
+
+
+def _base_value(scenario: Scenario, table: Mapping[str, Any], key: str) -> float:
+    """The base value of a swept key, for a relative random axis."""
+    parts = key.split(".")
+    if parts[0] == "vehicle" and len(parts) in (2, 3):
+        flat = parts[1] if len(parts) == 2 else f"{parts[2]}_{parts[1]}"
+        values = scenario.model_params.replace(**scenario.plant_overrides).flat_dict()
+        if flat in values:
+            return values[flat]
+    if parts[:2] == ["controller", "nominal"] and len(parts) in (3, 4):
+        flat = parts[2] if len(parts) == 3 else f"{parts[3]}_{parts[2]}"
+        values = scenario.nominal_params().flat_dict()
+        if flat in values:
+            return values[flat]
+    node: Any = table
+    for part in parts:
+        if not isinstance(node, Mapping) or part not in node:
+            raise InputError(f"a relative axis needs a base value, and '{key}' has none")
+        node = node[part]
+    return finite_number(f"the base value of '{key}'", node)
+
+
+def _samples(spec: SweepSpec, bases: Sequence[float]) -> np.ndarray:
+    """(samples, axes) values of the random axes."""
+    from scipy import stats
+
+    n, d = spec.samples, len(spec.random_axes)
+    if spec.method == "independent":
+        unit = np.random.default_rng(spec.seed).random((n, d))
+    elif spec.method == "latin-hypercube":
+        unit = stats.qmc.LatinHypercube(d=d, seed=spec.seed).random(n)
+    else:
+        import warnings
+
+        with warnings.catch_warnings():  # a count that is not a power of two is allowed
+            warnings.simplefilter("ignore", UserWarning)
+            unit = stats.qmc.Sobol(d=d, scramble=True, seed=spec.seed).random(n)
+    out = np.empty((n, d))
+    for j, (axis, base) in enumerate(zip(spec.random_axes, bases, strict=True)):
+        u = unit[:, j]
+        if axis.distribution == "uniform":
+            lo, hi = ((base * (1 - axis.relative), base * (1 + axis.relative))
+                      if axis.relative is not None else (axis.low, axis.high))  # fmt: skip
+            out[:, j] = lo + (hi - lo) * u
+        elif axis.distribution == "log-uniform":
+            lo, hi = ((base * (1 - axis.relative), base * (1 + axis.relative))
+                      if axis.relative is not None else (axis.low, axis.high))  # fmt: skip
+            out[:, j] = np.exp(math.log(lo) + (math.log(hi) - math.log(lo)) * u)
+        else:
+            mean, std = ((base, abs(base) * axis.relative) if axis.relative is not None
+                         else (axis.mean, axis.std))  # fmt: skip
+            out[:, j] = stats.norm.ppf(u, loc=mean, scale=std)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    """A JSON-able value for the hash (numpy scalars as floats, tuples as lists)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _file_digest(path: str | Path) -> str:
+    path = Path(path)
+    return _digest(str(path.resolve()), path.stat().st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=32)
+def _digest(path: str, mtime_ns: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def run_description(scenario: Scenario, controller: str) -> dict[str, Any]:
+    """Everything that determines a run's result (what the run id hashes)."""
+    from qcar_mj.vehicle.model import resolve_model_path
+
+    model_path = resolve_model_path(scenario.model)
+    plant = scenario.model_params.replace(**scenario.plant_overrides)
+    return _plain({
+        "qcar_mj": __version__,
+        "engine": ENGINE,
+        "model": {"file": model_path.name, "sha256": _file_digest(model_path)},
+        "plant": plant.flat_dict(),
+        "nominal": scenario.nominal_params().flat_dict(),
+        "roads": scenario.corner_roads().describe(),
+        "delays": [p.describe() for p in scenario.delays],
+        "delay_estimates": [p.describe() for p in scenario.delay_estimates],
+        "disturbance": scenario.disturbance.describe(),
+        "controller": controller,
+        "controller_options": scenario.options_for(controller),
+        "settings": dataclasses.asdict(scenario.settings),
+        "metrics_window_s": scenario.metrics_window_s,
+    })  # fmt: skip
+
+
+def _controller_key(description: Mapping[str, Any]) -> str:
+    """What a built controller depends on: its name, options and nominal model, and for
+    the sliding-mode controller (the only one that uses it) the delay estimate."""
+    keys = ["nominal", "controller", "controller_options"]
+    if description["controller"] == "smc":
+        keys.append("delay_estimates")
+    return json.dumps({k: description[k] for k in keys}, sort_keys=True, default=repr)
+
+
+def run_id_of(description: Mapping[str, Any]) -> str:
+    """The first 20 hex digits of the SHA-256 of the description's canonical JSON."""
+    text = json.dumps(description, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def plan_sweep(spec: SweepSpec) -> SweepPlan:
+    """Resolve every combination of the sweep into a scenario and a controller.
+
+    Raises:
+        InputError: an axis value or key that makes no valid scenario, or a controller
+            name or option the registry refuses; the message names the axis and value.
+    """
+    from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS
+
+    where = Path(spec.source).name
+    try:  # the checks every input file gets (size, kind, UTF-8, nesting)
+        base_table, _ = read_toml(spec.base_path, "base scenario")
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
+    for key, value in spec.fixed.items():
+        try:
+            _set_dotted(base_table, key, value)
+        except InputError as exc:
+            raise InputError(f"{where}: [set] '{key}': {exc}") from None
+    cache: dict[str, Scenario] = {}
+
+    def resolve(table: dict, label: str) -> Scenario:
+        text = json.dumps(table, sort_keys=True, default=repr)
+        if text not in cache:
+            try:
+                cache[text] = parse_scenario(
+                    table, base_dir=spec.base_path.parent, default_name=spec.base_path.stem,
+                    source_path=str(spec.base_path),
+                )  # fmt: skip
+            except InputError as exc:
+                raise InputError(f"{where}: {label}: {exc}") from None
+        return cache[text]
+
+    if spec.controllers is None or any(a.relative is not None for a in spec.random_axes):
+        # the base scenario itself, with [set] (axes may be needed to make it whole)
+        base = resolve(copy.deepcopy(base_table), "[set]" if spec.fixed else "base scenario")
+    controllers = spec.controllers or (base.controller,)
+    for name in controllers:
+        if name not in CONTROLLER_NAMES:
+            raise InputError(f"{where}: [sweep] controllers: unknown controller '{name}' "
+                             f"(allowed: {', '.join(CONTROLLER_NAMES)})")  # fmt: skip
+    bases = [_base_value(base, base_table, a.key) if a.relative is not None else math.nan
+             for a in spec.random_axes]  # fmt: skip
+    sampled = _samples(spec, bases) if spec.random_axes else np.zeros((1, 0))
+    points: list[tuple[tuple[str, Any], ...]] = [()]
+    for axis in spec.grid:
+        points = [(*p, *zip(axis.keys, values, strict=True)) for p in points
+                  for values in axis.values]  # fmt: skip
+    runs: list[PlannedRun] = []
+    built: dict[str, object] = {}
+    for point in points:
+        for s in range(sampled.shape[0]):
+            assignments = list(point) + [(a.key, float(sampled[s, j]))
+                                         for j, a in enumerate(spec.random_axes)]  # fmt: skip
+            table = copy.deepcopy(base_table)
+            for key, value in assignments:
+                try:
+                    _set_dotted(table, key, value)
+                except InputError as exc:
+                    raise InputError(f"{where}: axis '{key}' = {value!r}: {exc}") from None
+            label = ", ".join(f"axis '{k}' = {v!r}" for k, v in assignments) or "base scenario"
+            scenario = resolve(table, label)
+            for name in controllers:
+                options = scenario.options_for(name)
+                unknown = [k for k in options if k not in OPTIONS[name]]
+                if unknown:
+                    raise InputError(f"{where}: {label}: controller '{name}': unknown option "
+                                     f"'{unknown[0]}'")  # fmt: skip
+                description = run_description(scenario, name)
+                key = _controller_key(description)
+                if key not in built:  # the same validation as `run`: build it once
+                    try:
+                        from qcar_mj.experiment import build_controller
+
+                        built[key] = build_controller(scenario, name)
+                    except InputError as exc:
+                        raise InputError(f"{where}: {label}: {exc}") from None
+                runs.append(PlannedRun(
+                    index=len(runs), run_id=run_id_of(description), controller=name,
+                    sample=s if spec.random_axes else None,
+                    axis_values=dict(assignments), scenario=scenario, built=built[key],
+                ))  # fmt: skip
+    from qcar_mj.analysis.metrics import metric_keys
+
+    known = set()
+    for run in runs:
+        params = run.scenario.model_params
+        known |= set(metric_keys(params.corner_names, params.dofs))
+    unknown_metrics = [m for m in spec.metrics if m not in known]
+    if unknown_metrics:
+        raise InputError(f"{where}: [sweep] metrics: unknown metric '{unknown_metrics[0]}' "
+                         f"(e.g. {', '.join(sorted(known)[:6])}, ...)")  # fmt: skip
+    ids = [r.run_id for r in runs]
+    if len(set(ids)) != len(ids):
+        raise InputError(f"{where}: two combinations resolve to the same scenario "
+                         "(an axis that changes nothing?)")  # fmt: skip
+    _check_batchable(runs, where)
+    return SweepPlan(spec, tuple(runs))
+
+
+def _check_batchable(runs: Sequence[PlannedRun], where: str) -> None:
+    """Refuse, before any work, what the batch engine cannot run."""
+    from qcar_mj.controllers.array_laws import law_of
+    from qcar_mj.inputs.delay_arrays import delay_rows
+    from qcar_mj.inputs.road_tables import check_compilable
+    from qcar_mj.vehicle.compiled import CompiledUnavailableError, disturbance_row
+
+    seen: set[int] = set()
+    seen_controllers: set[int] = set()
+    for run in runs:
+        if id(run.built) not in seen_controllers:  # a law without an array form (hinf-delay)
+            seen_controllers.add(id(run.built))
+            params = run.scenario.nominal_params()
+            try:
+                law_of(run.built, params.n_corners, len(params.dofs))
+            except InputError as exc:
+                raise InputError(f"{where}: the batch engine cannot run this: {exc}") from None
+        scenario = run.scenario
+        if id(scenario) in seen:
+            continue
+        seen.add(id(scenario))
+        try:
+            check_compilable(scenario.corner_roads().roads)
+            delay_rows([*scenario.delays, *scenario.delay_estimates])
+            disturbance_row(scenario.disturbance)
+        except (InputError, CompiledUnavailableError) as exc:
+            raise InputError(f"{where}: the batch engine cannot run this: {exc}") from None
