@@ -40,6 +40,7 @@ def draw_scenario_figures(
     Returns the written paths (named ``figNN_<panel>_<scenario>.png`` with the paper's
     figure number where there is one).
     """
+    # the optional extra "plots": imported only here, once figures_available() said so
     import matplotlib
 
     matplotlib.use("Agg")

@@ -39,6 +39,7 @@ from qcar_mj.controllers.hinf_margins import (
     ISSUE_SUBOPTIMALITIES,
 )
 from qcar_mj.scenarios import load_scenario
+from qcar_mj.studies.sweeps import parse_sweep, plan_sweep, read_rows, run_sweep
 
 #: The H∞ grid (issue 11's, `qcar_mj.controllers.hinf_margins`): γ / γ_opt (the default
 #: design is 1.05), the design model's tyre damping b_f (N s/m: the model file's 1000 and
@@ -118,8 +119,6 @@ def run_rows(
     settings: RangeSettings = RangeSettings(),
 ) -> list[dict[str, Any]]:
     """Run one sweep (a sweep file's content as a mapping) and return its rows."""
-    from qcar_mj.studies.sweeps import parse_sweep, plan_sweep, read_rows, run_sweep
-
     folder = out_dir / name
     folder.mkdir(parents=True, exist_ok=True)
     table = {

@@ -34,6 +34,7 @@ from qcar_mj.studies.reproduce import (
     short_tables,
     window_bounds,
 )
+from qcar_mj.studies.tyre import unilateral_tyre_report
 from qcar_mj.version import __version__
 
 #: The paper, as far as its text and the publisher's page say (the text we have prints
@@ -80,8 +81,6 @@ def _hinf_delay_lines(reproduction: Reproduction) -> list[str]:
 def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
     """Scenario 3: why it is outside the linear tyre's validity (the peak tyre load ratio
     and travel), then its runs with the unilateral tyre (`qcar_mj.studies.tyre`)."""
-    from qcar_mj.studies.tyre import unilateral_tyre_report
-
     lines = []
     comparisons = reproduction.tyre_comparisons
     if comparisons:

@@ -27,6 +27,7 @@ from qcar_mj.analysis.metrics import Metrics, compute_metrics
 from qcar_mj.analysis.result import RunResult, max_travel_m
 from qcar_mj.analysis.verdict import KEPT_STABILITY, growth_ratio, judge
 from qcar_mj.controllers.hinf_margins import hinf_margin_table
+from qcar_mj.controllers.registry import CONTROLLER_NAMES
 from qcar_mj.experiment import run_scenario
 from qcar_mj.scenarios import PAPER_SCENARIOS, Scenario, load_scenario
 from qcar_mj.studies import ranges as rng
@@ -364,8 +365,6 @@ def short_summary(outcome: RunResult, end_s: float) -> RunResult:
 
 def available_hinf_variants(names: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(the names the registry has, a note per name it lacks)."""
-    from qcar_mj.controllers.registry import CONTROLLER_NAMES
-
     have = tuple(n for n in names if n in CONTROLLER_NAMES)
     notes = tuple(f"H∞ variant '{n}' is not in the controller registry of this build: its "
                   "claims are skipped" for n in names if n not in CONTROLLER_NAMES)  # fmt: skip

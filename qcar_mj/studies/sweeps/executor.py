@@ -16,6 +16,7 @@ import concurrent.futures as cf
 import dataclasses
 import json
 import math
+import multiprocessing
 import os
 import signal
 import sys
@@ -26,9 +27,12 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 from qcar_mj.errors import InputError
+from qcar_mj.sim.batch import BatchRun, run_batch
 from qcar_mj.studies.sweeps.plan import PlannedRun, SweepPlan
-from qcar_mj.studies.sweeps.report import REPORT
+from qcar_mj.studies.sweeps.report import REPORT, write_sweep_report
 from qcar_mj.studies.sweeps.table import (
     RESULTS_CSV,
     RESULTS_PARQUET,
@@ -77,8 +81,6 @@ def worker_context():
     """The multiprocessing context of the process pool: a fork server that has imported
     qcar_mj (and loaded numba's cached code) once, so a worker (and a pool rebuilt after
     a worker died) starts in milliseconds; on platforms without fork servers, spawn."""
-    import multiprocessing
-
     try:
         context = multiprocessing.get_context("forkserver")
     except ValueError:
@@ -94,8 +96,6 @@ def _worker_init() -> None:  # pragma: no cover - runs in the workers
 
 def run_job(job: BatchJob) -> list[dict[str, Any]]:
     """Run one batch (in a worker): one result mapping per run, in the job's order."""
-    from qcar_mj.sim.batch import run_batch
-
     cpu0 = time.process_time()
     outcomes = run_batch(job.model, list(job.runs))
     cpu = (time.process_time() - cpu0) / max(1, len(outcomes))  # the worker's CPU, per run
@@ -111,8 +111,6 @@ def run_job(job: BatchJob) -> list[dict[str, Any]]:
 def batch_jobs(plan: SweepPlan, todo: Sequence[PlannedRun], batch_size: int,
           workers: int) -> list[BatchJob]:  # fmt: skip
     """Runs grouped by what a batch must share, in plan order, cut into batches."""
-    from qcar_mj.sim.batch import BatchRun
-
     groups: dict[tuple, list[PlannedRun]] = {}
     for run in todo:
         s = run.scenario.settings
@@ -172,6 +170,8 @@ class _Pool:
             self.executor = None
         elif spec == "dask-local" or spec.startswith("dask://") or spec.startswith("tcp://"):
             try:
+                # the optional extra "dask": imported only when asked for (not installed
+                # by default, and 0.5-1.6 s to import where it is)
                 from distributed import Client, LocalCluster
             except ImportError:
                 raise InputError("--executor dask needs the extra: pip install "
@@ -224,7 +224,7 @@ class _Pool:
                 future.set_exception(exc)
             return [future]
         if self.client is not None:
-            from distributed import wait
+            from distributed import wait  # the optional extra, as in _start
 
             try:
                 done, _ = wait(list(futures), timeout=POLL_S, return_when="FIRST_COMPLETED")
@@ -305,7 +305,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 
 def _cpu_s() -> float:
-    import resource
+    import resource  # POSIX only: here, so the module imports where it is missing
 
     own = resource.getrusage(resource.RUSAGE_SELF)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -354,8 +354,6 @@ def run_sweep(
     todo = [run for run in plan.runs if run.run_id not in rows]
     bar = None
     if progress and todo:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(todo), unit="run", desc=plan.spec.name, file=sys.stderr)
     interrupted = False
     pool = None
@@ -397,8 +395,6 @@ def _finish(plan, rows, kept, stale, interrupted, out, started, cpu_s, workers, 
         executor=executor if isinstance(executor, str) else "callable",
     )  # fmt: skip
     if report:
-        from qcar_mj.studies.sweeps.report import write_sweep_report
-
         try:
             write_sweep_report(plan, result_rows, out, result)
         except KeyboardInterrupt:  # the rows are written; the report is what stopped

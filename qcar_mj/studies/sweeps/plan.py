@@ -19,16 +19,26 @@ import functools
 import hashlib
 import json
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
+from qcar_mj.analysis.metrics import metric_keys
+from qcar_mj.controllers.array_laws import law_of
+from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS
 from qcar_mj.errors import InputError
+from qcar_mj.experiment import build_controller
+from qcar_mj.inputs.delay_arrays import delay_rows
 from qcar_mj.inputs.files import read_toml
+from qcar_mj.inputs.road_tables import check_compilable
 from qcar_mj.scenarios import Scenario, parse_scenario
 from qcar_mj.studies.sweeps.spec import SweepSpec, finite_number
+from qcar_mj.vehicle.compiled import CompiledUnavailableError, disturbance_row
+from qcar_mj.vehicle.model import resolve_model_path
 from qcar_mj.version import __version__
 
 __all__ = [
@@ -117,16 +127,12 @@ def _base_value(scenario: Scenario, table: Mapping[str, Any], key: str) -> float
 
 def _samples(spec: SweepSpec, bases: Sequence[float]) -> np.ndarray:
     """(samples, axes) values of the random axes."""
-    from scipy import stats
-
     n, d = spec.samples, len(spec.random_axes)
     if spec.method == "independent":
         unit = np.random.default_rng(spec.seed).random((n, d))
     elif spec.method == "latin-hypercube":
         unit = stats.qmc.LatinHypercube(d=d, seed=spec.seed).random(n)
     else:
-        import warnings
-
         with warnings.catch_warnings():  # a count that is not a power of two is allowed
             warnings.simplefilter("ignore", UserWarning)
             unit = stats.qmc.Sobol(d=d, scramble=True, seed=spec.seed).random(n)
@@ -171,8 +177,6 @@ def _digest(path: str, mtime_ns: int) -> str:
 
 def run_description(scenario: Scenario, controller: str) -> dict[str, Any]:
     """Everything that determines a run's result (what the run id hashes)."""
-    from qcar_mj.vehicle.model import resolve_model_path
-
     model_path = resolve_model_path(scenario.model)
     plant = scenario.model_params.replace(**scenario.plant_overrides)
     return _plain({
@@ -214,8 +218,6 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
         InputError: an axis value or key that makes no valid scenario, or a controller
             name or option the registry refuses; the message names the axis and value.
     """
-    from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS
-
     where = Path(spec.source).name
     try:  # the checks every input file gets (size, kind, UTF-8, nesting)
         base_table, _ = read_toml(spec.base_path, "base scenario")
@@ -279,8 +281,6 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
                 key = _controller_key(description)
                 if key not in built:  # the same validation as `run`: build it once
                     try:
-                        from qcar_mj.experiment import build_controller
-
                         built[key] = build_controller(scenario, name)
                     except InputError as exc:
                         raise InputError(f"{where}: {label}: {exc}") from None
@@ -289,8 +289,6 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
                     sample=s if spec.random_axes else None,
                     axis_values=dict(assignments), scenario=scenario, built=built[key],
                 ))  # fmt: skip
-    from qcar_mj.analysis.metrics import metric_keys
-
     known = set()
     for run in runs:
         params = run.scenario.model_params
@@ -309,11 +307,6 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
 
 def _check_batchable(runs: Sequence[PlannedRun], where: str) -> None:
     """Refuse, before any work, what the batch engine cannot run."""
-    from qcar_mj.controllers.array_laws import law_of
-    from qcar_mj.inputs.delay_arrays import delay_rows
-    from qcar_mj.inputs.road_tables import check_compilable
-    from qcar_mj.vehicle.compiled import CompiledUnavailableError, disturbance_row
-
     seen: set[int] = set()
     seen_controllers: set[int] = set()
     for run in runs:

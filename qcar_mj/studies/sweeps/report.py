@@ -28,6 +28,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from scipy import stats
 
 from qcar_mj.analysis.metrics import metric_unit
 from qcar_mj.analysis.verdict import (
@@ -201,8 +202,6 @@ def _unit(metric: str) -> str:
 
 
 def _sensitivity(spec, groups, axes: Sequence[str]) -> list[str]:
-    from scipy import stats
-
     lines = ["", "## Sensitivity", "",
              "Spearman's rank correlation of each axis with each metric, per controller, over "
              "the runs that kept stability (— : fewer than "
@@ -226,6 +225,8 @@ def _sensitivity(spec, groups, axes: Sequence[str]) -> list[str]:
 
 
 def _pyplot():
+    """matplotlib's pyplot on the Agg backend (the optional extra "plots": imported only
+    when figures are drawn, after `figures_available` said it is there)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -236,7 +237,7 @@ def _pyplot():
 
 def _stability_figure(spec, groups, out_dir: Path) -> list[str]:
     plt = _pyplot()
-    from matplotlib.colors import ListedColormap
+    from matplotlib.colors import ListedColormap  # the optional extra, as in _pyplot
 
     cmap = ListedColormap([VERDICT_COLOURS[v] for v in VERDICTS])
     code = {v: i for i, v in enumerate(VERDICTS)}

@@ -16,6 +16,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+
 from qcar_mj.analysis.verdict import KEPT_STABILITY, STOPPED
 from qcar_mj.errors import InputError
 from qcar_mj.outputs import atomic_output
@@ -85,10 +89,6 @@ def _columns(plan: SweepPlan, rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 def write_table(plan: SweepPlan, rows: Sequence[Mapping[str, Any]], out_dir: Path) -> None:
     """Write the rows (sorted by run) as Parquet and CSV, each through a temporary file."""
-    import pyarrow as pa
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
-
     ordered = sorted(rows, key=lambda r: r["run"])
     columns = _columns(plan, ordered)
     table = pa.table({c: [r.get(c) for r in ordered] for c in columns})
@@ -100,8 +100,6 @@ def write_table(plan: SweepPlan, rows: Sequence[Mapping[str, Any]], out_dir: Pat
 
 def read_rows(out_dir: Path) -> list[dict[str, Any]]:
     """The rows of a folder's results table (empty if there is none)."""
-    import pyarrow.parquet as pq
-
     path = out_dir / RESULTS_PARQUET
     if not path.is_file():
         return []
