@@ -299,19 +299,23 @@ def _open_recording(args: argparse.Namespace, name: str, layout: str, **kwargs):
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    # the studies add 0.6-1.1 s to the import (measured): only the commands that run
+    # them pay it, not `run` or `--help`
     from qcar_mj.recording.scene import SceneGeometry
     from qcar_mj.studies.report import write_report
-    from qcar_mj.studies.reproduce import (
-        CONTROLLERS,
-        HINF_VARIANTS,
+    from qcar_mj.studies.report_text import (
         as_json,
         audit_markdown,
-        available_hinf_variants,
         claims_markdown,
         format_claims,
         format_tables,
-        reproduce,
         tables_markdown,
+    )
+    from qcar_mj.studies.reproduce import (
+        CONTROLLERS,
+        HINF_VARIANTS,
+        available_hinf_variants,
+        reproduce,
     )
 
     # everything checked before the folder is made: a bad input leaves nothing behind
@@ -354,7 +358,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
           file=sys.stderr)  # fmt: skip
     try:
         if args.quick:
-            from qcar_mj.studies.ranges import QUICK
+            from qcar_mj.studies.ranges import QUICK  # a study, as above
 
             reproduction = reproduce(progress=progress, on_run=on_run, window_s=2.0,
                                      short_window_s=1.0, ranges_dir=str(out_dir / "sweeps"),
@@ -395,7 +399,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """``qcar-mj sweep``: plan (every combination resolved and checked), then run."""
-    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
+    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep  # as in reproduce
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")

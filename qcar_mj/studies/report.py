@@ -17,21 +17,21 @@ from qcar_mj.outputs import write_text
 from qcar_mj.scenarios import PAPER_SCENARIOS
 from qcar_mj.studies import figures
 from qcar_mj.studies import ranges as rng
+from qcar_mj.studies.report_text import (
+    format_claims,
+    format_claims_side_by_side,
+    format_tables,
+    ratio_table,
+    short_window_table,
+)
 from qcar_mj.studies.reproduce import (
     BOUNDARY_LAYERS,
     CONTROLLERS,
-    CRITERIA,
-    DEFLECTIONS,
-    PAPER_TABLES,
     UNCERTAIN_SUFFIX,
     UNCHANGED_RELATIVE_TOLERANCE,
     Reproduction,
     delay_effect,
-    format_claims,
-    format_claims_side_by_side,
-    format_tables,
     hinf_variant_table,
-    short_tables,
     window_bounds,
 )
 from qcar_mj.studies.tyre import unilateral_tyre_report
@@ -99,24 +99,6 @@ def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
             "",
         ]  # fmt: skip
     return lines + unilateral_tyre_report(reproduction)
-
-
-def ratio_lines(reproduction: Reproduction) -> list[str]:
-    """Ours divided by the paper's, per table cell the paper prints."""
-    tables = reproduction.tables()
-    lines = [
-        "| table | controller | scenario | ISE | ITSE | IAE | ITAE |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for deflection in DEFLECTIONS:
-        for (controller, scenario), paper in PAPER_TABLES[deflection].items():
-            if scenario not in tables[deflection] or controller not in tables[deflection][scenario]:
-                continue
-            ours = tables[deflection][scenario][controller]
-            cells = " | ".join(f"{ours[c] / p:.3g}×" for c, p in zip(CRITERIA, paper, strict=True))
-            number = 1 if deflection == "suspension" else 2
-            lines.append(f"| {number} ({deflection}) | {controller} | {scenario} | {cells} |")
-    return lines
 
 
 def write_report(
@@ -199,7 +181,7 @@ def write_report(
         "",
         "Ours divided by the paper's:",
         "",
-        *ratio_lines(reproduction),
+        *ratio_table(reproduction),
         "",
     ]
     if reproduction.short_metrics:
@@ -324,21 +306,8 @@ def write_report(
 
 
 def _short_lines(reproduction: Reproduction) -> list[str]:
-    tables = short_tables(reproduction)
-    lines = [
-        "| table | controller | scenario | ISE | ITSE | IAE | ITAE |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for number, d in ((1, "suspension"), (2, "tyre")):
-        for scenario, row in tables[d].items():
-            if scenario.endswith(UNCERTAIN_SUFFIX):
-                continue
-            for controller, values in row.items():
-                paper = PAPER_TABLES[d].get((controller, scenario))
-                cells = [f"{values[c]:.3g}" + ("" if paper is None else f" / {paper[i]:.3g}")
-                         for i, c in enumerate(CRITERIA)]  # fmt: skip
-                row_text = " | ".join(cells)
-                lines.append(f"| {number} | {controller} | {scenario} | {row_text} |")
+    """The short window's table, ours / the paper's, and its claims' verdicts."""
+    lines = short_window_table(reproduction)
     lines += ["", "Claims on the short window: " + "; ".join(
         f"`{c.key}` {c.verdict}" for c in reproduction.short_claims) + "."]  # fmt: skip
     return lines
