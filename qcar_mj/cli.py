@@ -29,6 +29,19 @@ from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.sim.simulate import SimulationError
 
+__all__ = [
+    "EXIT_FAILED",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_TERMINATED",
+    "EXIT_USAGE",
+    "STUDY_FRAME_RATE_HZ",
+    "STUDY_SAMPLE_RATE_HZ",
+    "Terminated",
+    "build_parser",
+    "main",
+]
+
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
@@ -492,6 +505,7 @@ def _exaggerate_option(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``qcar-mj`` argument parser with its subcommands."""
     parser = _Parser(
         prog="qcar-mj",
         description="The paper's nonlinear, delayed quarter car on MuJoCo.",
@@ -593,6 +607,8 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``qcar-mj`` with ``argv`` (default ``sys.argv[1:]``); the exit status (module
+    docstring)."""
     # Rerun's Rust side logs its own errors (a full disk, ...) on stderr; qcar-mj reports
     # them itself in one line. RUST_LOG set by the user still wins.
     os.environ.setdefault("RUST_LOG", "off")

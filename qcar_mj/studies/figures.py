@@ -15,6 +15,13 @@ from pathlib import Path
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.outputs import atomic_output
 
+__all__ = [
+    "PANELS",
+    "PAPER_FIGURES",
+    "draw_scenario_figures",
+    "figures_available",
+]
+
 #: The paper's figure numbers per scenario, in the order of `PANELS`.
 PAPER_FIGURES = {"paper-1": (2, 3, 4, 5), "paper-2": (7, 8, 9, 10), "paper-3": (11, 12, 13, 14)}
 #: (file stem, title, y label, signal of a trajectory)

@@ -41,6 +41,30 @@ from qcar_mj.controllers.hinf_margins import (
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.studies.sweeps import parse_sweep, plan_sweep, read_rows, run_sweep
 
+__all__ = [
+    "CONSTANT_DELAYS_S",
+    "HINF_DESIGN_B_F",
+    "HINF_GAMMA_RATIOS",
+    "HINF_PLANT_M_S",
+    "NOISE_FLOOR_VARIATIONS",
+    "PARAMETER_SET_B",
+    "PARAMETER_SET_B_SOURCE",
+    "QUICK",
+    "SPREAD_METRICS",
+    "SWEEP_METRICS",
+    "UNCERTAIN_M_S",
+    "UNCERTAIN_SCALES",
+    "RangeRuns",
+    "RangeSettings",
+    "hinf_variants",
+    "nominal_row",
+    "relative_spread",
+    "run_ranges",
+    "run_rows",
+    "spread_table",
+    "variant_outcomes",
+]
+
 #: The H∞ grid (issue 11's, `qcar_mj.controllers.hinf_margins`): γ / γ_opt (the default
 #: design is 1.05), the design model's tyre damping b_f (N s/m: the model file's 1000 and
 #: none) and the plant's sprung mass (kg; the controllers keep 600 kg).

@@ -37,6 +37,12 @@ from qcar_mj.studies.reproduce import (
 from qcar_mj.studies.tyre import unilateral_tyre_report
 from qcar_mj.version import __version__
 
+__all__ = [
+    "CITATION",
+    "unilateral_tyre_lines",
+    "write_report",
+]
+
 #: The paper, as far as its text and the publisher's page say (the text we have prints
 #: no authors or venue; the venue is from the publisher's abstract page).
 CITATION = (
@@ -314,6 +320,8 @@ def _short_lines(reproduction: Reproduction) -> list[str]:
 
 
 def _range_lines(reproduction: Reproduction) -> list[str]:
+    """The verdict ranges: the H∞ variants (delay margins in ms), the delay's effect on
+    the sliding-mode controller (%) and each controller's spread under uncertainty."""
     runs = reproduction.ranges
     scenarios = [s for s in reproduction.scenarios if not s.endswith(UNCERTAIN_SUFFIX)]
     table = hinf_variant_table(runs, scenarios)
@@ -383,6 +391,8 @@ def _range_lines(reproduction: Reproduction) -> list[str]:
 
 
 def _hinf_lines(settings: dict) -> list[str]:
+    """The H∞ design as a list: gain K (with its units), γ, delay margin (ms), closed-loop
+    poles (1/s) and the output normalisation."""
     design = settings.get("design", {})
     gain = settings["K"]
     units = design.get("K_units", {})

@@ -35,6 +35,36 @@ from qcar_mj.studies.ranges import SWEEP_METRICS, RangeRuns, RangeSettings
 from qcar_mj.studies.tyre import TyreComparison, compare_tyres
 from qcar_mj.vehicle.params import TYRE_LINEAR
 
+__all__ = [
+    "BOUNDARY_LAYERS",
+    "CONTROLLERS",
+    "CRITERIA",
+    "DEFLECTIONS",
+    "HINF_VARIANTS",
+    "PAPER_TABLES",
+    "SHORT_WINDOW_S",
+    "UNCERTAIN_SUFFIX",
+    "UNCHANGED_RELATIVE_TOLERANCE",
+    "WINDOW_S",
+    "Claim",
+    "Reproduction",
+    "attach_ranges",
+    "audit_smc_runs",
+    "available_hinf_variants",
+    "check_claims",
+    "delay_changes",
+    "delay_effect",
+    "error_comparisons",
+    "hinf_variant_table",
+    "reproduce",
+    "short_summary",
+    "short_tables",
+    "tables_of",
+    "uncertainty_verdict",
+    "window_bounds",
+    "with_duration",
+]
+
 CONTROLLERS = ("smc", "hinf", "lqr", "skyhook", "passive")
 #: H∞ designs the claims compare the sliding-mode controller against, in order; the first
 #: is the primary one (claim keys without a suffix), the others add claims keyed
@@ -94,10 +124,12 @@ class Claim:
     flips: bool | None = None
 
     def __post_init__(self) -> None:
+        """An empty ``verdict`` follows ``held``."""
         if not self.verdict:
             object.__setattr__(self, "verdict", "held" if self.held else "not held")
 
     def as_json(self) -> dict:
+        """The claim's fields (an entry of ``--json`` ``claims``)."""
         return dataclasses.asdict(self)
 
 
@@ -130,10 +162,12 @@ class Reproduction:
 
     @property
     def scenarios(self) -> tuple[str, ...]:
+        """The scenarios run, in order."""
         return tuple(dict.fromkeys(s for s, _ in self.outcomes))
 
     @property
     def controllers(self) -> tuple[str, ...]:
+        """The controllers run, in order."""
         return tuple(dict.fromkeys(c for _, c in self.outcomes))
 
     def tables(self) -> dict:
@@ -142,6 +176,8 @@ class Reproduction:
 
 
 def tables_of(outcomes: Mapping[tuple[str, str], RunResult]) -> dict:
+    """Table 1 and 2 of the runs: ``{deflection: {scenario: {controller: {criterion: v}}}}``
+    (ISE m²s, ITSE m²s², IAE m s, ITAE m s²)."""
     out: dict = {d: {} for d in DEFLECTIONS}
     for (scenario, controller), outcome in outcomes.items():
         metrics = outcome.metrics.as_dict()
@@ -200,6 +236,7 @@ def delay_changes(tables: dict, one: str, two: str) -> dict[str, float]:
 
 
 def _finite_time_claim(audits: Mapping[str, LyapunovAudit], scenarios: Sequence[str]) -> Claim:
+    """The claim of finite-time stability, from the Lyapunov audits of the smc runs."""
     audited = [s for s in scenarios if s in audits]
     parts = []
     for s in audited:
@@ -292,6 +329,8 @@ def check_claims(
 
 
 def _hinf_claims(outcomes, tables, scenarios, hinf, suffix, label) -> list[Claim]:
+    """The three claims against one H∞ design (errors, stability under delay, effort in
+    N); keys end in ``suffix``, texts name the design ``label``."""
     claims = []
     comparisons = error_comparisons(tables, scenarios, hinf)
     lost = [c for c in comparisons if not c[5]]
@@ -508,6 +547,7 @@ def hinf_variant_table(runs: RangeRuns, scenarios: Sequence[str]) -> list[dict]:
 
 
 def _count_text(rows: list[dict], key: str) -> tuple[str, bool]:
+    """("n held, m not held of k H∞ variants", whether the verdict differs among them)."""
     verdicts = [r["verdicts"][key] for r in rows]
     kinds = sorted(set(verdicts))
     text = ", ".join(f"{verdicts.count(k)} {k}" for k in kinds) + f" of {len(rows)} H∞ variants"
@@ -515,6 +555,7 @@ def _count_text(rows: list[dict], key: str) -> tuple[str, bool]:
 
 
 def _variant_name(r: dict) -> str:
+    """An H∞ variant as text: γ/γ_opt, design b_f (N s/m), plant m_s (kg)."""
     return f"γ/γ_opt {r['gamma_ratio']:g}, b_f {r['design_b_f']:g}, m_s {r['plant_m_s']:g}"
 
 

@@ -150,6 +150,7 @@ class _Pool:
     """A pool of workers behind one interface: submit, wait for the next result, stop."""
 
     def __init__(self, spec: str | Callable[[], cf.Executor], workers: int) -> None:
+        """``spec``: as `run_sweep`'s ``executor``; ``workers``: processes or threads."""
         self.spec, self.workers = spec, workers
         self.client = self.cluster = None
         self.executor: cf.Executor | None = None
@@ -157,6 +158,7 @@ class _Pool:
         self._start()
 
     def _start(self) -> None:
+        """Start the executor, the local Dask cluster or the client of a remote one."""
         spec = self.spec
         if callable(spec):
             self.executor = spec()
@@ -193,6 +195,7 @@ class _Pool:
 
     @property
     def restartable(self) -> bool:
+        """Whether `restart` can replace a broken pool (a process pool or a callable)."""
         return self.kind == "process" or callable(self.spec)
 
     def restart(self) -> None:
@@ -206,6 +209,7 @@ class _Pool:
         return 1 if self.executor is None and self.client is None else 2 * self.workers
 
     def submit(self, job: BatchJob):
+        """Submit one job; a future of its `run_job` result."""
         if self.client is not None:
             return self.client.submit(run_job, job, pure=False)
         if self.executor is None:
@@ -235,6 +239,7 @@ class _Pool:
         return list(done)
 
     def stop(self, kill: bool = False) -> None:
+        """Shut the pool down; ``kill``: cancel what waits and end the workers now."""
         if self.client is not None:
             self.client.close()
             if self.cluster is not None:
@@ -256,7 +261,24 @@ class _Pool:
 
 @dataclasses.dataclass(frozen=True)
 class SweepResult:
-    """What a sweep gave (the rows are in ``table``)."""
+    """What a sweep gave (the rows are in ``table``).
+
+    Attributes:
+        name: the sweep's name.
+        runs: runs in the plan.
+        completed: rows of runs that ran to their end or diverged (not failed).
+        diverged: of those, the runs stopped by the divergence bound.
+        failed: rows of runs whose batch failed (twice) or whose worker died.
+        resumed: rows kept from an earlier run of the sweep into the same folder.
+        stale_dropped: rows of that earlier table that are not in this plan (dropped).
+        interrupted: a Ctrl-C or SIGTERM stopped the sweep.
+        table, csv, report: the files written (``results.parquet``, ``results.csv``,
+            ``sweep.md``).
+        elapsed_s: wall time (s).
+        cpu_s: this process's and the workers' CPU time spent on the runs (s).
+        workers: the pool's workers.
+        executor: the executor's name (``"callable"`` for a callable).
+    """
 
     name: str
     runs: int
@@ -270,11 +292,12 @@ class SweepResult:
     csv: Path
     report: Path
     elapsed_s: float
-    cpu_s: float  # this process's and the workers' CPU time spent on the runs (s)
+    cpu_s: float
     workers: int
     executor: str
 
     def as_json(self) -> dict[str, Any]:
+        """The ``qcar-mj sweep --json`` object (``runs``, ``failed``, ``table``, ...)."""
         return {
             "sweep": self.name, "runs": self.runs, "completed": self.completed,
             "diverged": self.diverged, "failed": self.failed, "resumed": self.resumed,
@@ -305,6 +328,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 
 def _cpu_s() -> float:
+    """User and system CPU time of this process and its finished children (s)."""
     import resource  # POSIX only: here, so the module imports where it is missing
 
     own = resource.getrusage(resource.RUSAGE_SELF)
@@ -382,6 +406,7 @@ def run_sweep(
 
 def _finish(plan, rows, kept, stale, interrupted, out, started, cpu_s, workers, executor,
             report) -> SweepResult:  # fmt: skip
+    """The `SweepResult` of the rows, and ``sweep.md`` written when ``report``."""
     elapsed = time.perf_counter() - started
     result_rows = list(rows.values())
     result = SweepResult(
@@ -418,7 +443,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
     pending: dict[Any, BatchJob] = {}
     running: dict[int, bool] = {}
 
-    def submit(job: BatchJob) -> None:
+    def submit(job: BatchJob) -> None:  # counted as an attempt unless refused
         attempts[job.number] += 1
         try:
             pending[pool.submit(job)] = job
@@ -430,7 +455,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             refused.set_exception(exc)
             pending[refused] = job
 
-    def fail(job: BatchJob, error: str) -> None:
+    def fail(job: BatchJob, error: str) -> None:  # its runs become failed rows
         for index in job.indices:
             run = plan.runs[index]
             rows[run.run_id] = result_row(plan, run, None, error)

@@ -64,7 +64,8 @@ class PlannedRun:
         run_id: hash of the resolved scenario, the controller and the versions.
         controller: the controller's name.
         sample: the random sample's number, or None.
-        axis_values: swept key -> value (the row's axis columns).
+        axis_values: swept key -> value (the row's axis columns; the scenario file's
+            units, SI).
         scenario: the resolved scenario.
         built: the controller, built as ``qcar-mj run`` builds it (shared between runs
             with the same nominal model, options and, for smc, delay estimate).
@@ -88,10 +89,12 @@ class SweepPlan:
 
     @property
     def controllers(self) -> tuple[str, ...]:
+        """The controllers of the runs, in plan order, each once."""
         return tuple(dict.fromkeys(r.controller for r in self.runs))
 
 
 def _set_dotted(table: dict, key: str, value: Any) -> None:
+    """Set ``table[a][b][c] = value`` for the key ``"a.b.c"``, making missing tables."""
     parts = key.split(".")
     node = table
     for i, part in enumerate(parts[:-1]):
@@ -166,12 +169,14 @@ def _plain(value: Any) -> Any:
 
 
 def _file_digest(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes (hex), cached while its mtime stays."""
     path = Path(path)
     return _digest(str(path.resolve()), path.stat().st_mtime_ns)
 
 
 @functools.lru_cache(maxsize=32)
 def _digest(path: str, mtime_ns: int) -> str:
+    """`_file_digest`'s cached worker (``mtime_ns`` is part of the cache key, in ns)."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 

@@ -55,17 +55,20 @@ FIGURES = "figures"
 
 
 def _fmt(value: Any) -> str:
+    """A cell: floats with 4 significant digits."""
     if isinstance(value, float):
         return f"{value:.4g}"
     return str(value)
 
 
 def _numeric(rows: Sequence[Mapping[str, Any]], key: str) -> bool:
+    """Whether every row's ``key`` is a number (bools are not)."""
     return all(isinstance(r.get(key), int | float) and not isinstance(r.get(key), bool)
                for r in rows)  # fmt: skip
 
 
 def _by_controller(rows, controllers):
+    """controller -> its rows."""
     return {c: [r for r in rows if r["controller"] == c] for c in controllers}
 
 
@@ -190,11 +193,13 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
 
 
 def _verdict_at(rows, key, value) -> str:
+    """The verdicts other than kept stability of the rows with ``key`` == ``value``."""
     verdicts = sorted({r["verdict"] for r in rows if r[key] == value} - {KEPT_STABILITY})
     return ", ".join(verdicts)
 
 
 def _unit(metric: str) -> str:
+    """The metric's unit (`qcar_mj.analysis.metrics.metric_unit`), or "" if unknown."""
     try:
         return metric_unit(metric)
     except ValueError:
@@ -202,6 +207,8 @@ def _unit(metric: str) -> str:
 
 
 def _sensitivity(spec, groups, axes: Sequence[str]) -> list[str]:
+    """The sensitivity section: Spearman's rank correlation (dimensionless, -1..1) of
+    each numeric axis with each metric, per controller."""
     lines = ["", "## Sensitivity", "",
              "Spearman's rank correlation of each axis with each metric, per controller, over "
              "the runs that kept stability (— : fewer than "
@@ -236,6 +243,7 @@ def _pyplot():
 
 
 def _stability_figure(spec, groups, out_dir: Path) -> list[str]:
+    """``figures/stability_map.png``: the verdicts over the map's one or two axes."""
     plt = _pyplot()
     from matplotlib.colors import ListedColormap  # the optional extra, as in _pyplot
 
@@ -281,6 +289,7 @@ def _stability_figure(spec, groups, out_dir: Path) -> list[str]:
 
 
 def _edges(values: Sequence[float]) -> np.ndarray:
+    """Cell edges around sorted values (midpoints; ±0.5 around a single value)."""
     v = np.asarray(values, dtype=float)
     if v.size == 1:
         return np.array([v[0] - 0.5, v[0] + 0.5])
@@ -289,6 +298,7 @@ def _edges(values: Sequence[float]) -> np.ndarray:
 
 
 def _metrics_figure(spec, groups, out_dir: Path) -> list[str]:
+    """``figures/metrics_vs_axis.png``: each metric against the one map axis."""
     plt = _pyplot()
     key = spec.map_axes[0]
     fig, axes = plt.subplots(1, len(spec.metrics), figsize=(3.6 * len(spec.metrics), 3.2),
@@ -311,6 +321,7 @@ def _metrics_figure(spec, groups, out_dir: Path) -> list[str]:
 
 
 def _distribution_figure(spec, groups, out_dir: Path) -> list[str]:
+    """``figures/distributions.png``: box plots of each metric per controller."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(spec.metrics), figsize=(3.6 * len(spec.metrics), 3.4),
                              squeeze=False)  # fmt: skip

@@ -187,6 +187,7 @@ def bundled_sweeps() -> tuple[str, ...]:
 
 
 def _where(path: Path) -> str:
+    """How an error message names the sweep file."""
     return path.name
 
 
