@@ -25,6 +25,7 @@ from qcar_mj.errors import InputError
 from qcar_mj.experiment import run_scenario
 from qcar_mj.reference.validate import CaseResult, ValidationCase, run_validation
 from qcar_mj.scenarios import Scenario, load_scenario
+from qcar_mj.studies.sweeps import SweepSpec, load_sweep, parse_sweep, plan_sweep, run_sweep
 from qcar_mj.vehicle.builder import write_model
 from qcar_mj.vehicle.description import VehicleDescription, load_description
 from qcar_mj.vehicle.model import Vehicle, build_vehicle
@@ -104,7 +105,7 @@ def run(
 
 
 def sweep(
-    spec: str | Path,
+    spec: str | Path | Mapping[str, Any] | SweepSpec,
     out_dir: str | Path | None = None,
     *,
     workers: int | None = None,
@@ -115,7 +116,9 @@ def sweep(
     """A sweep or Monte Carlo study (``qcar-mj sweep``): its results table.
 
     Args:
-        spec: a bundled sweep name or a sweep TOML path.
+        spec: a bundled sweep name, a sweep TOML path, a `SweepSpec`, or the content of
+            a sweep file as a Python mapping (``{"sweep": {...}, "grid": [...]}``; a
+            relative base scenario path is taken from the working directory).
         out_dir: where the results go (``results.parquet``, ``.csv``, ``sweep.md``);
             default ``qcar_mj_sweep_<name>``. Finished runs found there are not redone.
         workers, executor, batch_size: as the command's options.
@@ -125,11 +128,14 @@ def sweep(
         status, the axes' values); ``.attrs["sweep"]`` holds the summary (runs, failed,
         paths, times).
     """
-    import pandas as pd
+    import pandas as pd  # (pandas costs about 0.5 s to import: only when asked for)
 
-    from qcar_mj.studies.sweep import load_sweep, plan_sweep, run_sweep
-
-    loaded = load_sweep(spec)
+    if isinstance(spec, SweepSpec):
+        loaded = spec
+    elif isinstance(spec, Mapping):
+        loaded = parse_sweep(spec, Path.cwd() / "sweep.toml")
+    else:
+        loaded = load_sweep(spec)
     out = Path(out_dir) if out_dir is not None else Path(f"qcar_mj_sweep_{loaded.name}")
     result = run_sweep(plan_sweep(loaded), out, workers=workers, executor=executor,
                        batch_size=batch_size, progress=progress)  # fmt: skip

@@ -30,6 +30,19 @@ from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.sim.simulate import SimulationError
 
+__all__ = [
+    "EXIT_FAILED",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_TERMINATED",
+    "EXIT_USAGE",
+    "STUDY_FRAME_RATE_HZ",
+    "STUDY_SAMPLE_RATE_HZ",
+    "Terminated",
+    "build_parser",
+    "main",
+]
+
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
@@ -301,19 +314,23 @@ def _open_recording(args: argparse.Namespace, name: str, layout: str, **kwargs):
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    # the studies add 0.6-1.1 s to the import (measured): only the commands that run
+    # them pay it, not `run` or `--help`
     from qcar_mj.recording.scene import SceneGeometry
     from qcar_mj.studies.report import write_report
-    from qcar_mj.studies.reproduce import (
-        CONTROLLERS,
-        HINF_VARIANTS,
+    from qcar_mj.studies.report_text import (
         as_json,
         audit_markdown,
-        available_hinf_variants,
         claims_markdown,
         format_claims,
         format_tables,
-        reproduce,
         tables_markdown,
+    )
+    from qcar_mj.studies.reproduce import (
+        CONTROLLERS,
+        HINF_VARIANTS,
+        available_hinf_variants,
+        reproduce,
     )
 
     # everything checked before the folder is made: a bad input leaves nothing behind
@@ -356,7 +373,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
           file=sys.stderr)  # fmt: skip
     try:
         if args.quick:
-            from qcar_mj.studies.ranges import QUICK
+            from qcar_mj.studies.ranges import QUICK  # a study, as above
 
             reproduction = reproduce(progress=progress, on_run=on_run, window_s=2.0,
                                      short_window_s=1.0, ranges_dir=str(out_dir / "sweeps"),
@@ -397,7 +414,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """``qcar-mj sweep``: plan (every combination resolved and checked), then run."""
-    from qcar_mj.studies.sweep import load_sweep, plan_sweep, run_sweep
+    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep  # as in reproduce
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
@@ -499,6 +516,7 @@ def _controllers_epilog() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``qcar-mj`` argument parser with its subcommands."""
     parser = _Parser(
         prog="qcar-mj",
         description="The paper's nonlinear, delayed quarter car on MuJoCo.",
@@ -602,6 +620,8 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``qcar-mj`` with ``argv`` (default ``sys.argv[1:]``); the exit status (module
+    docstring)."""
     # Rerun's Rust side logs its own errors (a full disk, ...) on stderr; qcar-mj reports
     # them itself in one line. RUST_LOG set by the user still wins.
     os.environ.setdefault("RUST_LOG", "off")

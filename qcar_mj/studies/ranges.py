@@ -2,7 +2,7 @@
 
 The claims of the paper are checked once on the documented design (`reproduce`). Several
 verdicts depend on choices the paper does not make for us; this module reruns them over
-those choices with the batch engine (`qcar_mj.studies.sweep`, in parallel) and gives
+those choices with the batch engine (`qcar_mj.studies.sweeps`, in parallel) and gives
 each claim the range of its verdict:
 
 - the H∞ design: γ / γ_opt in `HINF_GAMMA_RATIOS`, the design model's tyre damping b_f
@@ -39,6 +39,31 @@ from qcar_mj.controllers.hinf_margins import (
     ISSUE_SUBOPTIMALITIES,
 )
 from qcar_mj.scenarios import load_scenario
+from qcar_mj.studies.sweeps import parse_sweep, plan_sweep, read_rows, run_sweep
+
+__all__ = [
+    "CONSTANT_DELAYS_S",
+    "HINF_DESIGN_B_F",
+    "HINF_GAMMA_RATIOS",
+    "HINF_PLANT_M_S",
+    "NOISE_FLOOR_VARIATIONS",
+    "PARAMETER_SET_B",
+    "PARAMETER_SET_B_SOURCE",
+    "QUICK",
+    "SPREAD_METRICS",
+    "SWEEP_METRICS",
+    "UNCERTAIN_M_S",
+    "UNCERTAIN_SCALES",
+    "RangeRuns",
+    "RangeSettings",
+    "hinf_variants",
+    "nominal_row",
+    "relative_spread",
+    "run_ranges",
+    "run_rows",
+    "spread_table",
+    "variant_outcomes",
+]
 
 #: The H∞ grid (issue 11's, `qcar_mj.controllers.hinf_margins`): γ / γ_opt (the default
 #: design is 1.05), the design model's tyre damping b_f (N s/m: the model file's 1000 and
@@ -118,8 +143,6 @@ def run_rows(
     settings: RangeSettings = RangeSettings(),
 ) -> list[dict[str, Any]]:
     """Run one sweep (a sweep file's content as a mapping) and return its rows."""
-    from qcar_mj.studies.sweep import _parse_sweep, plan_sweep, read_rows, run_sweep
-
     folder = out_dir / name
     folder.mkdir(parents=True, exist_ok=True)
     table = {
@@ -129,7 +152,7 @@ def run_rows(
         "grid": [dict(g) for g in grid],
     }  # fmt: skip
     (folder / "sweep.json").write_text(json.dumps(table, indent=2), encoding="utf-8")
-    spec = _parse_sweep(table, folder / "sweep.toml")
+    spec = parse_sweep(table, folder / "sweep.toml")
     plan = plan_sweep(spec)
     result = run_sweep(plan, folder, workers=settings.workers, executor=settings.executor,
                        report=False)  # fmt: skip

@@ -17,24 +17,31 @@ from qcar_mj.outputs import write_text
 from qcar_mj.scenarios import PAPER_SCENARIOS
 from qcar_mj.studies import figures
 from qcar_mj.studies import ranges as rng
+from qcar_mj.studies.report_text import (
+    format_claims,
+    format_claims_side_by_side,
+    format_tables,
+    ratio_table,
+    short_window_table,
+)
 from qcar_mj.studies.reproduce import (
     BOUNDARY_LAYERS,
     CONTROLLERS,
-    CRITERIA,
-    DEFLECTIONS,
-    PAPER_TABLES,
     UNCERTAIN_SUFFIX,
     UNCHANGED_RELATIVE_TOLERANCE,
     Reproduction,
     delay_effect,
-    format_claims,
-    format_claims_side_by_side,
-    format_tables,
     hinf_variant_table,
-    short_tables,
     window_bounds,
 )
+from qcar_mj.studies.tyre import unilateral_tyre_report
 from qcar_mj.version import __version__
+
+__all__ = [
+    "CITATION",
+    "unilateral_tyre_lines",
+    "write_report",
+]
 
 #: The paper, as far as its text and the publisher's page say (the text we have prints
 #: no authors or venue; the venue is from the publisher's abstract page).
@@ -80,8 +87,6 @@ def _hinf_delay_lines(reproduction: Reproduction) -> list[str]:
 def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
     """Scenario 3: why it is outside the linear tyre's validity (the peak tyre load ratio
     and travel), then its runs with the unilateral tyre (`qcar_mj.studies.tyre`)."""
-    from qcar_mj.studies.tyre import unilateral_tyre_report
-
     lines = []
     comparisons = reproduction.tyre_comparisons
     if comparisons:
@@ -100,24 +105,6 @@ def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
             "",
         ]  # fmt: skip
     return lines + unilateral_tyre_report(reproduction)
-
-
-def ratio_lines(reproduction: Reproduction) -> list[str]:
-    """Ours divided by the paper's, per table cell the paper prints."""
-    tables = reproduction.tables()
-    lines = [
-        "| table | controller | scenario | ISE | ITSE | IAE | ITAE |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for deflection in DEFLECTIONS:
-        for (controller, scenario), paper in PAPER_TABLES[deflection].items():
-            if scenario not in tables[deflection] or controller not in tables[deflection][scenario]:
-                continue
-            ours = tables[deflection][scenario][controller]
-            cells = " | ".join(f"{ours[c] / p:.3g}×" for c, p in zip(CRITERIA, paper, strict=True))
-            number = 1 if deflection == "suspension" else 2
-            lines.append(f"| {number} ({deflection}) | {controller} | {scenario} | {cells} |")
-    return lines
 
 
 def write_report(
@@ -200,7 +187,7 @@ def write_report(
         "",
         "Ours divided by the paper's:",
         "",
-        *ratio_lines(reproduction),
+        *ratio_table(reproduction),
         "",
     ]
     if reproduction.short_metrics:
@@ -325,27 +312,16 @@ def write_report(
 
 
 def _short_lines(reproduction: Reproduction) -> list[str]:
-    tables = short_tables(reproduction)
-    lines = [
-        "| table | controller | scenario | ISE | ITSE | IAE | ITAE |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for number, d in ((1, "suspension"), (2, "tyre")):
-        for scenario, row in tables[d].items():
-            if scenario.endswith(UNCERTAIN_SUFFIX):
-                continue
-            for controller, values in row.items():
-                paper = PAPER_TABLES[d].get((controller, scenario))
-                cells = [f"{values[c]:.3g}" + ("" if paper is None else f" / {paper[i]:.3g}")
-                         for i, c in enumerate(CRITERIA)]  # fmt: skip
-                row_text = " | ".join(cells)
-                lines.append(f"| {number} | {controller} | {scenario} | {row_text} |")
+    """The short window's table, ours / the paper's, and its claims' verdicts."""
+    lines = short_window_table(reproduction)
     lines += ["", "Claims on the short window: " + "; ".join(
         f"`{c.key}` {c.verdict}" for c in reproduction.short_claims) + "."]  # fmt: skip
     return lines
 
 
 def _range_lines(reproduction: Reproduction) -> list[str]:
+    """The verdict ranges: the H∞ variants (delay margins in ms), the delay's effect on
+    the sliding-mode controller (%) and each controller's spread under uncertainty."""
     runs = reproduction.ranges
     scenarios = [s for s in reproduction.scenarios if not s.endswith(UNCERTAIN_SUFFIX)]
     table = hinf_variant_table(runs, scenarios)
@@ -415,6 +391,8 @@ def _range_lines(reproduction: Reproduction) -> list[str]:
 
 
 def _hinf_lines(settings: dict) -> list[str]:
+    """The H∞ design as a list: gain K (with its units), γ, delay margin (ms), closed-loop
+    poles (1/s) and the output normalisation."""
     design = settings.get("design", {})
     gain = settings["K"]
     units = design.get("K_units", {})

@@ -27,12 +27,43 @@ from qcar_mj.analysis.metrics import Metrics, compute_metrics
 from qcar_mj.analysis.result import RunResult, max_travel_m
 from qcar_mj.analysis.verdict import KEPT_STABILITY, growth_ratio, judge
 from qcar_mj.controllers.hinf_margins import hinf_margin_table
+from qcar_mj.controllers.registry import CONTROLLER_NAMES
 from qcar_mj.experiment import run_scenario
 from qcar_mj.scenarios import PAPER_SCENARIOS, Scenario, load_scenario
 from qcar_mj.studies import ranges as rng
 from qcar_mj.studies.ranges import SWEEP_METRICS, RangeRuns, RangeSettings
 from qcar_mj.studies.tyre import TyreComparison, compare_tyres
 from qcar_mj.vehicle.params import TYRE_LINEAR
+
+__all__ = [
+    "BOUNDARY_LAYERS",
+    "CONTROLLERS",
+    "CRITERIA",
+    "DEFLECTIONS",
+    "HINF_VARIANTS",
+    "PAPER_TABLES",
+    "SHORT_WINDOW_S",
+    "UNCERTAIN_SUFFIX",
+    "UNCHANGED_RELATIVE_TOLERANCE",
+    "WINDOW_S",
+    "Claim",
+    "Reproduction",
+    "attach_ranges",
+    "audit_smc_runs",
+    "available_hinf_variants",
+    "check_claims",
+    "delay_changes",
+    "delay_effect",
+    "error_comparisons",
+    "hinf_variant_table",
+    "reproduce",
+    "short_summary",
+    "short_tables",
+    "tables_of",
+    "uncertainty_verdict",
+    "window_bounds",
+    "with_duration",
+]
 
 CONTROLLERS = ("smc", "hinf", "lqr", "skyhook", "passive")
 #: H∞ designs the claims compare the sliding-mode controller against, in order; the first
@@ -93,10 +124,12 @@ class Claim:
     flips: bool | None = None
 
     def __post_init__(self) -> None:
+        """An empty ``verdict`` follows ``held``."""
         if not self.verdict:
             object.__setattr__(self, "verdict", "held" if self.held else "not held")
 
     def as_json(self) -> dict:
+        """The claim's fields (an entry of ``--json`` ``claims``)."""
         return dataclasses.asdict(self)
 
 
@@ -129,10 +162,12 @@ class Reproduction:
 
     @property
     def scenarios(self) -> tuple[str, ...]:
+        """The scenarios run, in order."""
         return tuple(dict.fromkeys(s for s, _ in self.outcomes))
 
     @property
     def controllers(self) -> tuple[str, ...]:
+        """The controllers run, in order."""
         return tuple(dict.fromkeys(c for _, c in self.outcomes))
 
     def tables(self) -> dict:
@@ -141,6 +176,8 @@ class Reproduction:
 
 
 def tables_of(outcomes: Mapping[tuple[str, str], RunResult]) -> dict:
+    """Table 1 and 2 of the runs: ``{deflection: {scenario: {controller: {criterion: v}}}}``
+    (ISE m²s, ITSE m²s², IAE m s, ITAE m s²)."""
     out: dict = {d: {} for d in DEFLECTIONS}
     for (scenario, controller), outcome in outcomes.items():
         metrics = outcome.metrics.as_dict()
@@ -199,6 +236,7 @@ def delay_changes(tables: dict, one: str, two: str) -> dict[str, float]:
 
 
 def _finite_time_claim(audits: Mapping[str, LyapunovAudit], scenarios: Sequence[str]) -> Claim:
+    """The claim of finite-time stability, from the Lyapunov audits of the smc runs."""
     audited = [s for s in scenarios if s in audits]
     parts = []
     for s in audited:
@@ -291,6 +329,8 @@ def check_claims(
 
 
 def _hinf_claims(outcomes, tables, scenarios, hinf, suffix, label) -> list[Claim]:
+    """The three claims against one H∞ design (errors, stability under delay, effort in
+    N); keys end in ``suffix``, texts name the design ``label``."""
     claims = []
     comparisons = error_comparisons(tables, scenarios, hinf)
     lost = [c for c in comparisons if not c[5]]
@@ -364,8 +404,6 @@ def short_summary(outcome: RunResult, end_s: float) -> RunResult:
 
 def available_hinf_variants(names: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(the names the registry has, a note per name it lacks)."""
-    from qcar_mj.controllers.registry import CONTROLLER_NAMES
-
     have = tuple(n for n in names if n in CONTROLLER_NAMES)
     notes = tuple(f"H∞ variant '{n}' is not in the controller registry of this build: its "
                   "claims are skipped" for n in names if n not in CONTROLLER_NAMES)  # fmt: skip
@@ -509,6 +547,7 @@ def hinf_variant_table(runs: RangeRuns, scenarios: Sequence[str]) -> list[dict]:
 
 
 def _count_text(rows: list[dict], key: str) -> tuple[str, bool]:
+    """("n held, m not held of k H∞ variants", whether the verdict differs among them)."""
     verdicts = [r["verdicts"][key] for r in rows]
     kinds = sorted(set(verdicts))
     text = ", ".join(f"{verdicts.count(k)} {k}" for k in kinds) + f" of {len(rows)} H∞ variants"
@@ -516,6 +555,7 @@ def _count_text(rows: list[dict], key: str) -> tuple[str, bool]:
 
 
 def _variant_name(r: dict) -> str:
+    """An H∞ variant as text: γ/γ_opt, design b_f (N s/m), plant m_s (kg)."""
     return f"γ/γ_opt {r['gamma_ratio']:g}, b_f {r['design_b_f']:g}, m_s {r['plant_m_s']:g}"
 
 
@@ -670,184 +710,6 @@ def attach_ranges(claims, runs, scenarios, outcomes, smc_variants, variant_audit
     return tuple(out)
 
 
-def tables_markdown(reproduction: Reproduction) -> str:
-    """Our Tables 1 and 2 beside the paper's, narrow enough for a half-width view: one
-    row per scenario and controller, each cell "ours / paper's" (3 digits)."""
-    tables = reproduction.tables()
-    lines = [
-        "# Tables 1 and 2: ours / the paper's",
-        "",
-        "ISE (m²s), ITSE (m²s²), IAE (m s), ITAE (m s²); the paper prints only the SMC "
-        "and H∞ rows. Verdict: the run's (kept stability, growing, unbounded, diverged).",
-    ]
-    for number, deflection in ((1, "suspension"), (2, "tyre")):
-        lines += [
-            "",
-            f"## Table {number}: {deflection} deflection",
-            "",
-            "| run | verdict | ISE | ITSE | IAE | ITAE |",
-            "|---|---|---|---|---|---|",
-        ]
-        for scenario in reproduction.scenarios:
-            for controller in reproduction.controllers:
-                if controller not in tables[deflection].get(scenario, {}):
-                    continue
-                ours = tables[deflection][scenario][controller]
-                paper = PAPER_TABLES[deflection].get((controller, scenario))
-                cells = [
-                    f"{ours[c]:.3g}" + ("" if paper is None else f" / {paper[i]:.3g}")
-                    for i, c in enumerate(CRITERIA)
-                ]
-                verdict = reproduction.outcomes[(scenario, controller)].verdict.word
-                lines.append(f"| {scenario} {controller} | {verdict} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def claims_markdown(claims: Sequence[Claim]) -> str:
-    """The claims as a list (the evidence is too long for table cells)."""
-    lines = ["# The paper's claims", ""]
-    marks = {"held": "✔ held", "partly held": "◐ partly held"}
-    for claim in claims:
-        lines += [f"### {marks.get(claim.verdict, '✘ NOT held')}: {claim.text}", ""]
-        if claim.range:
-            flips = " — **the verdict flips within these ranges**" if claim.flips else ""
-            lines += [f"Over the choices that matter: {claim.range}{flips}", ""]
-        lines += [claim.evidence, ""]
-    return "\n".join(lines)
-
-
-def audit_markdown(audits: Mapping[str, LyapunovAudit]) -> str:
-    """Condition (14) per scenario: k_i against max |ω_i|, V at the end, T_r."""
-    lines = [
-        "# Lyapunov audit of the sliding-mode controller (eq. (6)-(22))",
-        "",
-        "Condition (14) needs k_i > max |ω_i| for every i (ω_i of eq. (8), from the "
-        "true plant signals).",
-    ]
-    for scenario, a in audits.items():
-        lines += [
-            "",
-            f"## {scenario}",
-            "",
-            "| i | k_i | max abs ω_i | holds |",
-            "|---|---|---|---|",
-        ]
-        for c in a.checks:
-            lines.append(
-                f"| {c.index} | {c.gain:g} | {c.max_abs:.3g} | {'yes' if c.holds else 'NO'} |"
-            )
-        if a.structural is not None:
-            b = a.structural
-            lines += [
-                "",
-                f"(14) cannot hold for any gains: w_2 >= (m_u/m_s) k_4 = {b.w2_lower:.3g} "
-                f"(measured max |u_2/m_s| {b.u2_over_ms_max:.3g}), w_4 >= (m_s/m_u) k_2 = "
-                f"{b.w4_lower:.3g} (measured max |u_1/m_u| {b.u1_over_mu_max:.3g}).",
-            ]
-        settle = "never" if a.settle_time_s is None else f"from {a.settle_time_s:.3g} s"
-        bound = a.reaching_bound
-        lines += [
-            "",
-            f"V: final {float(a.V[-1]):.3g}, below {a.v_threshold:g} {settle}; "
-            f"T_r of eq. (22): "
-            + (f"{bound.time_s:.3g} s" if bound.time_s is not None else "undefined"),
-        ]
-    return "\n".join(lines) + "\n"
-
-
-def format_tables(reproduction: Reproduction) -> str:
-    """Tables 1 and 2 in the paper's layout, ours beside the paper's (Markdown)."""
-    tables = reproduction.tables()
-    blocks = []
-    for number, deflection in ((1, "suspension"), (2, "tyre")):
-        lines = [
-            f"**Table {number}. Error values for {deflection} deflection** "
-            "(ours / paper; units m²s, m²s², m s, m s²)",
-            "",
-            "| controller | scenario | ISE | ITSE | IAE | ITAE | status |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for controller in reproduction.controllers:
-            for scenario in reproduction.scenarios:
-                ours = tables[deflection][scenario][controller]
-                paper = PAPER_TABLES[deflection].get((controller, scenario))
-                cells = [
-                    f"{ours[c]:.3g}" + ("" if paper is None else f" / {paper[i]:.3g}")
-                    for i, c in enumerate(CRITERIA)
-                ]
-                outcome = reproduction.outcomes[(scenario, controller)]
-                status = outcome.verdict.word
-                lines.append(
-                    f"| {controller} | {scenario} | " + " | ".join(cells) + f" | {status} |"
-                )
-        blocks.append("\n".join(lines))
-    return "\n\n".join(blocks)
-
-
-def _verdict_cell(claim: Claim) -> str:
-    return {"held": "held", "not held": "NOT held", "partly held": "partly held"}.get(
-        claim.verdict, claim.verdict)
-
-
-def format_claims(claims: Sequence[Claim]) -> str:
-    """The claims table: verdict on the documented design, its range, evidence."""
-    with_range = any(c.range for c in claims)
-    if not with_range:
-        lines = ["| claim | held | evidence |", "|---|---|---|"]
-        for claim in claims:
-            lines.append(f"| {claim.text} | {_verdict_cell(claim)} | {claim.evidence} |")
-        return "\n".join(lines)
-    lines = [
-        "| claim | verdict (documented design) | flips within the ranges? | range of the verdict "
-        "| evidence (documented design) |",
-        "|---|---|---|---|---|",
-    ]
-    for claim in claims:
-        flips = {True: "**yes**", False: "no", None: "—"}[claim.flips]
-        lines.append(f"| {claim.text} | {_verdict_cell(claim)} | {flips} | {claim.range or '—'} "
-                     f"| {claim.evidence} |")  # fmt: skip
-    return "\n".join(lines)
-
-
-def format_claims_side_by_side(columns: Mapping[str, Sequence[Claim]]) -> str:
-    """One row per claim key, one verdict column per set of claims."""
-    keys = list(dict.fromkeys(c.key for claims in columns.values() for c in claims))
-    by = {name: {c.key: c for c in claims} for name, claims in columns.items()}
-    lines = ["| claim | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
-    for key in keys:
-        cells = [_verdict_cell(by[n][key]) if key in by[n] else "—" for n in columns]
-        lines.append(f"| `{key}` | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
-def as_json(reproduction: Reproduction) -> dict:
-    """The ``--json`` object: ``tables``, ``paper_tables``, ``claims``, ``runs``."""
-    return {
-        "tables": reproduction.tables(),
-        "paper_tables": {
-            d: {f"{c}/{s}": dict(zip(CRITERIA, v, strict=True)) for (c, s), v in t.items()}
-            for d, t in PAPER_TABLES.items()
-        },
-        "claims": [c.as_json() for c in reproduction.claims],
-        "runs": [o.as_json() for o in reproduction.outcomes.values()],
-        "lyapunov": {s: a.as_json() for s, a in reproduction.audits.items()},
-        "window_s": reproduction.window_s,
-        "window_bounds_from_paper": window_bounds(),
-        "short_window_s": reproduction.short_window_s,
-        "tables_short_window": short_tables(reproduction),
-        "claims_short_window": [c.as_json() for c in reproduction.short_claims],
-        "claims_z4_zu_sign_minus_1": [c.as_json() for c in reproduction.z4_claims],
-        "smc_variants_lyapunov": {label: {s: a.as_json() for s, a in audits.items()}
-                                  for label, audits in reproduction.variant_audits.items()},
-        "claims_parameter_set_b": [c.as_json() for c in reproduction.set_b_claims],
-        "parameter_set_b": {"values": rng.PARAMETER_SET_B, "source": rng.PARAMETER_SET_B_SOURCE},
-        "ranges": None if reproduction.ranges is None else ranges_json(reproduction),
-        "hinf_variants": list(reproduction.hinf_variants),
-        "notes": list(reproduction.notes),
-        "unilateral_tyre": [c.as_json() for c in reproduction.tyre_comparisons],
-    }  # fmt: skip
-
-
 def short_tables(reproduction: Reproduction) -> dict:
     """Tables 1 and 2 over the short window (empty without one)."""
     out: dict = {d: {} for d in DEFLECTIONS}
@@ -856,18 +718,3 @@ def short_tables(reproduction: Reproduction) -> dict:
             out[d].setdefault(scenario, {})[controller] = {
                 c: metrics[f"{c}_{d}"] for c in CRITERIA}
     return out
-
-
-def ranges_json(reproduction: Reproduction) -> dict:
-    runs = reproduction.ranges
-    scenarios = [s for s in reproduction.scenarios if not s.endswith(UNCERTAIN_SUFFIX)]
-    effect = delay_effect(runs)
-    return {
-        "settings": dataclasses.asdict(runs.settings),
-        "hinf_variants": hinf_variant_table(runs, scenarios),
-        "delay_effect": {"noise_floor": effect["noise_floor"],
-                         "constant_delay": {f"{h:g}": v for h, v in
-                                            effect["constant_delay"].items()}},
-        "uncertainty_spread": {s: rng.spread_table(runs.uncertain[s], CONTROLLERS)
-                               for s in scenarios},
-    }

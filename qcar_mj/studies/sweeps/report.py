@@ -2,7 +2,8 @@
 
 Sections, as the sweep's axes allow:
 
-- verdicts per controller (ok, growing, unbounded, diverged: `qcar_mj.studies.reproduce`);
+- verdicts per controller (kept stability, growing, unbounded, diverged, stopped:
+  `qcar_mj.analysis.verdict`);
 - a **stability map** over the grid axes of ``[sweep] map`` (one axis: a strip per
   controller and the largest value up to which every run kept stability; two axes: a
   heatmap per controller and, for each value of the first axis, that margin along the
@@ -27,6 +28,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from scipy import stats
 
 from qcar_mj.analysis.metrics import metric_unit
 from qcar_mj.analysis.verdict import (
@@ -40,6 +42,10 @@ from qcar_mj.analysis.verdict import (
 from qcar_mj.studies.figures import figures_available
 from qcar_mj.version import __version__
 
+__all__ = ["FIGURES", "MIN_RUNS_FOR_CORRELATION", "REPORT", "VERDICT_COLOURS", "write_sweep_report"]
+
+#: The report's file name in the sweep's folder.
+REPORT = "sweep.md"
 #: Verdict colours and order in the figures and tables.
 VERDICT_COLOURS = {KEPT_STABILITY: "#2e7d32", GROWING: "#f9a825", UNBOUNDED: "#c62828",
                    DIVERGED: "#212121", STOPPED: "#9e9e9e"}  # fmt: skip
@@ -49,17 +55,20 @@ FIGURES = "figures"
 
 
 def _fmt(value: Any) -> str:
+    """A cell: floats with 4 significant digits."""
     if isinstance(value, float):
         return f"{value:.4g}"
     return str(value)
 
 
 def _numeric(rows: Sequence[Mapping[str, Any]], key: str) -> bool:
+    """Whether every row's ``key`` is a number (bools are not)."""
     return all(isinstance(r.get(key), int | float) and not isinstance(r.get(key), bool)
                for r in rows)  # fmt: skip
 
 
 def _by_controller(rows, controllers):
+    """controller -> its rows."""
     return {c: [r for r in rows if r["controller"] == c] for c in controllers}
 
 
@@ -178,17 +187,19 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
         lines += ["", "## Figures", ""] + [f"![{name}]({FIGURES}/{name})" for name in drawn]
     elif not figures:
         lines += ["", "Figures need matplotlib: `pip install \"qcar_mj[plots]\"`."]
-    path = out_dir / "sweep.md"
+    path = out_dir / REPORT
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 
 
 def _verdict_at(rows, key, value) -> str:
+    """The verdicts other than kept stability of the rows with ``key`` == ``value``."""
     verdicts = sorted({r["verdict"] for r in rows if r[key] == value} - {KEPT_STABILITY})
     return ", ".join(verdicts)
 
 
 def _unit(metric: str) -> str:
+    """The metric's unit (`qcar_mj.analysis.metrics.metric_unit`), or "" if unknown."""
     try:
         return metric_unit(metric)
     except ValueError:
@@ -196,8 +207,8 @@ def _unit(metric: str) -> str:
 
 
 def _sensitivity(spec, groups, axes: Sequence[str]) -> list[str]:
-    from scipy import stats
-
+    """The sensitivity section: Spearman's rank correlation (dimensionless, -1..1) of
+    each numeric axis with each metric, per controller."""
     lines = ["", "## Sensitivity", "",
              "Spearman's rank correlation of each axis with each metric, per controller, over "
              "the runs that kept stability (— : fewer than "
@@ -221,6 +232,8 @@ def _sensitivity(spec, groups, axes: Sequence[str]) -> list[str]:
 
 
 def _pyplot():
+    """matplotlib's pyplot on the Agg backend (the optional extra "plots": imported only
+    when figures are drawn, after `figures_available` said it is there)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -230,8 +243,9 @@ def _pyplot():
 
 
 def _stability_figure(spec, groups, out_dir: Path) -> list[str]:
+    """``figures/stability_map.png``: the verdicts over the map's one or two axes."""
     plt = _pyplot()
-    from matplotlib.colors import ListedColormap
+    from matplotlib.colors import ListedColormap  # the optional extra, as in _pyplot
 
     cmap = ListedColormap([VERDICT_COLOURS[v] for v in VERDICTS])
     code = {v: i for i, v in enumerate(VERDICTS)}
@@ -275,6 +289,7 @@ def _stability_figure(spec, groups, out_dir: Path) -> list[str]:
 
 
 def _edges(values: Sequence[float]) -> np.ndarray:
+    """Cell edges around sorted values (midpoints; ±0.5 around a single value)."""
     v = np.asarray(values, dtype=float)
     if v.size == 1:
         return np.array([v[0] - 0.5, v[0] + 0.5])
@@ -283,6 +298,7 @@ def _edges(values: Sequence[float]) -> np.ndarray:
 
 
 def _metrics_figure(spec, groups, out_dir: Path) -> list[str]:
+    """``figures/metrics_vs_axis.png``: each metric against the one map axis."""
     plt = _pyplot()
     key = spec.map_axes[0]
     fig, axes = plt.subplots(1, len(spec.metrics), figsize=(3.6 * len(spec.metrics), 3.2),
@@ -305,6 +321,7 @@ def _metrics_figure(spec, groups, out_dir: Path) -> list[str]:
 
 
 def _distribution_figure(spec, groups, out_dir: Path) -> list[str]:
+    """``figures/distributions.png``: box plots of each metric per controller."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(spec.metrics), figsize=(3.6 * len(spec.metrics), 3.4),
                              squeeze=False)  # fmt: skip
