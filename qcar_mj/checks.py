@@ -14,6 +14,18 @@ import numpy as np
 
 from qcar_mj.errors import InputError
 
+__all__ = [
+    "boolean",
+    "check_keys",
+    "choice",
+    "finite",
+    "integer",
+    "nonnegative",
+    "positive",
+    "subtable",
+    "text",
+]
+
 
 def finite(owner: str, name: str, value: object) -> float:
     """A finite real number (bools and strings are refused, not converted)."""

@@ -6,6 +6,13 @@ the command line turns it into exit status 2 and a one-line message, with no tra
 
 from __future__ import annotations
 
+__all__ = [
+    "CallbackConflictError",
+    "InputError",
+    "OutputError",
+    "ViewerError",
+]
+
 
 class InputError(ValueError):
     """Bad input from the user: the message names the key, file or value at fault."""

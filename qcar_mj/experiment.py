@@ -20,6 +20,11 @@ from qcar_mj.scenarios import Scenario
 from qcar_mj.sim.simulate import DivergenceError, simulate
 from qcar_mj.vehicle.params import VehicleParams
 
+__all__ = [
+    "build_controller",
+    "run_scenario",
+]
+
 
 def build_controller(
     scenario: Scenario, name: str | None = None, nominal: VehicleParams | None = None

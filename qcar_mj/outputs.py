@@ -24,6 +24,16 @@ from pathlib import Path
 from qcar_mj.errors import InputError, OutputError
 from qcar_mj.inputs.files import shown
 
+__all__ = [
+    "MAX_NAME_BYTES",
+    "TEMPORARY_PREFIX",
+    "atomic_output",
+    "check_folder",
+    "check_output",
+    "temporary_path",
+    "write_text",
+]
+
 #: Longest file name (bytes) accepted: the limit of ext4, xfs, btrfs, tmpfs.
 MAX_NAME_BYTES = 255
 #: What temporary names start with (so that a folder listing shows what they are).

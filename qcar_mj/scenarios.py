@@ -78,6 +78,16 @@ from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance, disturbance_
 from qcar_mj.vehicle.model import Vehicle, load_vehicle, resolve_model_path
 from qcar_mj.vehicle.params import VehicleParams, parse_overrides
 
+__all__ = [
+    "PAPER_SCENARIOS",
+    "Scenario",
+    "bundled_dir",
+    "bundled_scenarios",
+    "load_scenario",
+    "make_scenario",
+    "parse_scenario",
+]
+
 PAPER_SCENARIOS = ("paper-1", "paper-2", "paper-3")
 _TABLES = {"name", "description", "vehicle", "road", "delay", "controller", "sim"}
 _CONTROLLER_KEYS = {"name", "delay_estimate", "nominal", "options"}

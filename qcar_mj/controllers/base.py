@@ -15,6 +15,12 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+__all__ = [
+    "CommandHistory",
+    "Controller",
+    "Measurement",
+]
+
 
 @dataclasses.dataclass(frozen=True, slots=True)
 class Measurement:

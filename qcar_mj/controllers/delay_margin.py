@@ -40,6 +40,24 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
+__all__ = [
+    "CROSSOVER_GRID_POINTS",
+    "CROSSOVER_SEARCH_RAD_S",
+    "STABILITY_TOL_PER_S",
+    "DelayMargin",
+    "DynamicStateFeedback",
+    "closed_loop_matrix",
+    "delay_margin",
+    "delayed_closed_loop_poles",
+    "delayed_dynamic_closed_loop_poles",
+    "dynamic_delay_margin",
+    "is_hurwitz",
+    "loop_eigenvalues",
+    "loop_transfer",
+    "loop_transfer_matrix",
+    "pade_delay",
+]
+
 #: Frequency grid for the crossover search (rad/s): wide enough for any suspension
 #: loop (the wheel-hop mode is near 60 rad/s; 1e6 rad/s is far above any actuator).
 CROSSOVER_SEARCH_RAD_S = (1e-3, 1e6)

@@ -88,6 +88,26 @@ from qcar_mj.controllers.linear_model import (
 from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
+__all__ = [
+    "ENTRY",
+    "GAMMA_BISECTION_RTOL",
+    "GAMMA_SUBOPTIMALITY",
+    "HINF_NORM_RTOL",
+    "IMAGINARY_AXIS_RTOL",
+    "MAX_GRAPH_CONDITION",
+    "PSD_RTOL",
+    "HInfinityController",
+    "HInfinityDesign",
+    "RiccatiSolution",
+    "build",
+    "closed_loop",
+    "design_hinf",
+    "design_outputs",
+    "hinf_norm",
+    "optimal_gamma",
+    "solve_hinf_riccati",
+]
+
 #: Design γ over the optimum: a 5 % suboptimal central controller, the usual choice to
 #: keep the gain finite and well conditioned (the central gain diverges at γ_opt).
 GAMMA_SUBOPTIMALITY = 1.05

@@ -98,6 +98,20 @@ from qcar_mj.controllers.linear_model import (
 from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
+__all__ = [
+    "ENTRY",
+    "MAX_PADE_ORDER",
+    "PADE_ORDER",
+    "DelayAwareHInfinityController",
+    "DelayAwareHInfinityDesign",
+    "PadeAugmentedPlant",
+    "augmented_plant",
+    "build",
+    "design_hinf_delay",
+    "peak_delay_s",
+    "zoh_pade_step",
+]
+
 #: Order of the Padé approximant of the delay (our choice; module docstring).
 PADE_ORDER = 2
 #: Highest Padé order accepted (each adds a state per corner; 3 is already converged).

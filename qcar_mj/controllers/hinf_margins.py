@@ -26,6 +26,15 @@ from qcar_mj.controllers.hinf_delay import PADE_ORDER, design_hinf_delay
 from qcar_mj.controllers.linear_model import DesignLimits, linear_vehicle
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
 
+__all__ = [
+    "ISSUE_DESIGN_B_F_N_S_PER_M",
+    "ISSUE_PLANT_M_S_KG",
+    "ISSUE_SUBOPTIMALITIES",
+    "HInfMarginCase",
+    "hinf_delay_margin",
+    "hinf_margin_table",
+]
+
 #: The ranges of issue 11, item 2 (γ/γ_opt; design b_f in N s/m; plant m_s in kg).
 ISSUE_SUBOPTIMALITIES = (1.01, 1.05, 1.1, 1.2, 1.5)
 ISSUE_DESIGN_B_F_N_S_PER_M = (0.0, 1000.0)

@@ -81,6 +81,38 @@ from qcar_mj.controllers.laws import LAW_FEEDBACK, LAW_FLOAT_WIDTH, LawParams, v
 from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import DOF_UNITS, QuarterCarParams, VehicleParams, as_vehicle
 
+__all__ = [
+    "GAIN_UNITS",
+    "ISO2631_EXTREMELY_UNCOMFORTABLE_M_PER_S2",
+    "LIMIT_OPTIONS",
+    "OUTPUT_NAMES",
+    "OUTPUT_UNITS",
+    "REGULARITY_RTOL",
+    "STANDARD_GRAVITY_M_PER_S2",
+    "STATE_NAMES",
+    "STATE_UNITS",
+    "SUSPENSION_TRAVEL_LIMIT_M",
+    "DesignLimits",
+    "LinearQuarterCar",
+    "LinearVehicle",
+    "OutputScales",
+    "StateFeedback",
+    "gain_summary",
+    "is_regular",
+    "limit_options",
+    "limits_from_options",
+    "linear_quarter_car",
+    "linear_vehicle",
+    "nominal_dict",
+    "normalised_outputs",
+    "ordered_product",
+    "output_scales",
+    "state_from_measurement",
+    "state_vector",
+    "static_sprung_load_N",
+    "static_sprung_loads_N",
+]
+
 #: Standard gravity (m/s^2), CGPM 1901 / ISO 80000-3.
 STANDARD_GRAVITY_M_PER_S2 = 9.80665
 

@@ -45,6 +45,14 @@ from qcar_mj.controllers.linear_model import (
 )
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
+__all__ = [
+    "ENTRY",
+    "LQRController",
+    "LQRDesign",
+    "design_lqr",
+    "lqr_cost",
+]
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class LQRDesign:

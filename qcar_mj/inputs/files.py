@@ -20,6 +20,17 @@ from typing import Any
 
 from qcar_mj.errors import InputError
 
+__all__ = [
+    "MAX_CSV_BYTES",
+    "MAX_TEXT_BYTES",
+    "bundled_or_path",
+    "check_readable",
+    "parse_toml",
+    "read_text",
+    "read_toml",
+    "shown",
+]
+
 #: Largest TOML or XML file read (bytes): far above any real scenario or model.
 MAX_TEXT_BYTES = 10 * 2**20
 #: Largest CSV road profile read (bytes): about 4 million rows of two columns.

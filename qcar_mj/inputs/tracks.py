@@ -26,6 +26,16 @@ from qcar_mj.errors import InputError
 from qcar_mj.inputs.road_kernel import KIND_PYTHON, RoadRow
 from qcar_mj.inputs.roads import FlatRoad, Road
 
+__all__ = [
+    "CENTRE_LINE_TOL_M",
+    "CornerPosition",
+    "CornerRoads",
+    "ShiftedRoad",
+    "Tracks",
+    "corner_roads",
+    "unique_roads",
+]
+
 #: Corners closer than this to the centre line (m) are on it.
 CENTRE_LINE_TOL_M = 1e-9
 

@@ -1,1 +1,5 @@
-"""Stepping a vehicle with MuJoCo: the driver, exact interval stepping, the trajectory."""
+"""Stepping vehicles with MuJoCo: `simulate` (one run: `settings`, the compiled period
+loop `periods`, the event-locating `stepping`) and the batch engine (`batch`: many runs
+as replicas of one model)."""
+
+__all__: list[str] = []

@@ -1,1 +1,3 @@
 """What many runs tell: the reproduction of the paper, its report and figures."""
+
+__all__: list[str] = []

@@ -22,6 +22,15 @@ from qcar_mj.experiment import run_scenario
 from qcar_mj.scenarios import Scenario
 from qcar_mj.vehicle.params import TYRE_LINEAR, TYRE_MODELS, TYRE_UNILATERAL
 
+__all__ = [
+    "TyreComparison",
+    "TyreRun",
+    "compare_tyres",
+    "format_tyre_table",
+    "unilateral_tyre_report",
+    "with_tyre",
+]
+
 
 def with_tyre(scenario: Scenario, tyre: str) -> Scenario:
     """``scenario`` with the plant's tyre law set (``"linear"`` or ``"unilateral"``), as

@@ -32,6 +32,15 @@ import mujoco
 
 from qcar_mj.errors import CallbackConflictError
 
+__all__ = [
+    "Callback",
+    "CompiledCallback",
+    "any_installed",
+    "ensure_none_installed",
+    "installed",
+    "registered_count",
+]
+
 _CFUNC = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 

@@ -62,6 +62,17 @@ from qcar_mj.vehicle.params import (
     VehicleParams,
 )
 
+__all__ = [
+    "INTEGRATORS",
+    "Drawing",
+    "VehicleDescription",
+    "bundled_descriptions",
+    "bundled_descriptions_dir",
+    "half_car_of",
+    "load_description",
+    "parse_description",
+]
+
 _TOP_KEYS = {"name", "description", "source", "chassis", "corner_defaults", "corners",
              "anti_roll_bars", "drawing", "sim"}  # fmt: skip
 _CHASSIS_KEYS = {"dofs", "m_s", "i_pitch", "i_roll", "i_yaw", "m_s_min", "m_s_max"}

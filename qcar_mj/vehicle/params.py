@@ -63,6 +63,31 @@ import numpy as np
 
 from qcar_mj.errors import InputError
 
+__all__ = [
+    "CHASSIS_DOFS",
+    "CHASSIS_UNITS",
+    "CORNER_COEFFICIENTS",
+    "CORNER_KEYS",
+    "DOF_SETS",
+    "DOF_UNITS",
+    "PARAMETER_KEYS",
+    "STANDARD_GRAVITY_M_PER_S2",
+    "TYRE_LINEAR",
+    "TYRE_MODELS",
+    "TYRE_UNILATERAL",
+    "UNITS",
+    "AntiRollBar",
+    "CornerParams",
+    "QuarterCarParams",
+    "VehicleParams",
+    "as_vehicle",
+    "lever_arm_rows",
+    "load_overrides_toml",
+    "parameter_unit",
+    "parse_overrides",
+    "with_overrides",
+]
+
 #: Standard acceleration of gravity g_n (m/s^2): 3rd CGPM (1901), ISO 80000-3.
 STANDARD_GRAVITY_M_PER_S2 = 9.80665
 

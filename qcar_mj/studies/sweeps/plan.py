@@ -28,7 +28,7 @@ import numpy as np
 from scipy import stats
 
 from qcar_mj.analysis.metrics import metric_keys
-from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS
+from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS, is_file_reference
 from qcar_mj.errors import InputError
 from qcar_mj.experiment import build_controller
 from qcar_mj.inputs.files import read_toml
@@ -249,6 +249,10 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
         base = resolve(copy.deepcopy(base_table), "[set]" if spec.fixed else "base scenario")
     controllers = spec.controllers or (base.controller,)
     for name in controllers:
+        if is_file_reference(name):
+            raise InputError(f"{where}: [sweep] controllers: '{name}' cannot run in a batch: "
+                             "a class of your own has no compiled law (run it with "
+                             "qcar-mj run)")  # fmt: skip
         if name not in CONTROLLER_NAMES:
             raise InputError(f"{where}: [sweep] controllers: unknown controller '{name}' "
                              f"(allowed: {', '.join(CONTROLLER_NAMES)})")  # fmt: skip
