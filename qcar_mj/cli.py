@@ -434,9 +434,9 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_model_build(args: argparse.Namespace) -> int:
-    from qcar_mj.vehicle.builder import write_model
     from qcar_mj.vehicle.description import load_description
     from qcar_mj.vehicle.model import load_vehicle
+    from qcar_mj.vehicle.model_file import write_model
 
     out = _check_output(args.output, "--output", "model file", ".xml")
     if out.exists() and not args.force:

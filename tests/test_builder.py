@@ -10,7 +10,7 @@ import pytest
 
 from qcar_mj.cli import main
 from qcar_mj.errors import InputError
-from qcar_mj.vehicle.builder import build_spec, model_xml
+from qcar_mj.vehicle.builder import build_spec
 from qcar_mj.vehicle.description import (
     bundled_descriptions,
     half_car_of,
@@ -18,6 +18,7 @@ from qcar_mj.vehicle.description import (
     parse_description,
 )
 from qcar_mj.vehicle.model import load_vehicle, models_dir
+from qcar_mj.vehicle.model_file import model_xml
 
 USER_CAR = """
 name = "my_van"

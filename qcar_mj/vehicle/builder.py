@@ -3,7 +3,8 @@
 Every bundled model (``models/quarter_car.xml``, ``half_car.xml``, ``full_car.xml``) is
 this builder's output for the description of the same name in ``qcar_mj/data/vehicles/``
 (a test keeps them in sync), and ``qcar-mj model build VEHICLE.toml -o car.xml`` runs it
-on a user's description. The conventions, which `qcar_mj.vehicle.model` reads back:
+on a user's description (`qcar_mj.vehicle.model_file` writes the file and checks that
+it reads back). The conventions, which `qcar_mj.vehicle.model` reads back:
 
 - body ``chassis`` at the sprung centre of mass, with explicit inertia diag(i_roll,
   i_pitch, i_yaw) and joints ``chassis_heave`` (slide along z), ``chassis_pitch`` (hinge
@@ -26,14 +27,21 @@ on a user's description. The conventions, which `qcar_mj.vehicle.model` reads ba
 
 from __future__ import annotations
 
-import textwrap
-from pathlib import Path
-
 import mujoco
 
-from qcar_mj.errors import InputError
 from qcar_mj.vehicle.description import VehicleDescription
 from qcar_mj.vehicle.params import CORNER_COEFFICIENTS, VehicleParams
+
+__all__ = [
+    "CHASSIS_JOINTS",
+    "CHASSIS_MARGIN_X_M",
+    "CHASSIS_MIN_HALF_WIDTH_M",
+    "CHASSIS_RGBA",
+    "ROAD_RGBA",
+    "TYRE_RGBA",
+    "WHEEL_INERTIA_KG_M2",
+    "build_spec",
+]
 
 #: Names of the chassis joints by degree of freedom, and their axes (body frame).
 CHASSIS_JOINTS = {"heave": "chassis_heave", "pitch": "chassis_pitch", "roll": "chassis_roll"}
@@ -44,8 +52,6 @@ TYRE_RGBA = (0.1, 0.1, 0.1, 1.0)
 ROAD_RGBA = (0.4, 0.4, 0.4, 1.0)
 CHASSIS_MARGIN_X_M = 0.4
 CHASSIS_MIN_HALF_WIDTH_M = 0.3
-#: Width of the header comment (characters).
-HEADER_WIDTH = 86
 #: Inertia of a wheel body (kg m^2): it only slides, so it does not enter the dynamics.
 WHEEL_INERTIA_KG_M2 = 1.0
 _INTEGRATORS = {
@@ -63,7 +69,17 @@ def _coef(value: float) -> float:
 def build_spec(
     description: VehicleDescription, params: VehicleParams | None = None
 ) -> mujoco.MjSpec:
-    """The MjSpec of a vehicle (module docstring); ``params`` replaces the description's."""
+    """The MjSpec of a vehicle (the conventions of the module docstring).
+
+    Args:
+        description: the vehicle; its ``params`` (SI: masses kg, inertias kg m^2, corner
+            positions m, force-law coefficients as in `qcar_mj.vehicle.params`), drawing
+            (m), timestep (s) and integrator.
+        params: parameters that replace the description's (e.g. an uncertain plant).
+
+    Returns:
+        A new `mujoco.MjSpec`, not compiled.
+    """
     p = params if params is not None else description.params
     draw = description.drawing
     spec = mujoco.MjSpec()
@@ -158,94 +174,3 @@ def build_spec(
         )  # fmt: skip
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
     return spec
-
-
-def model_xml(description: VehicleDescription, source_name: str | None = None) -> str:
-    """The MJCF text of a description: a header comment, then the builder's model.
-
-    Raises:
-        InputError: MuJoCo cannot compile it, or a number does not survive the XML:
-            MuJoCo's writer keeps 6 significant digits, so a value with more would be
-            stepped as a different one; the message names it.
-    """
-    spec = build_spec(description)
-    try:
-        body = spec.to_xml()
-    except ValueError as exc:
-        raise InputError(
-            f"vehicle '{description.name}': MuJoCo could not compile it: {exc}"
-        ) from None
-    _check_round_trip(description, body)
-    return _header(description, source_name) + body
-
-
-def _check_round_trip(description: VehicleDescription, xml: str) -> None:
-    """Compile the written XML, read its parameters back and compare them exactly."""
-    from qcar_mj.vehicle.model import read_params  # model imports this module
-
-    written = read_params(mujoco.MjSpec.from_string(xml).compile(), f"<{description.name}>")
-
-    def everything(p: VehicleParams) -> dict[str, float]:
-        geometry = {f"{k}_{c.name}": getattr(c, k) for c in p.corners for k in ("x_m", "y_m")}
-        return {**p.flat_dict(), **geometry}
-
-    got = everything(written)
-    for key, value in everything(description.params).items():
-        if got.get(key) != value:
-            raise InputError(
-                f"vehicle '{description.name}': {key} = {value!r} is written as "
-                f"{got.get(key)!r}: MuJoCo's XML keeps 6 significant digits; round the value"
-            )
-
-
-def write_model(
-    description: VehicleDescription, path: str | Path, source_name: str | None = None
-) -> Path:
-    """Write the MJCF of ``description`` to ``path`` (a ``.xml`` file)."""
-    path = Path(path)
-    if path.suffix != ".xml":
-        raise InputError(f"model file must end in .xml: {path}")
-    from qcar_mj.outputs import write_text
-
-    return write_text(path, model_xml(description, source_name), "model file")
-
-
-def _header(description: VehicleDescription, source_name: str | None) -> str:
-    p = description.params
-    lines = [
-        f"qcar_mj vehicle model '{description.name}': {', '.join(p.dofs)}; corners "
-        f"{', '.join(p.corner_names)}.",
-        *textwrap.wrap(
-            "Generated by qcar_mj.vehicle.builder from "
-        f"{source_name or description.source_file or 'a vehicle description'}"
-            "; do not edit by hand: change the description and build again.",
-            HEADER_WIDTH,
-        ),
-        "",
-    ]
-    if description.description:
-        lines += [*textwrap.wrap(description.description, HEADER_WIDTH), ""]
-    if description.source:
-        lines += [*textwrap.wrap("Parameters: " + description.source.strip(), HEADER_WIDTH), ""]
-    lines += [
-        "Coordinates: x forward, y left, z up (ISO 8855), from the sprung centre of mass.",
-        "chassis_heave is z (m), chassis_pitch theta (rad, +nose down), chassis_roll phi",
-        "(rad, +left side up), wheel_C_z is z_u of corner C (m), all deviations from static",
-        "equilibrium: gravity is OFF (the static sag is taken up), contacts are off. Body",
-        "positions only place the geometry for viewing.",
-        "suspension_C: fixed tendon, length = z - x_C theta + y_C phi - z_u,C = deflection d.",
-        "actuator_C: motor on suspension_C, +u on the chassis, -u on the wheel (eq. (1)).",
-        "C_k_s1 ... C_b_f: coefficients of the force laws of eq. (1) (SI), applied by the",
-        "passive callback at every integrator stage:",
-        "  F_s = k_s1 d + k_n1 d^3, F_d = b_e d' (d' > 0) else b_c d',",
-        "  F_t = k_f (z_u - z_r), F_b = b_f (z_u' - z_r').",
-    ]
-    if p.anti_roll_bars:
-        lines += [
-            "anti_roll_A: fixed tendon, length = d_left - d_right (m); numeric",
-            "anti_roll_A_k = k_arb (N m/rad), the bar's torsional stiffness: the callback",
-            "adds the force -k_arb (d_left - d_right) / track^2 along the tendon.",
-        ]
-    # "--" may not appear inside an XML comment.
-    body = "\n".join(f"  {line}".rstrip().replace("--", "- -") for line in lines)
-    return f"<!--\n{body}\n-->\n"
