@@ -16,7 +16,7 @@ import pickle
 import numpy as np
 import pytest
 
-from qcar_mj.analysis import metrics
+from qcar_mj.analysis import criteria, iso2631, metrics
 from qcar_mj.analysis.trajectory import ARRAYS, Trajectory
 from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import QuarterCarParams
@@ -47,10 +47,10 @@ SLOPE = 0.05  # m/s
 SINE_HZ = 2.0  # four whole periods in DURATION_S
 
 CRITERIA = {
-    "ise": metrics.ise,
-    "itse": metrics.itse,
-    "iae": metrics.iae,
-    "itae": metrics.itae,
+    "ise": criteria.ise,
+    "itse": criteria.itse,
+    "iae": criteria.iae,
+    "itae": criteria.itae,
 }
 
 
@@ -111,8 +111,8 @@ def test_criterion_non_uniform_sampling_exact_for_linear_integrand(criterion):
 def test_sine_non_uniform_sampling():
     rng = np.random.default_rng(2)
     t = np.concatenate(([0.0], np.sort(rng.uniform(0.0, T, 40_000)), [T]))
-    assert metrics.ise(t, _sine(t)) == pytest.approx(A**2 * T / 2, rel=1e-5)
-    assert metrics.rms(t, _sine(t)) == pytest.approx(A / math.sqrt(2), rel=1e-5)
+    assert criteria.ise(t, _sine(t)) == pytest.approx(A**2 * T / 2, rel=1e-5)
+    assert criteria.rms(t, _sine(t)) == pytest.approx(A / math.sqrt(2), rel=1e-5)
 
 
 @pytest.mark.parametrize(
@@ -122,27 +122,27 @@ def test_sine_non_uniform_sampling():
 def test_window_edges_interpolated_on_coarse_grid(t_start_s, t_end_s):
     """Edges between samples: exact for a ramp (linear integrand of IAE), any grid."""
     t = _time(step_s=0.1)
-    value = metrics.iae(t, _ramp(t), t_start_s=t_start_s, t_end_s=t_end_s)
+    value = criteria.iae(t, _ramp(t), t_start_s=t_start_s, t_end_s=t_end_s)
     assert value == pytest.approx(a * (t_end_s**2 - t_start_s**2) / 2, rel=1e-12)
 
 
 def test_window_time_weight_is_absolute_unless_origin_given():
     t = _time()
     t1, t2 = 0.5, 1.5
-    absolute = metrics.itse(t, _constant(t), t_start_s=t1, t_end_s=t2)
-    shifted = metrics.itae(t, _constant(t), t_start_s=t1, t_end_s=t2, time_origin_s=t1)
+    absolute = criteria.itse(t, _constant(t), t_start_s=t1, t_end_s=t2)
+    shifted = criteria.itae(t, _constant(t), t_start_s=t1, t_end_s=t2, time_origin_s=t1)
     assert absolute == pytest.approx(A**2 * (t2**2 - t1**2) / 2, rel=1e-12)
     assert shifted == pytest.approx(A * (t2 - t1) ** 2 / 2, rel=1e-12)
 
 
 def test_window_clipped_to_record():
     t = _time()
-    whole = metrics.ise(t, _sine(t))
-    assert metrics.ise(t, _sine(t), t_start_s=-5.0, t_end_s=100.0) == whole
-    assert metrics.ise(t, _sine(t), t_start_s=1.0, t_end_s=100.0) == pytest.approx(whole / 2)
+    whole = criteria.ise(t, _sine(t))
+    assert criteria.ise(t, _sine(t), t_start_s=-5.0, t_end_s=100.0) == whole
+    assert criteria.ise(t, _sine(t), t_start_s=1.0, t_end_s=100.0) == pytest.approx(whole / 2)
 
 
-@pytest.mark.parametrize("function", [*CRITERIA.values(), metrics.rms, metrics.peak])
+@pytest.mark.parametrize("function", [*CRITERIA.values(), criteria.rms, criteria.peak])
 def test_window_outside_record_is_nan(function):
     t = _time()
     assert math.isnan(function(t, _sine(t), t_start_s=3.0, t_end_s=4.0))
@@ -151,29 +151,29 @@ def test_window_outside_record_is_nan(function):
 def test_empty_window_and_bad_input_raise():
     t = _time()
     with pytest.raises(ValueError, match="empty window"):
-        metrics.ise(t, _sine(t), t_start_s=1.0, t_end_s=1.0)
+        criteria.ise(t, _sine(t), t_start_s=1.0, t_end_s=1.0)
     with pytest.raises(ValueError, match="strictly increasing"):
-        metrics.ise(t[::-1], _sine(t))
+        criteria.ise(t[::-1], _sine(t))
     with pytest.raises(ValueError, match="shape"):
-        metrics.ise(t, _sine(t)[:-1])
+        criteria.ise(t, _sine(t)[:-1])
 
 
 @pytest.mark.parametrize("amplitude", [1.0, -2.5])
 def test_rms_and_peak_of_sine(amplitude):
     t = _time()  # samples include the crests t = (k + 1/4) / SINE_HZ
     x = amplitude * np.sin(2.0 * np.pi * SINE_HZ * t)
-    assert metrics.rms(t, x) == pytest.approx(abs(amplitude) / math.sqrt(2), rel=1e-9)
-    assert metrics.peak(t, x) == pytest.approx(abs(amplitude), rel=1e-12)
-    assert metrics.rms(t, np.full_like(t, amplitude)) == pytest.approx(abs(amplitude))
+    assert criteria.rms(t, x) == pytest.approx(abs(amplitude) / math.sqrt(2), rel=1e-9)
+    assert criteria.peak(t, x) == pytest.approx(abs(amplitude), rel=1e-12)
+    assert criteria.rms(t, np.full_like(t, amplitude)) == pytest.approx(abs(amplitude))
 
 
 def test_nan_propagates_without_error():
     t = _time()
     x = _sine(t)
     x[100] = np.nan
-    assert math.isnan(metrics.ise(t, x))
-    assert math.isnan(metrics.peak(t, x))
-    assert math.isnan(metrics.wk_weighted_rms(t, x))
+    assert math.isnan(criteria.ise(t, x))
+    assert math.isnan(criteria.peak(t, x))
+    assert math.isnan(iso2631.wk_weighted_rms(t, x))
 
 
 # --------------------------------------------------------------------------- W_k
@@ -197,7 +197,7 @@ FREQUENCIES_HZ = [0.1, 0.5, 1.0, 2.37, 3.35, 6.3, 12.5, 16.0, 50.0, 100.0, 400.0
 
 @pytest.mark.parametrize("frequency_hz", FREQUENCIES_HZ)
 def test_wk_response_matches_formula(frequency_hz):
-    response = metrics.wk_frequency_response(frequency_hz)
+    response = iso2631.wk_frequency_response(frequency_hz)
     reference = _wk_reference(frequency_hz)
     assert abs(response - reference) <= 1e-9 * abs(reference)
 
@@ -212,11 +212,11 @@ ISO_TABLE_WK = [
 
 @pytest.mark.parametrize(("frequency_hz", "factor"), ISO_TABLE_WK)
 def test_wk_magnitude_matches_iso_table(frequency_hz, factor):
-    assert abs(metrics.wk_frequency_response(frequency_hz)) == pytest.approx(factor, abs=1e-3)
+    assert abs(iso2631.wk_frequency_response(frequency_hz)) == pytest.approx(factor, abs=1e-3)
 
 
 def test_wk_system_is_stable_eighth_order():
-    system = metrics.wk_weighting_system()
+    system = iso2631.wk_weighting_system()
     assert system.A.shape == (8, 8)
     assert np.all(np.linalg.eigvals(system.A).real < 0.0)
 
@@ -231,7 +231,7 @@ def test_wk_weighted_rms_of_sine(frequency_hz):
     t = np.arange(0.0, 14.0 + 1e-9, 1e-3)  # the default 1 kHz control rate
     acc = amplitude * np.sin(2 * np.pi * frequency_hz * t)
     periods = math.floor((t[-1] - SETTLE_S) * frequency_hz)
-    value = metrics.wk_weighted_rms(
+    value = iso2631.wk_weighted_rms(
         t, acc, t_start_s=SETTLE_S, t_end_s=SETTLE_S + periods / frequency_hz
     )
     expected = abs(_wk_reference(frequency_hz)) * amplitude / math.sqrt(2)
@@ -242,7 +242,7 @@ def test_wk_weighted_rms_non_uniform_sampling():
     rng = np.random.default_rng(3)
     t = np.concatenate(([0.0], np.sort(rng.uniform(0.0, 12.0, 12_000)), [12.0]))
     acc = np.sin(2 * np.pi * 5.0 * t)
-    value = metrics.wk_weighted_rms(t, acc, t_start_s=SETTLE_S, t_end_s=12.0)
+    value = iso2631.wk_weighted_rms(t, acc, t_start_s=SETTLE_S, t_end_s=12.0)
     assert value == pytest.approx(abs(_wk_reference(5.0)) / math.sqrt(2), rel=5e-3)
 
 
@@ -378,7 +378,7 @@ def _we_magnitude_by_hand(frequency_hz):
 
 @pytest.mark.parametrize("frequency_hz", FREQUENCIES_HZ)
 def test_we_magnitude_matches_hand_formula(frequency_hz):
-    magnitude = abs(metrics.we_frequency_response(frequency_hz))
+    magnitude = abs(iso2631.we_frequency_response(frequency_hz))
     assert magnitude == pytest.approx(_we_magnitude_by_hand(frequency_hz), rel=1e-9)
 
 
@@ -389,23 +389,23 @@ HAND_WE = [(0.5, 0.862), (1.0, 0.880), (2.0, 0.512), (4.0, 0.253)]
 
 @pytest.mark.parametrize(("frequency_hz", "factor"), HAND_WE)
 def test_we_magnitude_hand_values(frequency_hz, factor):
-    assert abs(metrics.we_frequency_response(frequency_hz)) == pytest.approx(factor, abs=5e-4)
+    assert abs(iso2631.we_frequency_response(frequency_hz)) == pytest.approx(factor, abs=5e-4)
     one_hz = 0.63 * math.sqrt(2) / math.hypot(1 - 0.4**2, math.sqrt(2) * 0.4)
-    assert abs(metrics.we_frequency_response(1.0)) == pytest.approx(one_hz, rel=1e-7)
+    assert abs(iso2631.we_frequency_response(1.0)) == pytest.approx(one_hz, rel=1e-7)
 
 
 def test_we_constants_and_system():
-    assert (metrics.WE_F1_HZ, metrics.WE_F2_HZ, metrics.WE_F3_HZ, metrics.WE_F4_HZ) == (
+    assert (iso2631.WE_F1_HZ, iso2631.WE_F2_HZ, iso2631.WE_F3_HZ, iso2631.WE_F4_HZ) == (
         0.4, 100.0, 1.0, 1.0,
     )  # fmt: skip
-    assert metrics.WE_Q1 == metrics.WE_Q2 == 1 / math.sqrt(2)
-    assert metrics.WE_Q4 == 0.63
-    assert not metrics.W_E.has_upward_step and metrics.W_K.has_upward_step
-    system = metrics.we_weighting_system()
+    assert iso2631.WE_Q1 == iso2631.WE_Q2 == 1 / math.sqrt(2)
+    assert iso2631.WE_Q4 == 0.63
+    assert not iso2631.W_E.has_upward_step and iso2631.W_K.has_upward_step
+    system = iso2631.we_weighting_system()
     assert system.A.shape == (6, 6)  # three second-order sections, no upward step
     assert np.all(np.linalg.eigvals(system.A).real < 0.0)
     with pytest.raises(ValueError, match="f5"):
-        metrics.FrequencyWeighting("bad", 0.4, 0.7, 100.0, 0.7, 1.0, 1.0, 0.63, f5_hz=2.0)
+        iso2631.FrequencyWeighting("bad", 0.4, 0.7, 100.0, 0.7, 1.0, 1.0, 0.63, f5_hz=2.0)
 
 
 @pytest.mark.parametrize("frequency_hz", [0.5, 1.0, 2.0, 4.0])
@@ -415,7 +415,7 @@ def test_we_weighted_rms_of_sine(frequency_hz):
     t = np.arange(0.0, 14.0 + 1e-9, 1e-3)
     acc = amplitude * np.sin(2 * np.pi * frequency_hz * t)
     periods = math.floor((t[-1] - SETTLE_S) * frequency_hz)
-    value = metrics.we_weighted_rms(
+    value = iso2631.we_weighted_rms(
         t, acc, t_start_s=SETTLE_S, t_end_s=SETTLE_S + periods / frequency_hz
     )
     expected = _we_magnitude_by_hand(frequency_hz) * amplitude / math.sqrt(2)
@@ -424,12 +424,12 @@ def test_we_weighted_rms_of_sine(frequency_hz):
 
 def test_weighting_builder_takes_the_constants():
     """W_k and W_e are the one builder fed two sets of constants."""
-    assert np.array_equal(metrics.wk_weighting_system().A, metrics.weighting_system(metrics.W_K).A)
-    custom = metrics.FrequencyWeighting("W_e", 0.4, 1 / math.sqrt(2), 100.0, 1 / math.sqrt(2),
+    assert np.array_equal(iso2631.wk_weighting_system().A, iso2631.weighting_system(iso2631.W_K).A)
+    custom = iso2631.FrequencyWeighting("W_e", 0.4, 1 / math.sqrt(2), 100.0, 1 / math.sqrt(2),
                                         1.0, 1.0, 0.63)  # fmt: skip
     f = np.array([0.3, 1.0, 7.0])
     np.testing.assert_array_equal(
-        metrics.weighting_frequency_response(custom, f), metrics.we_frequency_response(f)
+        iso2631.weighting_frequency_response(custom, f), iso2631.we_frequency_response(f)
     )
 
 
@@ -437,19 +437,19 @@ def test_weighting_builder_takes_the_constants():
 
 
 def test_comfort_factors():
-    assert metrics.COMFORT_K_Z == 1.0
-    assert metrics.COMFORT_K_RX_M_PER_RAD == 0.63  # roll, about x
-    assert metrics.COMFORT_K_RY_M_PER_RAD == 0.40  # pitch, about y
+    assert iso2631.COMFORT_K_Z == 1.0
+    assert iso2631.COMFORT_K_RX_M_PER_RAD == 0.63  # roll, about x
+    assert iso2631.COMFORT_K_RY_M_PER_RAD == 0.40  # pitch, about y
 
 
 def test_combined_weighted_rms_formula():
     a_z, a_pitch, a_roll = 0.3, 0.5, 0.2  # m/s^2, rad/s^2, rad/s^2
-    full = metrics.combined_weighted_rms(a_z, a_pitch, a_roll)
+    full = iso2631.combined_weighted_rms(a_z, a_pitch, a_roll)
     assert full == pytest.approx(math.sqrt(0.3**2 + (0.40 * 0.5) ** 2 + (0.63 * 0.2) ** 2))
-    assert metrics.combined_weighted_rms(a_z, a_pitch) == pytest.approx(math.hypot(0.3, 0.2))
-    assert metrics.combined_weighted_rms(a_z) == pytest.approx(0.3)
-    assert metrics.combined_weighted_rms(0.0, None, 1.0) == pytest.approx(0.63)
-    assert math.isnan(metrics.combined_weighted_rms(math.nan, 0.1, 0.1))
+    assert iso2631.combined_weighted_rms(a_z, a_pitch) == pytest.approx(math.hypot(0.3, 0.2))
+    assert iso2631.combined_weighted_rms(a_z) == pytest.approx(0.3)
+    assert iso2631.combined_weighted_rms(0.0, None, 1.0) == pytest.approx(0.63)
+    assert math.isnan(iso2631.combined_weighted_rms(math.nan, 0.1, 0.1))
 
 
 # --------------------------------------------------------------------------- several corners
@@ -905,7 +905,7 @@ def _bits(values):
 
 
 def test_wk_system_is_the_old_one_to_the_bit():
-    new, old = metrics.wk_weighting_system(), _old_wk_system()
+    new, old = iso2631.wk_weighting_system(), _old_wk_system()
     for name in ("A", "B", "C", "D"):
         assert np.array_equal(getattr(new, name), getattr(old, name)), name
 
@@ -931,7 +931,7 @@ def test_quarter_car_bit_identical_on_random_signals(window, uniform):
         ratio = metrics.tyre_load_ratio(trajectory, params)[:, 0]
         np.testing.assert_array_equal(ratio, _old_tyre_load_ratio(trajectory, params))
     np.testing.assert_array_equal(
-        metrics.wk_weighted_acceleration(t, arrays["zs_ddot"]),
+        iso2631.wk_weighted_acceleration(t, arrays["zs_ddot"]),
         _old_wk_weighted(t, arrays["zs_ddot"]),
     )
 

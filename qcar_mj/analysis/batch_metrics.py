@@ -19,7 +19,7 @@ accumulator row per run, `accumulate` at every control instant, `finish` at the 
 - the tyre load ratio (k_f (z_u - z_r) + b_f (ż_u - ż_r)) / W per corner (W the static tyre load),
   and the airborne indicator (ratio > 1; NaN stays NaN) whose ∫ over the window's length
   is ``airborne_time_fraction`` (the batch has the linear tyre only);
-- the growth ratio's two peaks (`qcar_mj.studies.reproduce.growth_ratio`: max over
+- the growth ratio's two peaks (`qcar_mj.analysis.verdict.growth_ratio`: max over
   corners of |z_s - z_u| over the last fifth of the samples and over the fifth before).
 
 The only differences from `compute_metrics` are of rounding: the trapezoids are summed in
@@ -38,31 +38,36 @@ import numba
 import numpy as np
 from scipy import linalg
 
-from qcar_mj.analysis.metrics import (
-    CHASSIS_CONTRACT_METRIC_KEYS,
-    CHASSIS_EXTRA_METRIC_KEYS,
+from qcar_mj.analysis.iso2631 import (
     COMFORT_K_RX_M_PER_RAD,
     COMFORT_K_RY_M_PER_RAD,
     COMFORT_K_Z,
-    CORNER_METRIC_KEYS,
     W_E,
     W_K,
     FrequencyWeighting,
+    weighting_system,
+)
+from qcar_mj.analysis.metrics import (
+    CHASSIS_CONTRACT_METRIC_KEYS,
+    CHASSIS_EXTRA_METRIC_KEYS,
+    CORNER_METRIC_KEYS,
     Metrics,
     is_quarter_car,
     metric_keys,
-    weighting_system,
 )
 
 if TYPE_CHECKING:
     from qcar_mj.vehicle.params import VehicleParams
 
 __all__ = [
+    "CORNER_SIGNALS",
     "MetricLayout",
     "accumulate",
     "finish",
     "growth_ratio_from_row",
     "metrics_from_row",
+    "metrics_of_trajectory",
+    "tyre_rows",
     "weighting_matrices",
 ]
 
@@ -421,7 +426,7 @@ def metrics_from_row(row: np.ndarray, corners: Sequence[str], dofs: Sequence[str
 
 
 def growth_ratio_from_row(row: np.ndarray, diverged: bool) -> float:
-    """`qcar_mj.studies.reproduce.growth_ratio` from the accumulated peaks."""
+    """`qcar_mj.analysis.verdict.growth_ratio` from the accumulated peaks."""
     if diverged or row[H_SAMPLES] < 10:
         return math.inf
     last, before = row[H_PEAK_LAST], row[H_PEAK_BEFORE]
@@ -430,14 +435,16 @@ def growth_ratio_from_row(row: np.ndarray, diverged: bool) -> float:
 
 def metrics_of_trajectory(trajectory, params, window=None) -> tuple[Metrics, float]:
     """The accumulated metrics and growth ratio of a recorded `Trajectory` (for checks
-    against `compute_metrics` and `qcar_mj.studies.reproduce.growth_ratio`).
+    against `compute_metrics` and `qcar_mj.analysis.verdict.growth_ratio`).
 
     Args:
         trajectory: a run of the exact driver (uniformly sampled from t = 0).
         params: the plant's `VehicleParams` (for the tyre load).
         window: the metrics window, as for `compute_metrics`.
-    """
 
+    Returns:
+        The `Metrics` (units `metric_unit`) and the growth ratio (dimensionless).
+    """
     corners, dofs = trajectory.corners, trajectory.dofs
     n_c = len(corners)
     n_d = 0 if is_quarter_car(corners, dofs) else len(dofs)
