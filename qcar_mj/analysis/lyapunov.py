@@ -81,6 +81,22 @@ from qcar_mj.controllers.smc import GAIN_UNITS, SlidingModeController, SmcSettin
 from qcar_mj.inputs.delay import STAGE_TIME_TOL_S, DelayProfile, delay_from_config
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
+__all__ = [
+    "ALPHA_JUMP_FRACTION",
+    "DEFAULT_V_THRESHOLD",
+    "OMEGA_UNITS",
+    "REQUIRED_INTERNALS",
+    "RESIDUAL_WINDOW_S",
+    "ROAD_FORCE_TOL_N",
+    "BoundCheck",
+    "LyapunovAudit",
+    "ReachingBound",
+    "StructuralBound",
+    "audit",
+    "delay_from_metadata",
+    "reaching_time_bound",
+]
+
 #: Default threshold on V for the measured settling time (V in mixed units squared:
 #: m^2 and (m/s)^2, as eq. (6) adds them).
 DEFAULT_V_THRESHOLD = 1e-6

@@ -27,6 +27,9 @@ from typing import Any
 import numpy as np
 
 from qcar_mj.errors import InputError
+from qcar_mj.outputs import atomic_output
+
+__all__ = ["ARRAYS", "CONTRACT_ARRAYS", "CORNER_ARRAYS", "EXTRA_ARRAYS", "UNITS", "Trajectory"]
 
 #: The per-corner arrays of the DESIGN.md contract, with ``t`` first.
 CONTRACT_ARRAYS = (
@@ -234,6 +237,8 @@ class Trajectory:
     def to_pandas(self):  # -> pandas.DataFrame (pandas is imported only when asked for)
         """The trajectory as a `pandas.DataFrame`, one row per control instant, indexed by
         ``t`` (s), with the columns of `columns` (units: `UNITS`)."""
+        # Imported here: pandas costs about 0.4 s to import (measured, 2-core machine),
+        # which every command would pay while only this method needs it.
         import pandas as pd
 
         columns = self.columns()
@@ -248,8 +253,6 @@ class Trajectory:
             InputError: the name does not end in ``.npz``.
             OutputError: the file could not be written (it is then left as it was).
         """
-        from qcar_mj.outputs import atomic_output
-
         path = Path(path)
         if path.suffix != ".npz":
             raise InputError(f"trajectory file must end in .npz: {path}")
