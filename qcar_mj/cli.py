@@ -60,7 +60,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     def record(case, run, reference) -> None:
         from qcar_mj.inputs.tracks import CornerRoads, corner_roads
-        from qcar_mj.recording.stream import validation_differences
+        from qcar_mj.reference.differences import validation_differences
 
         roads = case.road if isinstance(case.road, CornerRoads) else None
         if roads is None:

@@ -46,8 +46,8 @@ from qcar_mj.recording.stream import (
     SceneGeometry,
     record_run,
     sim_time_ns,
-    validation_differences,
 )
+from qcar_mj.reference.differences import validation_differences
 from qcar_mj.sim.simulate import (
     DivergenceError,
     SimSettings,

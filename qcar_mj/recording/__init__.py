@@ -3,6 +3,6 @@ written where, and the three stored layouts), `scene` (the 3D drawing), `content
 markdown documents) and `viewer` (opening files in the Rerun viewer)."""
 
 from qcar_mj.recording.scene import SceneGeometry
-from qcar_mj.recording.stream import Recording, RunStream, record_run, validation_differences
+from qcar_mj.recording.stream import Recording, RunStream, record_run
 
-__all__ = ["Recording", "RunStream", "SceneGeometry", "record_run", "validation_differences"]
+__all__ = ["Recording", "RunStream", "SceneGeometry", "record_run"]

@@ -327,7 +327,8 @@ class Recording:
     ) -> None:
         """Record a whole run (its status included) under ``runs/<run_path>``.
 
-        ``validation``: MuJoCo − SciPy differences (`validation_differences`); ``status``
+        ``validation``: MuJoCo − SciPy differences
+        (`qcar_mj.reference.differences.validation_differences`); ``status``
         and ``level`` as in `RunStream.close`. Other arguments as `stream`.
         """
         run = self.stream(
@@ -351,7 +352,8 @@ class Recording:
         """Record MuJoCo − SciPy differences of a run at times ``t_s`` (s), shape (n,).
 
         ``differences``: ``zs``, ``zu`` (n, C) or (n,) in m, and ``pitch``, ``roll`` (n,)
-        in rad where the vehicle has them (`validation_differences`).
+        in rad where the vehicle has them
+        (`qcar_mj.reference.differences.validation_differences`).
         """
         self._check_open()
         if self.failure is not None:  # the file cannot be written: stop sending
@@ -1006,37 +1008,6 @@ def record_run(
         return run(stream.on_block)
 
 
-def validation_differences(trajectory: Trajectory, reference: Any) -> dict[str, np.ndarray]:
-    """MuJoCo − SciPy differences of the positions in ``reference`` (SI).
-
-    Args:
-        trajectory: the MuJoCo run.
-        reference: an object with ``t`` and ``zs``, ``zu`` sampled at ``trajectory.t``,
-            (n,) for a quarter car or (n, C), and optionally ``q`` (n, D) (an
-            `AnalyticSolution`, a `MultibodySolution`, a validation `Comparison`).
-
-    Returns:
-        ``zs``, ``zu``: (n, C) in m; ``pitch``, ``roll``: (n,) in rad where the vehicle
-        has them.
-    """
-    if not np.array_equal(np.asarray(reference.t), trajectory.t):
-        raise ValueError("the reference must be sampled at the trajectory's times")
-    n = len(trajectory)
-    out = {
-        key: getattr(trajectory, key)
-        - np.asarray(getattr(reference, key), dtype=float).reshape(n, -1)
-        for key in ("zs", "zu")
-        if hasattr(reference, key)
-    }
-    q = getattr(reference, "q", None)
-    if q is not None:
-        q = np.asarray(q, dtype=float).reshape(n, -1)
-        for i, dof in enumerate(trajectory.dofs):
-            if dof != "heave" and i < q.shape[1]:
-                out[dof] = trajectory.q[:, i] - q[:, i]
-    return out
-
-
 # -- helpers -------------------------------------------------------------------------------
 
 
@@ -1112,5 +1083,4 @@ __all__ = [
     "format_value",
     "record_run",
     "sim_time_ns",
-    "validation_differences",
 ]

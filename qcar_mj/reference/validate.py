@@ -61,6 +61,34 @@ from qcar_mj.vehicle.params import (
     VehicleParams,
 )
 
+__all__ = [
+    "CASE_H_K_ARB_FRONT_N_M_PER_RAD",
+    "CASE_H_K_ARB_REAR_N_M_PER_RAD",
+    "CASE_L_AMPLITUDE_M",
+    "CASE_L_FREQUENCY_HZ",
+    "CASE_M_BUMP_HEIGHT_M",
+    "CASE_M_BUMP_LENGTH_M",
+    "COMPARE_HALF_CAR",
+    "COMPARE_QUARTER_CARS",
+    "COMPARE_REFERENCE",
+    "DECOUPLING_TOLERANCE_M",
+    "RK4_MIN_ORDER",
+    "STRONG_CUBIC_N_PER_M3",
+    "TIMESTEPS_S",
+    "TOLERANCE_M",
+    "VALIDATION_CONTROL_RATE_HZ",
+    "CaseResult",
+    "Comparison",
+    "PerCornerForce",
+    "SteppedForce",
+    "ValidationCase",
+    "default_cases",
+    "format_table",
+    "observed_order",
+    "run_case",
+    "run_validation",
+]
+
 #: Pass threshold on the largest |MuJoCo - reference| at the default timestep (m).
 TOLERANCE_M = 1e-6
 #: Observed order required under RK4 on the smooth cases.
@@ -659,7 +687,7 @@ def run_case(
     its force jump instants are found independently of the MuJoCo queues.
     ``on_default_run`` receives the MuJoCo run at the default timestep and the other side
     (an `AnalyticSolution`, a `MultibodySolution` or a `Comparison`), e.g. to record
-    their difference.
+    their difference (`qcar_mj.reference.differences.validation_differences`).
     """
     started = time.perf_counter()
     mj = mujoco_case or case
