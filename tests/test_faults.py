@@ -29,6 +29,7 @@ from qcar_mj import outputs
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.cli import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TERMINATED, EXIT_USAGE, main
 from qcar_mj.errors import OutputError
+from qcar_mj.recording import sinks
 from qcar_mj.recording import stream as st
 
 SHORT = '[sim]\nduration_s = 0.5\n[road]\ntype = "bump"\nheight_m = 0.05\n'
@@ -73,7 +74,7 @@ def full_folder(tmp_path, monkeypatch):
             return link
 
         monkeypatch.setattr(outputs, "temporary_path", to_dev_full)
-        monkeypatch.setattr(st, "temporary_path", to_dev_full)
+        monkeypatch.setattr(sinks, "temporary_path", to_dev_full)
     yield folder
     if mounted:
         subprocess.run(["umount", "-l", str(folder)], check=False)
@@ -287,9 +288,9 @@ def test_spawn_streams_the_run_to_the_viewer(tmp_path, monkeypatch):
     monkeypatch.setattr(viewer, "viewer_executable", lambda: "/bin/true")
     monkeypatch.setattr(viewer.rr, "spawn", lambda **kw: spawned.update(kw))
     live = tmp_path / "live.rrd"  # the viewer's connection, as a file the test can read
-    monkeypatch.setattr(st.rr, "GrpcSink", lambda *a, **k: st.rr.FileSink(live))
+    monkeypatch.setattr(sinks.rr, "GrpcSink", lambda *a, **k: sinks.rr.FileSink(live))
     assert main(["run", str(_scenario(tmp_path)), "--spawn"]) == 0
-    assert isinstance(spawned["recording"], st.rr.RecordingStream)
+    assert isinstance(spawned["recording"], sinks.rr.RecordingStream)
     assert status(read_columns(live), "/runs/short/smc")[-1][0].startswith("kept stability (")
 
 

@@ -37,16 +37,13 @@ from qcar_mj.errors import InputError, ViewerError
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad
 from qcar_mj.inputs.tracks import Tracks, corner_roads
 from qcar_mj.recording import layout as lay
+from qcar_mj.recording import ranges, sinks, viewer
+from qcar_mj.recording import run_stream as rs
 from qcar_mj.recording import scene as sc
-from qcar_mj.recording import stream as st
-from qcar_mj.recording import viewer
 from qcar_mj.recording.content import format_value, metrics_markdown
-from qcar_mj.recording.stream import (
-    Recording,
-    SceneGeometry,
-    record_run,
-    sim_time_ns,
-)
+from qcar_mj.recording.layout import sim_time_ns
+from qcar_mj.recording.scene import SceneGeometry
+from qcar_mj.recording.stream import Recording, record_run
 from qcar_mj.reference.differences import validation_differences
 from qcar_mj.sim.simulate import (
     DivergenceError,
@@ -254,7 +251,7 @@ def test_the_single_run_layout(trajectory, full_car):
 
 
 def test_streamed_recording_equals_post_hoc(vehicle, trajectory):
-    for send_interval_s, sends in ((0.0, "every block"), (st.SEND_INTERVAL_S, "any"),
+    for send_interval_s, sends in ((0.0, "every block"), (rs.SEND_INTERVAL_S, "any"),
                                    (math.inf, "first and rest")):  # fmt: skip
         with Recording("streamed.rrd") as rec:
             with rec.stream("run", send_interval_s=send_interval_s) as run:
@@ -280,7 +277,7 @@ def test_streamed_recording_equals_post_hoc(vehicle, trajectory):
 def test_ctrl_c_during_a_send_loses_no_samples(vehicle, monkeypatch):
     # Ctrl-C inside on_block: simulate hands the block over again with the rest.
     calls = {"n": 0}
-    original = st.RunStream._send
+    original = rs.RunStream._send
 
     def interrupted_send(self, block):
         calls["n"] += 1
@@ -288,7 +285,7 @@ def test_ctrl_c_during_a_send_loses_no_samples(vehicle, monkeypatch):
             raise KeyboardInterrupt
         original(self, block)
 
-    monkeypatch.setattr(st.RunStream, "_send", interrupted_send)
+    monkeypatch.setattr(rs.RunStream, "_send", interrupted_send)
     with Recording("ctrl_c.rrd") as rec, pytest.raises(SimulationInterrupted) as caught:
         record_run(rec, "run", lambda on_block: simulate(
             vehicle, ROAD, ProbeController(), settings=SETTINGS, on_block=on_block,
@@ -339,7 +336,7 @@ def test_run_paths_with_spaces_and_non_ascii_are_recorded(trajectory):
         rec.mark_stability("Straße 1/my smc", True)  # the path as given finds the run
     columns = read_columns(Path("names.rrd"))
     root = "/runs/" + "/".join(rr_part for rr_part in (
-        st.entity_part("Straße 1"), st.entity_part("my smc")))  # fmt: skip
+        lay.entity_part("Straße 1"), lay.entity_part("my smc")))  # fmt: skip
     assert_series_equal(columns, root, trajectory, (lay.SUSPENSION,))
     assert status(columns, root)[-1][0].startswith("completed")
     assert f"+ {root}/suspension_deflection" in all_queries(Path("names.rrd"))
@@ -414,11 +411,12 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
 
 
 def test_nice_bounds_round_outwards():
-    assert [st._nice(v) for v in (0.0, 0.7, 1.0, 1.3, 3.0, 7.0, 42.0)] == [
+    assert [ranges.nice_ceiling(v) for v in (0.0, 0.7, 1.0, 1.3, 3.0, 7.0, 42.0)] == [
         0.0, 1.0, 1.0, 2.0, 5.0, 10.0, 50.0,
     ]  # fmt: skip
-    # lower bounds: -_nice(-lo)
-    assert -st._nice(0.7) == -1.0 and -st._nice(-0.3) == 0.2 and -st._nice(-0.0) == 0.0
+    # lower bounds: -nice_ceiling(-lo)
+    nice = ranges.nice_ceiling
+    assert -nice(0.7) == -1.0 and -nice(-0.3) == 0.2 and -nice(-0.0) == 0.0
 
 
 # -- validation ---------------------------------------------------------------------------
@@ -619,7 +617,7 @@ def test_spawn_streams_to_the_viewer_it_started(monkeypatch):
     seen = {}
     monkeypatch.setattr(viewer, "viewer_executable", lambda: "/bin/true")
     monkeypatch.setattr(viewer.rr, "spawn", lambda **kw: seen.update(kw))
-    monkeypatch.setattr(st.rr, "GrpcSink", lambda *a, **k: st.rr.FileSink("live.rrd"))
+    monkeypatch.setattr(sinks.rr, "GrpcSink", lambda *a, **k: sinks.rr.FileSink("live.rrd"))
     rec = Recording(None, spawn=True)
     rec.close()
     assert seen["recording"] is rec.rerun_stream

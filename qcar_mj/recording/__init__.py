@@ -1,8 +1,12 @@
-"""Rerun recordings: `stream` (recordings and runs streamed into them), `layout` (what is
-written where, and the three stored layouts), `scene` (the 3D drawing), `content` (the
-markdown documents) and `viewer` (opening files in the Rerun viewer)."""
+"""Rerun recordings: `stream` (a recording: its runs, documents and stored layout),
+`run_stream` (one run streamed block by block), `sinks` (the file and the live viewer:
+flushing, failures, the finished file), `file_pump` (the file written from Rerun's pipe),
+`layout` (what is written where, and the three stored layouts), `ranges` (the y ranges a
+study's views share), `scene` (the 3D drawing), `content` (the markdown documents) and
+`viewer` (opening files in the Rerun viewer)."""
 
+from qcar_mj.recording.run_stream import RunStream
 from qcar_mj.recording.scene import SceneGeometry
-from qcar_mj.recording.stream import Recording, RunStream, record_run
+from qcar_mj.recording.stream import Recording, record_run
 
 __all__ = ["Recording", "RunStream", "SceneGeometry", "record_run"]

@@ -1,9 +1,11 @@
 """What a qcar_mj recording holds where, and the blueprints (layouts) stored with it.
 
-Every run goes under ``runs/<run>``; each quantity of it is one Scalars entity with one
-column per corner (`SERIES`), all on the ``sim_time`` timeline, so a view shows one
-quantity in one unit. Documents (context, metrics, summaries) are text entities, one per
-view. Three layouts answer three questions:
+Every run goes under ``runs/<run>`` (`run_entity_path`); each quantity of it is one
+Scalars entity with one column per corner (`SERIES`, named by `series_name`, coloured by
+`palette` and the colour tables), all on the ``sim_time`` timeline (`sim_time_ns`,
+`time_column`), so a view shows one quantity in one unit. Documents (context, metrics,
+summaries) are text entities, one per view. Three layouts (`LAYOUTS`) answer three
+questions:
 
 - `single_run_blueprint` (``qcar-mj run --rrd``): everything about one run — the 3D
   scene, the status, context and metrics, and at most four plots per column.
@@ -22,11 +24,63 @@ view. Three layouts answer three questions:
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping, Sequence
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from qcar_mj.errors import InputError
+
+__all__ = [
+    "ACCELERATION",
+    "ANGLES",
+    "CONTROLLER_ROOT",
+    "CORNER_COLOURS",
+    "DELAY",
+    "DISTURBANCE",
+    "EXTRA_COLOURS",
+    "FORCE_APPLIED",
+    "FORCE_COMMAND",
+    "FORCE_LIMITED",
+    "HEAVE",
+    "LAYOUTS",
+    "MAX_PLOTS_PER_COLUMN",
+    "NS_PER_S",
+    "PAPER_FIGURE_SERIES",
+    "QUANTITY_COLOURS",
+    "ROAD",
+    "RUNS_ROOT",
+    "RUN_COLOURS",
+    "SERIES",
+    "SPRUNG",
+    "SUMMARY_ROOT",
+    "SUSPENSION",
+    "TIMELINE",
+    "TYRE",
+    "UNSPRUNG",
+    "VALIDATION_ANGLES",
+    "VALIDATION_CORNERS",
+    "VALIDATION_POSITIONS",
+    "VALIDATION_ROOT",
+    "Extent",
+    "RunLayout",
+    "Series",
+    "entity_part",
+    "palette",
+    "run_entity_path",
+    "series_name",
+    "sim_time_ns",
+    "single_run_blueprint",
+    "study_blueprint",
+    "time_column",
+    "unit_slug",
+    "validation_blueprint",
+]
+
+#: The stored layouts: one run, a study of many runs in tabs, the validation cases.
+LAYOUTS = ("single", "study", "validation")
 #: Name of the simulation-time timeline (a duration, ns).
 TIMELINE = "sim_time"
 #: Nanoseconds per second: sim_time holds round(t * NS_PER_S).
@@ -103,6 +157,78 @@ VALIDATION_ANGLES = Series("validation/angles", "Δ", "nrad", "MuJoCo − SciPy,
 VALIDATION_CORNERS = Series(
     "validation/corners", "Δ", "nm", "MuJoCo − SciPy, positions per corner", 1e9
 )
+
+
+#: Run paths: parts without '/' or control characters, joined by '/'; each part is made
+#: entity-safe by `entity_part` (spaces and non-ASCII names are fine).
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+#: Colours (RGB) of the runs of a study, by controller, and of corners in a single run.
+RUN_COLOURS = {
+    "smc": (230, 85, 75),
+    "hinf": (80, 145, 240),
+    "lqr": (95, 200, 110),
+    "skyhook": (240, 180, 60),
+    "passive": (185, 185, 195),
+}
+EXTRA_COLOURS = ((190, 110, 230), (70, 210, 210), (240, 120, 190), (150, 150, 90))
+CORNER_COLOURS = ((80, 145, 240), (240, 180, 60), (95, 200, 110), (230, 85, 75))
+#: Colours of the quantities that share a view in a one-corner run.
+QUANTITY_COLOURS = {
+    "force_command": (240, 180, 60),
+    "force_applied": (80, 145, 240),
+    "road": (200, 175, 120),
+    "sprung_displacement": (80, 145, 240),
+    "unsprung_displacement": (240, 120, 60),
+}
+
+
+def sim_time_ns(t_s: np.ndarray) -> np.ndarray:
+    """The ``sim_time`` values (int64 ns) written for sample times ``t_s`` (s), shape (n,).
+
+    Rounded to the nearest nanosecond; Rerun's own float conversion truncates, which
+    would put t = 0.003 s at 2 999 999 ns.
+    """
+    return np.round(np.asarray(t_s, dtype=float) * NS_PER_S).astype(np.int64)
+
+
+def time_column(t_s: np.ndarray) -> rr.TimeColumn:
+    """The ``sim_time`` index column of samples at ``t_s`` (s), shape (n,)."""
+    return rr.TimeColumn(TIMELINE, duration=sim_time_ns(t_s).astype("timedelta64[ns]"))
+
+
+def entity_part(name: str) -> str:
+    """An entity-path part for a name: Rerun's own escaping (spaces, non-ASCII are kept)."""
+    return rr.escape_entity_path_part(name)
+
+
+def run_entity_path(run_path: str) -> str:
+    """The entity path (under ``runs/``) of a run path: parts separated by '/', none
+    empty, no control characters; each escaped for Rerun (`entity_part`).
+
+    Raises:
+        InputError: a run path that is not such a text.
+    """
+    if not isinstance(run_path, str) or not run_path or _CONTROL.search(run_path):
+        raise InputError(
+            f"bad run path {run_path!r}: a non-empty text without control "
+            "characters, parts separated by '/' (e.g. 'paper-1/smc')"
+        )
+    parts = run_path.split("/")
+    if any(not p.strip() for p in parts):
+        raise InputError(f"bad run path {run_path!r}: an empty part between '/'")
+    return "/".join(entity_part(p) for p in parts)
+
+
+def series_name(symbol: str, corner: str, label: str, unit: str) -> str:
+    """A series name: symbol, corner, run label, unit — those that are given."""
+    parts = [p for p in (symbol, corner, label) if p]
+    return f"{' '.join(parts)} ({unit})"
+
+
+def palette(n: int) -> list[tuple[int, int, int]]:
+    """``n`` colours (RGB): the corner colours, then the others, repeating."""
+    colours = list(CORNER_COLOURS) + list(EXTRA_COLOURS) + list(RUN_COLOURS.values())
+    return [colours[i % len(colours)] for i in range(n)]
 
 
 def unit_slug(unit: str) -> str:
