@@ -19,6 +19,13 @@ import rerun as rr
 
 from qcar_mj.version import __version__
 
+__all__ = [
+    "context_markdown",
+    "format_value",
+    "metrics_markdown",
+    "validation_markdown",
+]
+
 #: Metadata sections in the order the context document shows them.
 _CONTEXT_SECTIONS = (
     ("params", "Vehicle parameters"),

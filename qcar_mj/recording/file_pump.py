@@ -18,6 +18,12 @@ import tempfile
 import threading
 from pathlib import Path
 
+__all__ = [
+    "CHUNK_BYTES",
+    "FilePump",
+    "pipes_available",
+]
+
 #: bytes read from the pipe at a time
 CHUNK_BYTES = 1 << 16
 

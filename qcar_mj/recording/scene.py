@@ -23,6 +23,31 @@ import rerun as rr
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads
 
+__all__ = [
+    "ARROW_CLEARANCE_M",
+    "CHASSIS_RGBA",
+    "DAMPER_RGBA",
+    "DAMPER_WIDTH_UI_POINTS",
+    "DRAWING_SPEED_M_PER_S",
+    "FORCE_RGBA",
+    "FORCE_WIDTH_UI_POINTS",
+    "LABEL_HEIGHT_M",
+    "MAX_ARROW_M",
+    "ROAD_RGBA",
+    "ROAD_WIDTH_UI_POINTS",
+    "SPRING_COILS",
+    "SPRING_HALF_WIDTH_M",
+    "SPRING_RGBA",
+    "SPRING_WIDTH_UI_POINTS",
+    "WHEEL_RGBA",
+    "RoadDrawing",
+    "SceneGeometry",
+    "body_quaternions",
+    "log_static_scene",
+    "send_scene",
+    "unit_spring",
+]
+
 #: Colours (RGBA), chosen to stand out on the viewer's dark background.
 CHASSIS_RGBA = (90, 150, 235, 150)
 WHEEL_RGBA = (175, 178, 188, 255)

@@ -12,6 +12,15 @@ import rerun as rr
 from qcar_mj.errors import InputError, ViewerError
 from qcar_mj.inputs.files import check_readable
 
+__all__ = [
+    "MAX_RRD_BYTES",
+    "RRD_MAGIC",
+    "check_recording_file",
+    "spawn_viewer",
+    "view",
+    "viewer_executable",
+]
+
 #: What every .rrd file starts with ("RRF" and the format version).
 RRD_MAGIC = b"RRF"
 #: A recording larger than this is refused by `view` (bytes).
