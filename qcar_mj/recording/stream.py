@@ -51,7 +51,6 @@ import mujoco
 import numpy as np
 import rerun as rr
 
-from qcar_mj.analysis.metrics import metric_unit
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.errors import InputError, OutputError
 from qcar_mj.inputs.tracks import CornerRoads
@@ -345,7 +344,13 @@ class Recording:
 
     def record_metrics(self, run_path: str, metrics: Mapping[str, Any]) -> None:
         """Record a run's metrics (``runs/<run>/metrics``) and add its column to its
-        group's table (``summary/metrics/<group>``), units by `metric_unit`."""
+        group's table (``summary/metrics/<group>``), units by
+        `qcar_mj.analysis.metrics.metric_unit`."""
+        # Imported here, not at the top: metrics brings scipy.signal (the ISO 2631-1
+        # filters), 0.4 s to import on an idle 2-core machine (measured), which
+        # `qcar-mj view` and `validate --rrd` would pay for recordings that hold no metrics.
+        from qcar_mj.analysis.metrics import metric_unit
+
         self._check_open()
         if self.failure is not None:  # the file cannot be written: stop sending
             return
