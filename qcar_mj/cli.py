@@ -29,6 +29,17 @@ from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.sim.simulate import SimulationError
 
+__all__ = [
+    "EXIT_FAILED",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_TERMINATED",
+    "EXIT_USAGE",
+    "STUDY_FRAME_RATE_HZ",
+    "STUDY_SAMPLE_RATE_HZ",
+    "main",
+]
+
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
