@@ -1,1 +1,6 @@
-"""What one run tells: metrics and the Lyapunov audit of the sliding-mode controller."""
+"""What one run tells: `metrics` (a run's metrics, built on `criteria`, the criteria of one
+signal over a window, and `iso2631`, the ISO 2631-1 weightings), `batch_metrics` (the same
+metrics accumulated while a batch steps), `trajectory` (the run's arrays), `verdict` and
+`result` (its one outcome), and `lyapunov` (the audit of the sliding-mode controller)."""
+
+__all__: list[str] = []
