@@ -26,10 +26,10 @@ from qcar_mj.experiment import run_scenario
 from qcar_mj.reference.validate import CaseResult, ValidationCase, run_validation
 from qcar_mj.scenarios import Scenario, load_scenario
 from qcar_mj.studies.sweeps import SweepSpec, load_sweep, parse_sweep, plan_sweep, run_sweep
-from qcar_mj.vehicle.builder import write_model
 from qcar_mj.vehicle.description import VehicleDescription, load_description
 from qcar_mj.vehicle.model import Vehicle, build_vehicle
 from qcar_mj.vehicle.model import load_vehicle as load_model
+from qcar_mj.vehicle.model_file import write_model
 
 __all__ = ["build_model", "load_vehicle", "reproduce", "run", "sweep", "validate"]
 

@@ -74,7 +74,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     def record(case, run, reference) -> None:
         from qcar_mj.inputs.tracks import CornerRoads, corner_roads
-        from qcar_mj.recording.stream import validation_differences
+        from qcar_mj.reference.differences import validation_differences
 
         roads = case.road if isinstance(case.road, CornerRoads) else None
         if roads is None:
@@ -453,9 +453,9 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_model_build(args: argparse.Namespace) -> int:
-    from qcar_mj.vehicle.builder import write_model
     from qcar_mj.vehicle.description import load_description
     from qcar_mj.vehicle.model import load_vehicle
+    from qcar_mj.vehicle.model_file import write_model
 
     out = _check_output(args.output, "--output", "model file", ".xml")
     if out.exists() and not args.force:
