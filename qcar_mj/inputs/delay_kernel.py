@@ -143,7 +143,7 @@ def delay_rows(profiles: Sequence[TabulatedDelay], errors: PythonErrors | None =
     return Delays(table, tuple(functions), errors)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def delay_value(t: float, e: int, table: DelayTable, left: bool) -> float:
     """h(t) (s) of row ``e``, or its left limit h(t⁻) with ``left`` (they differ at a
     breakpoint of a step profile only)."""
@@ -166,7 +166,7 @@ def delay_value(t: float, e: int, table: DelayTable, left: bool) -> float:
     return heap[offset + count + (i if i > 0 else 0)]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def delay_rate(t: float, e: int, table: DelayTable) -> float:
     """dh/dt (1) of row ``e`` at ``t`` (s); 0 between a step profile's breakpoints."""
     kind = table.ints[e, 0]

@@ -100,16 +100,26 @@ class QueueHistoryError(ValueError):
 class QueueState(NamedTuple):
     """Q queues as arrays (module docstring); ``cap`` pushes each.
 
-    Attributes:
-        times: (Q, cap) push instants t_k (s), strictly increasing along each row.
-        values: (Q, cap) commands u_k (N).
-        cumulative: (Q, cap) ∫_{times[q, 0]}^{times[q, k]} u dv (N s).
-        length: (Q,) int64 pushes retained.
-        prune_length: (Q,) int64 the length at which the queue is pruned next.
-        pruned: (Q,) int64 1 once older pushes were dropped.
-        history: (Q,) how far back (s) before the latest push reads must succeed.
-        initial: (Q,) the command before the first push (N).
-        error: (1,) int64 set by `applied_at_stage` on a read older than the history.
+    Attributes
+    ----------
+    times
+        (Q, cap) push instants t_k (s), strictly increasing along each row.
+    values
+        (Q, cap) commands u_k (N).
+    cumulative
+        (Q, cap) ∫_{times[q, 0]}^{times[q, k]} u dv (N s).
+    length
+        (Q,) int64 pushes retained.
+    prune_length
+        (Q,) int64 the length at which the queue is pruned next.
+    pruned
+        (Q,) int64 1 once older pushes were dropped.
+    history
+        (Q,) how far back (s) before the latest push reads must succeed.
+    initial
+        (Q,) the command before the first push (N).
+    error
+        (1,) int64 set by `applied_at_stage` on a read older than the history.
     """
 
     times: np.ndarray
@@ -140,7 +150,7 @@ def new_queue_state(history_s: Sequence[float], capacity: int,
 # ----------------------------------------------------------------------------- compiled
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def queue_push(qs: QueueState, q: int, t: float, u: float) -> None:
     """Append command ``u`` (N), held from ``t`` (s) on, to queue ``q``; prune."""
     n = qs.length[q]
@@ -191,7 +201,7 @@ def _value(qs: QueueState, q: int, i: int) -> float:
     return qs.values[q, i] if i >= 0 else qs.initial[q]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def command_at(qs: QueueState, q: int, t: float, right: bool) -> float:
     """Held command u(t) (N) of queue ``q`` at ``t`` (s), or its left limit u(t⁻)."""
     i = read_index(qs, q, t, right)
@@ -200,7 +210,7 @@ def command_at(qs: QueueState, q: int, t: float, right: bool) -> float:
     return _value(qs, q, i)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def applied_at(qs: QueueState, q: int, t: float, e: int, delays: DelayTable,
                right: bool) -> float:  # fmt: skip
     """Applied force u(t - h(t)) (N) of queue ``q`` through delay row ``e``; its left
@@ -210,7 +220,7 @@ def applied_at(qs: QueueState, q: int, t: float, e: int, delays: DelayTable,
     return command_at(qs, q, t - delay_value(t, e, delays, True), False)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def applied_at_stage(qs: QueueState, q: int, t: float, start: float, e: int,
                      delays: DelayTable) -> float:  # fmt: skip
     """The applied force (N) for an integrator stage at ``t`` of a step from ``start``
@@ -228,7 +238,7 @@ def applied_at_stage(qs: QueueState, q: int, t: float, start: float, e: int,
     return _value(qs, q, i)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _antiderivative(qs: QueueState, q: int, t: float) -> float:
     """∫_{times[0]}^{t} u(v) dv (N s); any fixed origin works for differences."""
     n = qs.length[q]
@@ -242,7 +252,7 @@ def _antiderivative(qs: QueueState, q: int, t: float) -> float:
     return qs.cumulative[q, i] + qs.values[q, i] * (t - qs.times[q, i])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def queue_integral(qs: QueueState, q: int, t: float, window: float) -> float:
     """Exact ∫_{t - window}^{t} u(v) dv (N s) of queue ``q``; ``window`` (s) >= 0."""
     if not window >= 0.0 or not math.isfinite(window):
@@ -252,7 +262,7 @@ def queue_integral(qs: QueueState, q: int, t: float, window: float) -> float:
     return _antiderivative(qs, q, t) - _antiderivative(qs, q, t - window)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def jump_times(qs: QueueState, q: int, lo: float, hi: float, e: int, delays: DelayTable,
                found: np.ndarray, n_found: int) -> int:  # fmt: skip
     """The instants in (lo, hi] (s) where queue ``q``'s applied force jumps, appended to
@@ -358,15 +368,19 @@ class DelayedActuator:
     directly has a state of its own, one of a driver's `ActuatorQueues` reads the
     driver's.
 
-    Args:
-        profile: the actuator delay h(t).
-        initial_u_N: the command before the first push (N); the paper's system starts at
-            rest with no prior actuation, hence 0.
-        history_s: how far back (s) before the latest push commands must stay readable;
-            default ``profile.max_delay_s + DEFAULT_HISTORY_MARGIN_S``; ``math.inf`` keeps
-            everything. Must be >= ``profile.max_delay_s``. Older pushes are dropped in
-            amortised O(1), and a read older than what is retained raises
-            `QueueHistoryError`.
+    Parameters
+    ----------
+    profile
+        the actuator delay h(t).
+    initial_u_N
+        the command before the first push (N); the paper's system starts at
+        rest with no prior actuation, hence 0.
+    history_s
+        how far back (s) before the latest push commands must stay readable;
+        default ``profile.max_delay_s + DEFAULT_HISTORY_MARGIN_S``; ``math.inf`` keeps
+        everything. Must be >= ``profile.max_delay_s``. Older pushes are dropped in
+        amortised O(1), and a read older than what is retained raises
+        `QueueHistoryError`.
 
     Reads later than the latest push return the latest command (it is held). Because
     h >= 0, the applied force on (t_k, t_{k+1}) and its left limit at t_{k+1} depend only on

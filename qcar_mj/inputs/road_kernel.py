@@ -75,10 +75,14 @@ ROAD_FLOAT_WIDTH = 9
 class RoadTable(NamedTuple):
     """Rows of roads for compiled code (module docstring).
 
-    Attributes:
-        ints: (R, `ROAD_INT_WIDTH`) int64: kind, offset into ``heap``, node count, address.
-        floats: (R, `ROAD_FLOAT_WIDTH`) float64: lag (s) and the kind's parameters.
-        heap: float64 data of the table-driven roads.
+    Attributes
+    ----------
+    ints
+        (R, `ROAD_INT_WIDTH`) int64: kind, offset into ``heap``, node count, address.
+    floats
+        (R, `ROAD_FLOAT_WIDTH`) float64: lag (s) and the kind's parameters.
+    heap
+        float64 data of the table-driven roads.
     """
 
     ints: np.ndarray
@@ -149,13 +153,18 @@ def road_rows(
 ) -> Roads:
     """The rows of ``roads`` (one per road, in order; module docstring).
 
-    Args:
-        roads: the roads, e.g. the distinct roads under a vehicle's corners.
-        time_range_s: (first, last) time (s) at which any road is evaluated: a table of an
-            ISO 8608 road covers the distance driven in it.
-        exact: True evaluates an ISO 8608 road by its exact sum (a Python row); False by
-            its FFT table (`qcar_mj.inputs.iso8608.iso_table`), as the batch engine does.
-        errors: where exceptions of Python roads are recorded (a new one by default).
+    Parameters
+    ----------
+    roads
+        the roads, e.g. the distinct roads under a vehicle's corners.
+    time_range_s
+        (first, last) time (s) at which any road is evaluated: a table of an
+        ISO 8608 road covers the distance driven in it.
+    exact
+        True evaluates an ISO 8608 road by its exact sum (a Python row); False by
+        its FFT table (`qcar_mj.inputs.iso8608.iso_table`), as the batch engine does.
+    errors
+        where exceptions of Python roads are recorded (a new one by default).
     """
     errors = errors if errors is not None else PythonErrors()
     ints = np.zeros((len(roads), ROAD_INT_WIDTH), dtype=np.int64)
@@ -196,7 +205,7 @@ def smootherstep_times(s: np.ndarray, value: np.ndarray, slope: np.ndarray) -> N
         value[i], slope[i] = smootherstep(s[i])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def evaluate(t_s: float, r: int, table: RoadTable) -> tuple[float, float]:
     """(z_r in m, ż_r in m/s) of row ``r`` at ``t_s`` (s) (module docstring)."""
     kind = table.ints[r, 0]

@@ -42,6 +42,7 @@ from qcar_mj.inputs.delay_queue import (
 from qcar_mj.inputs.python_functions import call_python_law
 from qcar_mj.inputs.road_kernel import RoadTable, evaluate_all
 from qcar_mj.inputs.search import bisect_left, bisect_right
+from qcar_mj.sim.borrow import borrowed
 from qcar_mj.sim.stepping import StepperState, advance
 from qcar_mj.vehicle import cabi
 from qcar_mj.vehicle.laws import disturbance_force_N
@@ -181,6 +182,11 @@ def run_periods(
 ) -> tuple[int, int]:  # fmt: skip
     """Periods k_begin .. k_end - 1 (module docstring). Returns (next k, stop code); a
     stop's group, corner and value are in ``record.info``."""
+    # The caller holds every array for the call: borrowed views take no references.
+    (qacc, actuator_force, layout, law, roads, delays, queues, static_events, stepper,
+     disturbance_params, record) = borrowed((qacc, actuator_force, layout, law, roads, delays,
+                                             queues, static_events, stepper,
+                                             disturbance_params, record))  # fmt: skip
     qpos, qvel = stepper.qpos, stepper.qvel
     cq, cv, wq, wv, act, lever = layout
     n_c, n_d = lever.shape

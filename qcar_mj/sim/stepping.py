@@ -64,17 +64,27 @@ COUNT_KINKS, COUNT_TYRE = 0, 1
 class StepperState(NamedTuple):
     """What `advance` reads and writes (SI).
 
-    Attributes:
-        timestep, time, start: (1,) views of ``m.opt.timestep``, ``d.time`` and the
-            plant's step start (s), written before each step.
-        qpos, qvel: the data's arrays; saved_q, saved_v: copies at a step's start.
-        kink_dofs, kink_coefs, kink_count: (K, W) per damper event, d' = Σ coef · qvel[dof].
-        tyre_int: (T, 3) per tyre event: wheel qpos address, wheel dof address, road row.
-        tyre_float: (T, 3): k_f (N/m), b_f (N s/m), W (N).
-        tolerance: (K + T,) an event value this small is the event itself.
-        before, after, values: (K + T,) event values at a step's start, end, and scratch.
-        counts: (2,) int64 damper kinks and tyre events located.
-        python_error: (1,) int64 nonzero once a Python function failed (stop at once).
+    Attributes
+    ----------
+    timestep, time, start
+        (1,) views of ``m.opt.timestep``, ``d.time`` and the
+        plant's step start (s), written before each step.
+    qpos, qvel
+        the data's arrays; saved_q, saved_v: copies at a step's start.
+    kink_dofs, kink_coefs, kink_count
+        (K, W) per damper event, d' = Σ coef · qvel[dof].
+    tyre_int
+        (T, 3) per tyre event: wheel qpos address, wheel dof address, road row.
+    tyre_float
+        (T, 3): k_f (N/m), b_f (N s/m), W (N).
+    tolerance
+        (K + T,) an event value this small is the event itself.
+    before, after, values
+        (K + T,) event values at a step's start, end, and scratch.
+    counts
+        (2,) int64 damper kinks and tyre events located.
+    python_error
+        (1,) int64 nonzero once a Python function failed (stop at once).
     """
 
     timestep: np.ndarray
@@ -107,13 +117,18 @@ def new_stepper_state(
 ) -> StepperState:
     """The state of `advance` for ``data``.
 
-    Args:
-        start: (1,) the plant's step start (s).
-        kink_dofs: ((dof, coef), ...) with d' = Σ coef · qvel[dof], per asymmetric damper
-            whose kinks are located (empty to locate none).
-        tyres: (wheel qpos, wheel dof, road row, k_f, b_f, W) per unilateral tyre whose
-            lift-off and touch-down are located.
-        python_error: (1,) int64, the flag of the run's Python functions.
+    Parameters
+    ----------
+    start
+        (1,) the plant's step start (s).
+    kink_dofs
+        ((dof, coef), ...) with d' = Σ coef · qvel[dof], per asymmetric damper
+        whose kinks are located (empty to locate none).
+    tyres
+        (wheel qpos, wheel dof, road row, k_f, b_f, W) per unilateral tyre whose
+        lift-off and touch-down are located.
+    python_error
+        (1,) int64, the flag of the run's Python functions.
     """
     width = max([len(c) for c in kink_dofs] + [1])
     count = np.array([len(c) for c in kink_dofs], dtype=np.int64)
@@ -149,34 +164,37 @@ def _py_min(x: float, y: float) -> float:
     return y if y < x else x
 
 
-@numba.njit(cache=True)
-def _event(j: int, t: float, qpos: np.ndarray, qvel: np.ndarray, st: StepperState,
-           roads: RoadTable) -> float:  # fmt: skip
+@numba.njit(cache=True, inline="always")
+def _event(j: int, t: float, qpos: np.ndarray, qvel: np.ndarray, kink_dofs: np.ndarray,
+           kink_coefs: np.ndarray, kink_count: np.ndarray, tyre_int: np.ndarray,
+           tyre_float: np.ndarray, roads: RoadTable) -> float:  # fmt: skip
     """Event function j at time t (s): a damper's d' (m/s), then a tyre's margin (N)."""
-    n_kink = st.kink_count.shape[0]
+    n_kink = kink_count.shape[0]
     if j < n_kink:
         total = 0.0
-        for k in range(st.kink_count[j]):
-            total += st.kink_coefs[j, k] * qvel[st.kink_dofs[j, k]]
+        for k in range(kink_count[j]):
+            total += kink_coefs[j, k] * qvel[kink_dofs[j, k]]
         return total
     i = j - n_kink
-    z_r, z_r_dot = evaluate(t, st.tyre_int[i, 2], roads)
-    return tyre_margin_N(qpos[st.tyre_int[i, 0]], qvel[st.tyre_int[i, 1]], z_r, z_r_dot,
-                         st.tyre_float[i, 0], st.tyre_float[i, 1], st.tyre_float[i, 2])
-
-
-@numba.njit(cache=True)
-def _events(t: float, qpos: np.ndarray, qvel: np.ndarray, st: StepperState, roads: RoadTable,
-            out: np.ndarray) -> None:  # fmt: skip
-    for j in range(out.size):
-        out[j] = _event(j, t, qpos, qvel, st, roads)
+    z_r, z_r_dot = evaluate(t, tyre_int[i, 2], roads)
+    return tyre_margin_N(qpos[tyre_int[i, 0]], qvel[tyre_int[i, 1]], z_r, z_r_dot,
+                         tyre_float[i, 0], tyre_float[i, 1], tyre_float[i, 2])
 
 
 @numba.njit(cache=True, inline="always")
-def _one_step(m_ptr, d_ptr, t_s: float, h_s: float, st: StepperState, first: bool,
-              integrator: int) -> None:  # fmt: skip
-    st.timestep[0] = h_s
-    st.start[0] = t_s
+def _events(t: float, qpos: np.ndarray, qvel: np.ndarray, kink_dofs: np.ndarray,
+            kink_coefs: np.ndarray, kink_count: np.ndarray, tyre_int: np.ndarray,
+            tyre_float: np.ndarray, roads: RoadTable, out: np.ndarray) -> None:  # fmt: skip
+    for j in range(out.size):
+        out[j] = _event(j, t, qpos, qvel, kink_dofs, kink_coefs, kink_count, tyre_int,
+                        tyre_float, roads)  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _one_step(m_ptr, d_ptr, t_s: float, h_s: float, timestep: np.ndarray, time: np.ndarray,
+              start: np.ndarray, first: bool, integrator: int) -> None:  # fmt: skip
+    timestep[0] = h_s
+    start[0] = t_s
     if first and integrator >= 0:  # the driver's mj_forward at t_s was this step's first stage
         if integrator == 0:
             cabi.mj_RungeKutta(m_ptr, d_ptr, 4)
@@ -186,44 +204,7 @@ def _one_step(m_ptr, d_ptr, t_s: float, h_s: float, st: StepperState, first: boo
             cabi.mj_implicit(m_ptr, d_ptr)
     else:
         cabi.mj_step(m_ptr, d_ptr)
-    st.time[0] = t_s + h_s
-
-
-@numba.njit(cache=True)
-def _count(st: StepperState, event: int, change: int) -> None:
-    st.counts[COUNT_KINKS if event < st.kink_count.shape[0] else COUNT_TYRE] += change
-
-
-@numba.njit(cache=True)
-def _locate(m_ptr, d_ptr, t0: float, h: float, r0: float, r1: float, event: int,
-            st: StepperState, roads: RoadTable) -> float:  # fmt: skip
-    """Step from (t0, saved state) to where event function ``event`` is zero; returns
-    that time (s)."""
-    lo, f_lo, hi, f_hi = 0.0, r0, h, r1
-    side = 0
-    s = h
-    for _ in range(KINK_MAX_ITERATIONS):
-        s = lo - f_lo * (hi - lo) / (f_hi - f_lo)
-        s = _py_min(_py_max(s, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
-        st.qpos[:] = st.saved_q
-        st.qvel[:] = st.saved_v
-        st.time[0] = t0
-        _one_step(m_ptr, d_ptr, t0, s, st, False, -1)
-        f = _event(event, t0 + s, st.qpos, st.qvel, st, roads)
-        if abs(f) <= st.tolerance[event] or hi - lo <= MIN_STEP_S or st.python_error[0]:
-            break
-        if f * f_lo > 0.0:
-            lo, f_lo = s, f
-            if side == -1:
-                f_hi *= 0.5  # Illinois: the stale end loses weight
-            side = -1
-        else:
-            hi, f_hi = s, f
-            if side == 1:
-                f_lo *= 0.5
-            side = 1
-    _count(st, event, 1)
-    return t0 + s
+    time[0] = t_s + h_s
 
 
 @numba.njit(cache=True, inline="always")
@@ -236,6 +217,42 @@ def _crossing(before: np.ndarray, after: np.ndarray, tolerance: np.ndarray, skip
 
 
 @numba.njit(cache=True)
+def _locate(m_ptr, d_ptr, t0: float, h: float, r0: float, r1: float, event: int,
+            timestep: np.ndarray, time: np.ndarray, start: np.ndarray, qpos: np.ndarray,
+            qvel: np.ndarray, saved_q: np.ndarray, saved_v: np.ndarray, kink_dofs: np.ndarray,
+            kink_coefs: np.ndarray, kink_count: np.ndarray, tyre_int: np.ndarray,
+            tyre_float: np.ndarray, tolerance: np.ndarray, python_error: np.ndarray,
+            roads: RoadTable) -> float:  # fmt: skip
+    """Step from (t0, saved state) to where event function ``event`` is zero; returns
+    that time (s)."""
+    lo, f_lo, hi, f_hi = 0.0, r0, h, r1
+    side = 0
+    s = h
+    for _ in range(KINK_MAX_ITERATIONS):
+        s = lo - f_lo * (hi - lo) / (f_hi - f_lo)
+        s = _py_min(_py_max(s, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
+        qpos[:] = saved_q
+        qvel[:] = saved_v
+        time[0] = t0
+        _one_step(m_ptr, d_ptr, t0, s, timestep, time, start, False, -1)
+        f = _event(event, t0 + s, qpos, qvel, kink_dofs, kink_coefs, kink_count, tyre_int,
+                   tyre_float, roads)  # fmt: skip
+        if abs(f) <= tolerance[event] or hi - lo <= MIN_STEP_S or python_error[0]:
+            break
+        if f * f_lo > 0.0:
+            lo, f_lo = s, f
+            if side == -1:
+                f_hi *= 0.5  # Illinois: the stale end loses weight
+            side = -1
+        else:
+            hi, f_hi = s, f
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+    return t0 + s
+
+
+@numba.njit(cache=True)
 def advance(m_addr: int, d_addr: int, start_s: float, end_s: float, max_step_s: float,
             st: StepperState, roads: RoadTable, integrator: int) -> None:  # fmt: skip
     """Integrate from ``start_s`` (the data's time) to exactly ``end_s`` (s), in steps of at
@@ -244,9 +261,14 @@ def advance(m_addr: int, d_addr: int, start_s: float, end_s: float, max_step_s: 
     ``integrator`` >= 0 (`INTEGRATOR_CODES`): the driver's ``mj_forward`` at ``start_s``
     is the first step's first stage; -1: every step is a whole ``mj_step``.
     """
+    # the state's arrays, taken once (each read of a tuple's array in a loop would take
+    # and drop a reference)
+    (timestep, time, start, qpos, qvel, saved_q, saved_v, kink_dofs, kink_coefs, kink_count,
+     tyre_int, tyre_float, tolerance, before, after, values, counts, python_error) = st
     m_ptr = cabi.as_pointer(m_addr)
     d_ptr = cabi.as_pointer(d_addr)
-    n_events = st.before.size
+    n_events = before.size
+    n_kink = kink_count.shape[0]
     first = True
     t = start_s
     while end_s - t > MIN_STEP_S:
@@ -256,41 +278,50 @@ def advance(m_addr: int, d_addr: int, start_s: float, end_s: float, max_step_s: 
         for i in range(n):
             t_next = end_s if i == n - 1 else t + h
             if n_events == 0:
-                _one_step(m_ptr, d_ptr, t, t_next - t, st, first, integrator)
+                _one_step(m_ptr, d_ptr, t, t_next - t, timestep, time, start, first, integrator)
                 first = False
                 t = t_next
-                if st.python_error[0]:
+                if python_error[0]:
                     return
                 continue
-            st.saved_q[:] = st.qpos
-            st.saved_v[:] = st.qvel
+            saved_q[:] = qpos
+            saved_v[:] = qvel
             if carried:
-                st.before[:] = st.after
+                before[:] = after
             else:
-                _events(t, st.saved_q, st.saved_v, st, roads, st.before)
-            _one_step(m_ptr, d_ptr, t, t_next - t, st, first, integrator)
+                _events(t, saved_q, saved_v, kink_dofs, kink_coefs, kink_count, tyre_int,
+                        tyre_float, roads, before)  # fmt: skip
+            _one_step(m_ptr, d_ptr, t, t_next - t, timestep, time, start, first, integrator)
             first = False
-            _events(t_next, st.qpos, st.qvel, st, roads, st.after)
+            _events(t_next, qpos, qvel, kink_dofs, kink_coefs, kink_count, tyre_int,
+                    tyre_float, roads, after)  # fmt: skip
             carried = True
-            if st.python_error[0]:
+            if python_error[0]:
                 return
-            crossing = _crossing(st.before, st.after, st.tolerance, -1)
+            crossing = _crossing(before, after, tolerance, -1)
             if crossing < 0:
                 t = t_next
                 continue
-            t_kink = _locate(m_ptr, d_ptr, t, t_next - t, st.before[crossing],
-                             st.after[crossing], crossing, st, roads)  # fmt: skip
+            t_kink = _locate(m_ptr, d_ptr, t, t_next - t, before[crossing], after[crossing],
+                             crossing, timestep, time, start, qpos, qvel, saved_q, saved_v,
+                             kink_dofs, kink_coefs, kink_count, tyre_int, tyre_float,
+                             tolerance, python_error, roads)  # fmt: skip
+            counts[COUNT_KINKS if crossing < n_kink else COUNT_TYRE] += 1
             # Another event may have crossed earlier in the same step: locate it instead
             # (stepping to the later one would straddle the earlier).
             while True:
-                _events(t_kink, st.qpos, st.qvel, st, roads, st.values)
-                earlier = _crossing(st.before, st.values, st.tolerance, crossing)
-                if earlier < 0 or st.python_error[0]:
+                _events(t_kink, qpos, qvel, kink_dofs, kink_coefs, kink_count, tyre_int,
+                        tyre_float, roads, values)  # fmt: skip
+                earlier = _crossing(before, values, tolerance, crossing)
+                if earlier < 0 or python_error[0]:
                     break
-                _count(st, crossing, -1)  # the later one is located again from there
+                counts[COUNT_KINKS if crossing < n_kink else COUNT_TYRE] -= 1  # located again
                 crossing = earlier
-                t_kink = _locate(m_ptr, d_ptr, t, t_kink - t, st.before[crossing],
-                                 st.values[crossing], crossing, st, roads)  # fmt: skip
+                t_kink = _locate(m_ptr, d_ptr, t, t_kink - t, before[crossing],
+                                 values[crossing], crossing, timestep, time, start, qpos, qvel,
+                                 saved_q, saved_v, kink_dofs, kink_coefs, kink_count, tyre_int,
+                                 tyre_float, tolerance, python_error, roads)  # fmt: skip
+                counts[COUNT_KINKS if crossing < n_kink else COUNT_TYRE] += 1
             t = t_kink
             break  # re-plan the rest of the interval from the event
-    st.time[0] = end_s
+    time[0] = end_s
