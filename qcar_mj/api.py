@@ -23,7 +23,8 @@ from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.base import Controller
 from qcar_mj.errors import InputError
 from qcar_mj.experiment import run_scenario
-from qcar_mj.reference.validate import CaseResult, ValidationCase, run_validation
+from qcar_mj.reference.cases import ValidationCase
+from qcar_mj.reference.validate import CaseResult, run_validation
 from qcar_mj.scenarios import Scenario, load_scenario
 from qcar_mj.studies.sweeps import SweepSpec, load_sweep, parse_sweep, plan_sweep, run_sweep
 from qcar_mj.vehicle.description import VehicleDescription, load_description
@@ -44,13 +45,18 @@ def load_vehicle(
     """A compiled vehicle: a bundled name (``quarter_car``, ``half_car``, ``full_car``),
     a vehicle description (``.toml``, `qcar_mj.vehicle.description`) or an MJCF file.
 
-    Args:
-        overrides: parameter overrides (``m_s``, ``k_s1``, ``k_s1_fl``, ``tyre``, ...).
-        timestep_s, integrator: the physics timestep (s) and integrator to compile with
-            (default the file's).
+    Parameters
+    ----------
+    overrides
+        parameter overrides (``m_s``, ``k_s1``, ``k_s1_fl``, ``tyre``, ...).
+    timestep_s, integrator
+        the physics timestep (s) and integrator to compile with
+        (default the file's).
 
-    Raises:
-        InputError: an unknown name, a bad file, a bad override (named).
+    Raises
+    ------
+    InputError
+        an unknown name, a bad file, a bad override (named).
     """
     path = Path(name_or_path)
     if path.suffix == ".toml":
@@ -64,11 +70,16 @@ def build_model(description: VehicleDescription | str | Path, path: str | Path, 
                 force: bool = False) -> Path:  # fmt: skip
     """Write the MJCF model of a vehicle description (``qcar-mj model build``).
 
-    Args:
-        description: a `VehicleDescription` (built in Python) or a description file.
-        path: the ``.xml`` file to write; an existing file needs ``force``.
+    Parameters
+    ----------
+    description
+        a `VehicleDescription` (built in Python) or a description file.
+    path
+        the ``.xml`` file to write; an existing file needs ``force``.
 
-    Returns:
+    Returns
+    -------
+    Path
         The path written.
     """
     if not isinstance(description, VehicleDescription):
@@ -88,14 +99,20 @@ def run(
 ) -> RunResult:
     """One scenario with one controller (``qcar-mj run``).
 
-    Args:
-        scenario: a `Scenario` (`load_scenario`, `qcar_mj.scenarios.make_scenario`), a
-            bundled scenario name or a TOML path.
-        controller: a registered name (``"smc"``, ``"hinf"``, ...), ``"FILE.py:Class"``,
-            a controller object (the `Controller` protocol), or None for the scenario's.
-        on_block, progress: streaming and progress hooks (`qcar_mj.sim.simulate`).
+    Parameters
+    ----------
+    scenario
+        a `Scenario` (`load_scenario`, `qcar_mj.scenarios.make_scenario`), a
+        bundled scenario name or a TOML path.
+    controller
+        a registered name (``"smc"``, ``"hinf"``, ...), ``"FILE.py:Class"``,
+        a controller object (the `Controller` protocol), or None for the scenario's.
+    on_block, progress
+        streaming and progress hooks (`qcar_mj.sim.simulate`).
 
-    Returns:
+    Returns
+    -------
+    RunResult
         The `RunResult`: ``.metrics``, ``.verdict``, ``.trajectory``, ``.to_pandas()``. A
         run that diverges is a result (verdict ``diverged``), not an exception.
     """
@@ -115,15 +132,21 @@ def sweep(
 ):  # -> pandas.DataFrame
     """A sweep or Monte Carlo study (``qcar-mj sweep``): its results table.
 
-    Args:
-        spec: a bundled sweep name, a sweep TOML path, a `SweepSpec`, or the content of
-            a sweep file as a Python mapping (``{"sweep": {...}, "grid": [...]}``; a
-            relative base scenario path is taken from the working directory).
-        out_dir: where the results go (``results.parquet``, ``.csv``, ``sweep.md``);
-            default ``qcar_mj_sweep_<name>``. Finished runs found there are not redone.
-        workers, executor, batch_size: as the command's options.
+    Parameters
+    ----------
+    spec
+        a bundled sweep name, a sweep TOML path, a `SweepSpec`, or the content of
+        a sweep file as a Python mapping (``{"sweep": {...}, "grid": [...]}``; a
+        relative base scenario path is taken from the working directory).
+    out_dir
+        where the results go (``results.parquet``, ``.csv``, ``sweep.md``);
+        default ``qcar_mj_sweep_<name>``. Finished runs found there are not redone.
+    workers, executor, batch_size
+        as the command's options.
 
-    Returns:
+    Returns
+    -------
+    object
         The results table as a `pandas.DataFrame`, one row per run (metrics, verdict,
         status, the axes' values); ``.attrs["sweep"]`` holds the summary (runs, failed,
         paths, times).

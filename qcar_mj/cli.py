@@ -57,11 +57,8 @@ STUDY_FRAME_RATE_HZ = 25.0
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from qcar_mj.recording.scene import SceneGeometry
-    from qcar_mj.reference.validate import (
-        default_cases,
-        format_table,
-        run_validation,
-    )
+    from qcar_mj.reference.cases import default_cases
+    from qcar_mj.reference.validate import format_table, run_validation
     from qcar_mj.vehicle.params import DOF_UNITS
 
     _check_output(args.rrd, "--rrd", "recording file", ".rrd")

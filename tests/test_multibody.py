@@ -16,13 +16,13 @@ from sympy.physics import mechanics as me
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad, Road
 from qcar_mj.inputs.tracks import Tracks, corner_roads
 from qcar_mj.reference import quarter_car
+from qcar_mj.reference.cases import default_cases
 from qcar_mj.reference.multibody import (
     MultibodySystem,
     corner_road_inputs,
     integrate_multibody,
     replay_multibody,
 )
-from qcar_mj.reference.validate import default_cases
 from qcar_mj.vehicle.description import half_car_of, load_description
 from qcar_mj.vehicle.model import build_vehicle
 from qcar_mj.vehicle.params import AntiRollBar, CornerParams, QuarterCarParams, VehicleParams

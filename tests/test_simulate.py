@@ -11,7 +11,8 @@ from qcar_mj.controllers import OpenLoopForce, PassiveController
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import ConstantDelay
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad
-from qcar_mj.reference.validate import SteppedForce, default_cases, run_case
+from qcar_mj.reference.cases import SteppedForce, default_cases
+from qcar_mj.reference.validate import run_case
 from qcar_mj.sim.settings import SimSettings
 from qcar_mj.sim.simulate import DivergenceError, SimulationError, SimulationInterrupted, simulate
 from qcar_mj.vehicle import callbacks

@@ -17,19 +17,14 @@ from qcar_mj.experiment import build_controller, run_scenario
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad, SineRoad
 from qcar_mj.inputs.tracks import Tracks
 from qcar_mj.reference import quarter_car
+from qcar_mj.reference.cases import RK4_MIN_ORDER, TOLERANCE_M, ValidationCase, default_cases
 from qcar_mj.reference.multibody import (
     MultibodySystem,
     corner_road_inputs,
     integrate_multibody,
 )
 from qcar_mj.reference.quarter_car import integrate_reference
-from qcar_mj.reference.validate import (
-    RK4_MIN_ORDER,
-    TOLERANCE_M,
-    ValidationCase,
-    default_cases,
-    run_case,
-)
+from qcar_mj.reference.validate import run_case
 from qcar_mj.scenarios import load_scenario, parse_scenario
 from qcar_mj.sim.batch import BatchRun, run_batch
 from qcar_mj.sim.settings import SimSettings

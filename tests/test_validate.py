@@ -11,18 +11,15 @@ import pytest
 from qcar_mj.cli import main
 from qcar_mj.inputs.delay import ConstantDelay, SinusoidalDelay, StepDelay
 from qcar_mj.inputs.tracks import CornerRoads, Tracks
-from qcar_mj.reference.multibody import MultibodySystem
-from qcar_mj.reference.quarter_car import integrate_reference
-from qcar_mj.reference.validate import (
+from qcar_mj.reference.cases import (
     DECOUPLING_TOLERANCE_M,
     RK4_MIN_ORDER,
     TOLERANCE_M,
-    CaseResult,
     default_cases,
-    format_table,
-    observed_order,
-    run_case,
 )
+from qcar_mj.reference.multibody import MultibodySystem
+from qcar_mj.reference.quarter_car import integrate_reference
+from qcar_mj.reference.validate import CaseResult, format_table, observed_order, run_case
 from qcar_mj.vehicle.params import VehicleParams
 
 CASES = {case.name.split("_")[0]: case for case in default_cases()}

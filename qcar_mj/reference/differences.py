@@ -21,19 +21,26 @@ __all__ = ["validation_differences"]
 def validation_differences(trajectory: Trajectory, reference: Any) -> dict[str, np.ndarray]:
     """MuJoCo − SciPy differences of the positions in ``reference`` (SI).
 
-    Args:
-        trajectory: the MuJoCo run, n samples, C corners.
-        reference: an object with ``t`` (n,) equal to ``trajectory.t`` (s) and ``zs``,
-            ``zu`` (m) sampled at those instants, (n,) for a quarter car or (n, C), and
-            optionally ``q`` (n, D) (m, rad) (an `AnalyticSolution`, a
-            `MultibodySolution`, a validation `Comparison`).
+    Parameters
+    ----------
+    trajectory
+        the MuJoCo run, n samples, C corners.
+    reference
+        an object with ``t`` (n,) equal to ``trajectory.t`` (s) and ``zs``,
+        ``zu`` (m) sampled at those instants, (n,) for a quarter car or (n, C), and
+        optionally ``q`` (n, D) (m, rad) (an `AnalyticSolution`, a
+        `MultibodySolution`, a validation `Comparison`).
 
-    Returns:
+    Returns
+    -------
+    dict[str, np.ndarray]
         ``zs``, ``zu``: (n, C) in m (those ``reference`` has); ``pitch``, ``roll``: (n,)
         in rad where the vehicle has them and ``reference`` has ``q``.
 
-    Raises:
-        ValueError: ``reference`` is not sampled at the trajectory's times.
+    Raises
+    ------
+    ValueError
+        ``reference`` is not sampled at the trajectory's times.
     """
     if not np.array_equal(np.asarray(reference.t), trajectory.t):
         raise ValueError("the reference must be sampled at the trajectory's times")

@@ -163,17 +163,30 @@ SUBSTEP_SAMPLES = 16
 class MultibodySolution:
     """The reference sampled at ``t`` (SI). n samples, D chassis dofs, C corners.
 
-    Attributes:
-        t: (n,) sample times (s).
-        dofs: the chassis dofs (heave m, pitch rad, roll rad), D of them; corners: C names.
-        q, q_dot, q_ddot: (n, D) chassis coordinates and their derivatives.
-        zu, zu_dot, zu_ddot: (n, C) wheel displacements (m) and derivatives.
-        zs, zs_dot, zs_ddot: (n, C) sprung displacement at each strut, J q (m), and
-            derivatives.
-        n_pieces: how many smooth pieces solve_ivp integrated.
-        n_kinks: how many zero crossings of a corner's ḋ (with b_e != b_c) ended a piece.
-        tyre_events_s: the lift-off and touch-down instants (s) of a unilateral tyre, in
-            order (empty for the linear tyre); tyre_event_corners: the corner of each.
+    Attributes
+    ----------
+    t
+        (n,) sample times (s).
+    dofs
+        the chassis dofs (heave m, pitch rad, roll rad), D of them.
+    corners
+        C names.
+    q, q_dot, q_ddot
+        (n, D) chassis coordinates and their derivatives.
+    zu, zu_dot, zu_ddot
+        (n, C) wheel displacements (m) and derivatives.
+    zs, zs_dot, zs_ddot
+        (n, C) sprung displacement at each strut, J q (m), and
+        derivatives.
+    n_pieces
+        how many smooth pieces solve_ivp integrated.
+    n_kinks
+        how many zero crossings of a corner's ḋ (with b_e != b_c) ended a piece.
+    tyre_events_s
+        the lift-off and touch-down instants (s) of a unilateral tyre, in
+        order (empty for the linear tyre).
+    tyre_event_corners
+        the corner of each.
     """
 
     t: np.ndarray
@@ -199,12 +212,17 @@ class MultibodySystem:
 
     The state is x = [p, ṗ] with p = [chassis dofs (D), z_u (C)], shape (2 (D + C),).
 
-    Args:
-        params: the vehicle.
-        roads: the road under each corner, in corner order.
-        disturbance: F_l on the sprung body at each corner, a function of (t, ḋ_i).
-        tyre: ``"linear"`` (the paper's) or ``"unilateral"`` (module docstring); None
-            takes ``params.tyre``.
+    Parameters
+    ----------
+    params
+        the vehicle.
+    roads
+        the road under each corner, in corner order.
+    disturbance
+        F_l on the sprung body at each corner, a function of (t, ḋ_i).
+    tyre
+        ``"linear"`` (the paper's) or ``"unilateral"`` (module docstring); None
+        takes ``params.tyre``.
     """
 
     def __init__(
@@ -470,8 +488,10 @@ def corner_road_inputs(
     on ``right`` (``left`` if None); a corner Δx behind the front-most one meets its
     track Δx / V later, V = ``speed_m_per_s`` or the track's own ``speed_m_per_s``.
 
-    Raises:
-        ValueError: a trailing corner on a road whose speed is unknown.
+    Raises
+    ------
+    ValueError
+        a trailing corner on a road whose speed is unknown.
     """
     x_front = max(c.x_m for c in params.corners)
     out: list[Road] = []
@@ -534,17 +554,26 @@ def integrate_multibody(
 ) -> MultibodySolution:
     """Integrate the vehicle's equations of motion and sample them at ``sample_times_s``.
 
-    Args:
-        params: the vehicle (any corners and dofs).
-        roads: the road under each corner, in corner order (e.g. the ``roads`` of
-            `qcar_mj.inputs.tracks.corner_roads`).
-        sample_times_s: where to report the solution, increasing from 0, shape (n,).
-        forces: the applied actuator force of each corner (default none: passive).
-        disturbance: F_l at each corner (default none).
-        initial_state: x = [p, ṗ] at t = 0, shape (2 (D + C),) (default rest).
-        rtol, atol: solve_ivp tolerances.
-        tyre: ``"linear"`` or ``"unilateral"`` (module docstring), with the static loads
-            W_i computed here; None takes ``params.tyre``.
+    Parameters
+    ----------
+    params
+        the vehicle (any corners and dofs).
+    roads
+        the road under each corner, in corner order (e.g. the ``roads`` of
+        `qcar_mj.inputs.tracks.corner_roads`).
+    sample_times_s
+        where to report the solution, increasing from 0, shape (n,).
+    forces
+        the applied actuator force of each corner (default none: passive).
+    disturbance
+        F_l at each corner (default none).
+    initial_state
+        x = [p, ṗ] at t = 0, shape (2 (D + C),) (default rest).
+    rtol, atol
+        solve_ivp tolerances.
+    tyre
+        ``"linear"`` or ``"unilateral"`` (module docstring), with the static loads
+        W_i computed here; None takes ``params.tyre``.
     """
     system = MultibodySystem(params, roads, disturbance, tyre)
     C, D, n = system.n_corners, system.n_dofs, system.n

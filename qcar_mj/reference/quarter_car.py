@@ -187,16 +187,25 @@ def integrate_reference(
 ) -> AnalyticSolution:
     """Integrate eq. (2) and sample it at ``sample_times_s`` (increasing, from 0).
 
-    Args:
-        params: the plant's parameters.
-        road: z_r(t), z_r'(t).
-        sample_times_s: where to report the solution, shape (n,).
-        force: the applied actuator force (default: none, the passive car).
-        disturbance: F_l (default none).
-        initial_state: [z_s, z_s', z_u, z_u'] at t = 0.
-        rtol, atol: solve_ivp tolerances.
-        tyre: ``"linear"`` (the paper's) or ``"unilateral"`` (module docstring), with
-            the static load W = (m_s + m_u) g computed here.
+    Parameters
+    ----------
+    params
+        the plant's parameters.
+    road
+        z_r(t), z_r'(t).
+    sample_times_s
+        where to report the solution, shape (n,).
+    force
+        the applied actuator force (default: none, the passive car).
+    disturbance
+        F_l (default none).
+    initial_state
+        [z_s, z_s', z_u, z_u'] at t = 0.
+    rtol, atol
+        solve_ivp tolerances.
+    tyre
+        ``"linear"`` (the paper's) or ``"unilateral"`` (module docstring), with
+        the static load W = (m_s + m_u) g computed here.
     """
     if tyre not in TYRE_LAWS:
         raise ValueError(f"tyre must be one of {TYRE_LAWS}, got {tyre!r}")

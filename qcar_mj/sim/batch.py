@@ -2,10 +2,10 @@
 
 A sweep runs the same vehicle many times with other masses, coefficients, roads, delays
 or gains. `run_batch` builds one MjModel holding every run as a replica of the vehicle
-file (`replica_model`: the file's own MjSpec, each replica with its own masses and
-coefficients applied as `qcar_mj.vehicle.model.load_vehicle` applies overrides, read
-back and checked after compiling), and steps them together: one compiled passive
-callback for all replicas (`qcar_mj.vehicle.plant`), one compiled loop per block of
+file (`qcar_mj.sim.replicas.replica_model`: the file's own MjSpec, each replica with its
+own masses and coefficients applied as `qcar_mj.vehicle.model.load_vehicle` applies
+overrides, read back and checked after compiling), and steps them together: one compiled
+passive callback for all replicas (`qcar_mj.vehicle.plant`), one compiled loop per block of
 control periods that measures every replica (`qcar_mj.sim.periods.measure`, as the
 single-run driver does), runs its controller (the compiled laws of
 `qcar_mj.controllers.laws`), pushes the command into its delay queues (ring buffers,
@@ -29,7 +29,7 @@ keeps it close to MuJoCo's native-spring speed). Instead:
   force instead (exact impulse only) put the position off by up to Δu h² / (8 m) per
   jump and disagreed with the exact driver by 2 % on an unstable H∞ run; the linear
   force by 6.5e-6. The force is applied by the passive callback along the suspension
-  tendon's coefficients (the batch model has no tendons or motors: `_strip`);
+  tendon's coefficients (the batch model has no tendons or motors: `qcar_mj.sim.replicas`);
 - the recorded accelerations are those at the sample instant with the force just after
   it, as the exact driver records them: MuJoCo's first RK4 stage gives them with the
   step's initial linear force, and the difference M⁻¹ Jᵀ (u(t⁺) - α) is added
@@ -95,33 +95,23 @@ from qcar_mj.inputs.road_kernel import KIND_PYTHON, RoadTable, evaluate_all, roa
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads
 from qcar_mj.sim.periods import first_beyond, measure
+from qcar_mj.sim.replicas import replica_model
 from qcar_mj.sim.settings import SimSettings
 from qcar_mj.sim.simulate import divergence_message
 from qcar_mj.sim.stepping import INTEGRATOR_CODES
 from qcar_mj.vehicle import cabi, callbacks, plant
 from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance
 from qcar_mj.vehicle.model import (
-    CHASSIS_BODY,
     INTEGRATORS,
-    Vehicle,
-    apply_to_spec,
-    load_vehicle,
-    resolve_model_path,
 )
-from qcar_mj.vehicle.params import CORNER_COEFFICIENTS, VehicleParams
+from qcar_mj.vehicle.params import VehicleParams
 
 __all__ = [
-    "ATTACH_GROUP_SIZE",
     "BatchRun",
     "check_batchable",
-    "replica_model",
     "run_batch",
 ]
 
-#: Replicas attached into one group spec before the groups are attached into the batch:
-#: ``MjSpec.attach`` slows with the size of the parent (1000 quarter cars one by one took
-#: 5.8 s, in groups of 32 0.25 s, measured on the project's 2-core machine).
-ATTACH_GROUP_SIZE = 32
 #: Control periods per compiled call: between calls Python may take a Ctrl-C.
 PERIODS_PER_CALL = 500
 
@@ -133,16 +123,25 @@ RUNNING, COMPLETED, DIVERGED_STATE, DIVERGED_FORCE = range(4)
 class BatchRun:
     """One run of a batch, resolved (SI units).
 
-    Attributes:
-        params: the plant's parameters (the model file's with the run's overrides).
-        roads: the road under each corner (`qcar_mj.inputs.tracks.corner_roads`).
-        delays: the actuator delay of each corner.
-        controller: the run's controller, built as for a single run (`make_controller`);
-            its array law is used.
-        settings: duration, rates, timestep, integrator, limits and bounds.
-        disturbance: F_l on the sprung mass at each corner.
-        metrics_window_s: the metrics window, None for the whole run.
-        scenario: the scenario's name, for the result.
+    Attributes
+    ----------
+    params
+        the plant's parameters (the model file's with the run's overrides).
+    roads
+        the road under each corner (`qcar_mj.inputs.tracks.corner_roads`).
+    delays
+        the actuator delay of each corner.
+    controller
+        the run's controller, built as for a single run (`make_controller`);
+        its array law is used.
+    settings
+        duration, rates, timestep, integrator, limits and bounds.
+    disturbance
+        F_l on the sprung mass at each corner.
+    metrics_window_s
+        the metrics window, None for the whole run.
+    scenario
+        the scenario's name, for the result.
     """
 
     params: VehicleParams
@@ -153,145 +152,6 @@ class BatchRun:
     disturbance: Disturbance = dataclasses.field(default_factory=NoDisturbance)
     metrics_window_s: tuple[float | None, float | None] | None = None
     scenario: str = ""
-
-
-# ----------------------------------------------------------------------------- the model
-
-
-@dataclasses.dataclass(frozen=True)
-class ReplicaIndex:
-    """Addresses of one replica in the batch model (its corners' handles carry the
-    suspension tendon's wraps: the batch model has no tendons of its own)."""
-
-    prefix: str
-    chassis_qpos: tuple[int, ...]
-    chassis_dof: tuple[int, ...]
-    corners: tuple[plant.CornerHandle, ...]  # replica, road and disturbance set later
-    bars: tuple[plant.BarHandle, ...]
-
-
-#: MuJoCo stages a batch model turns off, each after checking it has nothing to do there:
-#: native springs (the force laws are the callback's), gravity (off in every vehicle
-#: file) and constraints (no contacts, limits, equalities or friction loss). Measured on
-#: 1000 quarter-car replicas: about 10 % faster, the same numbers (tests).
-_DISABLED_STAGES = (
-    mujoco.mjtDisableBit.mjDSBL_SPRING | mujoco.mjtDisableBit.mjDSBL_GRAVITY
-    | mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
-)  # fmt: skip
-
-
-def _strip(spec: mujoco.MjSpec) -> None:
-    """Remove what a batch replica does not step: drawing (geoms, sites, lights: contacts
-    are off and densities zero) and the suspension and anti-roll tendons and the motors
-    on them, whose lengths, rates and forces the compiled callback computes from the
-    same coefficients (MuJoCo's per-tendon and per-actuator work is about a third of a
-    quarter car's step)."""
-    for kind in ("geoms", "sites", "lights", "actuators", "tendons"):
-        for element in list(getattr(spec, kind)):
-            spec.delete(element)
-
-
-def _copy_options(target: mujoco.MjSpec, source: mujoco.MjSpec) -> None:
-    for name in ("timestep", "integrator", "gravity", "disableflags", "enableflags",
-                 "jacobian"):  # fmt: skip
-        setattr(target.option, name, getattr(source.option, name))
-
-
-def _check_nothing_to_disable(model: mujoco.MjModel, path: Path) -> None:
-    checks = {
-        "native joint or tendon stiffness": bool(model.jnt_stiffness.any())
-        or bool(model.tendon_stiffness.any()),
-        "gravity": bool(model.opt.gravity.any()),
-        "contacts": not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT,
-        "equality constraints": model.neq > 0,
-        "joint or tendon limits": bool(model.jnt_limited.any())
-        or bool(model.tendon_limited.any()),
-        "friction loss": bool(model.dof_frictionloss.any())
-        or bool(model.tendon_frictionloss.any()),
-        "native damping": bool(model.dof_damping.any()) or bool(model.tendon_damping.any()),
-    }
-    found = [what for what, present in checks.items() if present]
-    if found:
-        raise InputError(
-            f"{path}: the batch engine needs a vehicle without {', '.join(found)} "
-            "(the qcar_mj conventions: the force laws come from the callback)"
-        )
-
-
-def replica_model(
-    model: str | Path, params: Sequence[VehicleParams]
-) -> tuple[mujoco.MjModel, list[ReplicaIndex]]:
-    """One MjModel with a replica of the vehicle file per parameter set.
-
-    Each replica is the file's MjSpec with its parameters applied as `load_vehicle`
-    applies overrides, stripped (`_strip`), attached with the prefix ``g<j>_r<k>_``.
-    After compiling, every replica's masses, inertias and coefficients are read back and
-    must equal the parameters given.
-
-    Raises:
-        InputError: a parameter set that does not fit the file (other corners or dofs),
-            or a file with native forces or constraints.
-        RuntimeError: the compiled model does not hold the parameters given.
-    """
-    path = resolve_model_path(model)
-    base = load_vehicle(path)
-    _check_nothing_to_disable(base.model, path)
-    for p in params:
-        if p.corner_names != base.params.corner_names or p.dofs != base.params.dofs:
-            raise InputError(f"{path.name}: a replica's corners or dofs differ from the file's")
-    callbacks.ensure_none_installed(f"compile a batch of {path.name}")
-    source = mujoco.MjSpec.from_file(str(path))
-    _strip(source)
-    root = mujoco.MjSpec()
-    _copy_options(root, source)
-    root.option.disableflags |= _DISABLED_STAGES
-    prefixes = []
-    for start in range(0, len(params), ATTACH_GROUP_SIZE):
-        group = mujoco.MjSpec()
-        _copy_options(group, root)
-        j = start // ATTACH_GROUP_SIZE
-        for k, p in enumerate(params[start : start + ATTACH_GROUP_SIZE]):
-            child = source.copy()
-            apply_to_spec(child, path, p)
-            group.attach(child, prefix=f"r{k}_", frame=group.worldbody.add_frame())
-            prefixes.append(f"g{j}_r{k}_")
-        root.attach(group, prefix=f"g{j}_", frame=root.worldbody.add_frame())
-    try:
-        compiled_model = root.compile()
-    except ValueError as exc:
-        raise InputError(f"{path}: MuJoCo could not compile a batch of it: {exc}") from None
-    index = [_replica_index(compiled_model, prefix, base, p)
-             for prefix, p in zip(prefixes, params, strict=True)]  # fmt: skip
-    return compiled_model, index
-
-
-def _replica_index(model: mujoco.MjModel, prefix: str, base: Vehicle,
-                   p: VehicleParams) -> ReplicaIndex:  # fmt: skip
-    """The replica's addresses and handles (`qcar_mj.vehicle.plant.vehicle_handles`, the
-    one derivation of the corner rows), checked to hold the parameters given."""
-    obj = mujoco.mjtObj
-    chassis = mujoco.mj_name2id(model, obj.mjOBJ_BODY, prefix + CHASSIS_BODY)
-    inertia = model.body_inertia[chassis].tolist()
-    if (float(model.body_mass[chassis]), inertia) != (p.m_s, [p.i_roll, p.i_pitch, p.i_yaw]):
-        raise RuntimeError(f"batch model: replica {prefix} does not hold the sprung mass given")
-    first, count = int(model.body_jntadr[chassis]), int(model.body_jntnum[chassis])
-    chassis_qpos = tuple(int(model.jnt_qposadr[j]) for j in range(first, first + count))
-    chassis_dof = tuple(int(model.jnt_dofadr[j]) for j in range(first, first + count))
-    corners, bars = plant.vehicle_handles(model, base, p, prefix)
-    for c, handle, corner in zip(base.corners, corners, p.corners, strict=True):
-        wheel = mujoco.mj_name2id(model, obj.mjOBJ_JOINT, f"{prefix}wheel_{c.name}_z")
-        if float(model.body_mass[model.jnt_bodyid[wheel]]) != corner.m_u:
-            raise RuntimeError(f"batch model: replica {prefix} does not hold m_u given")
-        for key, value in zip(CORNER_COEFFICIENTS, handle.coefficients, strict=True):
-            if value != getattr(corner, key):
-                raise RuntimeError(f"batch model: replica {prefix} does not hold {key} given")
-        if [s[1] for s in handle.sprung] != list(c.sprung_coefs):
-            raise RuntimeError(f"batch model: replica {prefix} corner {c.name} tendon differs")
-    for bar in p.anti_roll_bars:
-        numeric = mujoco.mj_name2id(model, obj.mjOBJ_NUMERIC, f"{prefix}anti_roll_{bar.axle}_k")
-        if float(model.numeric_data[model.numeric_adr[numeric]]) != bar.k_N_m_per_rad:
-            raise RuntimeError(f"batch model: replica {prefix} does not hold k_arb given")
-    return ReplicaIndex(prefix, chassis_qpos, chassis_dof, corners, bars)
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -602,8 +462,10 @@ def check_batchable(controller: Controller, roads: Sequence[Road],
     entry's reason), a road or delay profile written in Python (no GIL in the batch's
     threads), a disturbance without a compiled row.
 
-    Raises:
-        InputError: naming the controller, road, delay or disturbance and why.
+    Raises
+    ------
+    InputError
+        naming the controller, road, delay or disturbance and why.
     """
     if law_of(controller, n_corners, n_dofs) is None:
         found = _entry_of(controller)
@@ -630,22 +492,31 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
               ) -> list[RunResult]:  # fmt: skip
     """Run ``runs`` together as replicas of ``model`` (module docstring).
 
-    Args:
-        model: a bundled model name or an MJCF path, the file every run's parameters
-            come from.
-        runs: the runs; they share the settings' duration, control rate, timestep and
-            integrator, and the controller's kind.
-        threads: step the runs as this many batches in as many threads at once (the
-            compiled loop releases the GIL); the results are the same whatever the count.
+    Parameters
+    ----------
+    model
+        a bundled model name or an MJCF path, the file every run's parameters
+        come from.
+    runs
+        the runs; they share the settings' duration, control rate, timestep and
+        integrator, and the controller's kind.
+    threads
+        step the runs as this many batches in as many threads at once (the
+        compiled loop releases the GIL); the results are the same whatever the count.
 
-    Returns:
+    Returns
+    -------
+    list[RunResult]
         One `RunResult` per run, in order (no trajectory: the metrics accumulate as
         the runs go).
 
-    Raises:
-        InputError: runs that cannot share a batch, or a controller, road, delay or
-            disturbance the batch cannot run (`check_batchable`).
-        cabi.CompiledUnavailableError: the compiled callbacks cannot be used here.
+    Raises
+    ------
+    InputError
+        runs that cannot share a batch, or a controller, road, delay or
+        disturbance the batch cannot run (`check_batchable`).
+    cabi.CompiledUnavailableError
+        the compiled callbacks cannot be used here.
     """
     if not runs:
         return []
