@@ -43,8 +43,10 @@ TEMPORARY_PREFIX = ".qcar-mj-partial-"
 def check_output(path: str | os.PathLike[str], what: str, suffix: str) -> Path:
     """``path`` checked as an output: its suffix, name length and a writable folder.
 
-    Raises:
-        InputError: naming ``what`` and the path.
+    Raises
+    ------
+    InputError
+        naming ``what`` and the path.
     """
     path = Path(path)
     if path.suffix != suffix:
@@ -70,9 +72,11 @@ def check_output(path: str | os.PathLike[str], what: str, suffix: str) -> Path:
 def check_folder(folder: str | os.PathLike[str], what: str, *, create: bool = False) -> Path:
     """A folder that exists (or is created, with ``create``) and accepts a new file.
 
-    Raises:
-        InputError: naming ``what``: missing, not a folder, or not writable (the file
-            system's reason: read-only, permission denied, ...).
+    Raises
+    ------
+    InputError
+        naming ``what``: missing, not a folder, or not writable (the file
+        system's reason: read-only, permission denied, ...).
     """
     folder = Path(folder)
     try:
@@ -102,9 +106,11 @@ def temporary_path(path: Path) -> Path:
 def atomic_output(path: str | os.PathLike[str], what: str) -> Iterator[Path]:
     """Yield a temporary path to write; on success it replaces ``path``.
 
-    Raises:
-        OutputError: writing (an ``OSError`` inside the block) or renaming failed; the
-            temporary file is removed and ``path`` is left as it was.
+    Raises
+    ------
+    OutputError
+        writing (an ``OSError`` inside the block) or renaming failed; the
+        temporary file is removed and ``path`` is left as it was.
     """
     path = Path(path)
     temporary = temporary_path(path)

@@ -169,26 +169,41 @@ def make_scenario(
 ) -> Scenario:
     """A scenario from Python objects: what a scenario file says, with the same checks.
 
-    Args:
-        name: the scenario's name (it names the run in results and recordings).
-        vehicle: a bundled model name (``quarter_car``, ``half_car``, ``full_car``) or an
-            MJCF path (a vehicle of your own: `qcar_mj.vehicle.builder.write_model`).
-        overrides: plant parameter overrides (the ``[vehicle]`` keys: ``m_s``, ``k_s1``,
-            ``k_s1_fl``, ``tyre``, ...; `qcar_mj.vehicle.params`).
-        road: one profile for every track, or `Tracks` (flat by default).
-        delay: the actuator delay: one profile for every corner or one per corner (none
-            by default).
-        controller: the scenario's controller: a registered name or ``FILE.py:Class``.
-        delay_estimate: the controllers' ĥ: ``"true"`` (the plant's), ``"none"``, or
-            profiles.
-        nominal: the controllers' nominal model: overrides of the model file's values.
-        controller_options: options per controller name.
-        disturbance: F_l on the sprung mass (none by default).
-        settings: duration, rates, timestep, integrator, limits (`SimSettings`).
-        metrics_window_s: (start, end) of the metrics (s); the whole run by default.
+    Parameters
+    ----------
+    name
+        the scenario's name (it names the run in results and recordings).
+    vehicle
+        a bundled model name (``quarter_car``, ``half_car``, ``full_car``) or an
+        MJCF path (a vehicle of your own: `qcar_mj.vehicle.builder.write_model`).
+    overrides
+        plant parameter overrides (the ``[vehicle]`` keys: ``m_s``, ``k_s1``,
+        ``k_s1_fl``, ``tyre``, ...; `qcar_mj.vehicle.params`).
+    road
+        one profile for every track, or `Tracks` (flat by default).
+    delay
+        the actuator delay: one profile for every corner or one per corner (none
+        by default).
+    controller
+        the scenario's controller: a registered name or ``FILE.py:Class``.
+    delay_estimate
+        the controllers' ĥ: ``"true"`` (the plant's), ``"none"``, or
+        profiles.
+    nominal
+        the controllers' nominal model: overrides of the model file's values.
+    controller_options
+        options per controller name.
+    disturbance
+        F_l on the sprung mass (none by default).
+    settings
+        duration, rates, timestep, integrator, limits (`SimSettings`).
+    metrics_window_s
+        (start, end) of the metrics (s); the whole run by default.
 
-    Raises:
-        InputError: a bad value, naming it (as for a scenario file).
+    Raises
+    ------
+    InputError
+        a bad value, naming it (as for a scenario file).
     """
     model = str(vehicle)
     resolve_model_path(model)
@@ -249,9 +264,11 @@ def bundled_scenarios() -> tuple[str, ...]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A bundled scenario by name (``"paper-1"``) or a TOML file by path.
 
-    Raises:
-        InputError: an unknown name, a file that cannot be read as UTF-8 TOML
-            (`qcar_mj.inputs.files`), or any bad table, key or value (named).
+    Raises
+    ------
+    InputError
+        an unknown name, a file that cannot be read as UTF-8 TOML
+        (`qcar_mj.inputs.files`), or any bad table, key or value (named).
     """
     path = bundled_or_path(name_or_path, ".toml", bundled_dir(), "scenario", bundled_scenarios)
     table, text = read_toml(path, "scenario file")

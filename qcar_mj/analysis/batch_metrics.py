@@ -238,14 +238,20 @@ def accumulate(row: np.ndarray, k: int, t: float, n_total: int, n_corners: int, 
                mats: np.ndarray, vecs: np.ndarray, scratch: np.ndarray) -> None:  # fmt: skip
     """Add sample k (time t) of one run to its accumulator ``row``.
 
-    Args:
-        n_total: the number of samples of a complete run (for the growth windows).
-        corner_values: (C, 6) suspension deflection, tyre deflection, sprung
-            acceleration, applied force, command, tyre deflection rate.
-        dof_values: (D,) chassis accelerations (unused for a quarter car, D = 0).
-        tyre: (C, 3) per corner: the static tyre load W (N,
-            `VehicleParams.static_tyre_loads_N`), k_f (N/m), b_f (N s/m).
-        scratch: at least `FILTER_STATES` + `CORNER_SIGNALS` C + 2 D floats of work space.
+    Parameters
+    ----------
+    n_total
+        the number of samples of a complete run (for the growth windows).
+    corner_values
+        (C, 6) suspension deflection, tyre deflection, sprung
+        acceleration, applied force, command, tyre deflection rate.
+    dof_values
+        (D,) chassis accelerations (unused for a quarter car, D = 0).
+    tyre
+        (C, 3) per corner: the static tyre load W (N,
+        `VehicleParams.static_tyre_loads_N`), k_f (N/m), b_f (N s/m).
+    scratch
+        at least `FILTER_STATES` + `CORNER_SIGNALS` C + 2 D floats of work space.
     """
     sig0 = HEADER_WIDTH
     filt0 = sig0 + SIGNAL_WIDTH * (CORNER_SIGNALS * n_corners + DOF_SIGNALS * n_dofs)
@@ -438,12 +444,18 @@ def metrics_of_trajectory(trajectory, params, window=None) -> tuple[Metrics, flo
     """The accumulated metrics and growth ratio of a recorded `Trajectory` (for checks
     against `compute_metrics` and `qcar_mj.analysis.verdict.growth_ratio`).
 
-    Args:
-        trajectory: a run of the exact driver (uniformly sampled from t = 0).
-        params: the plant's `VehicleParams` (for the tyre load).
-        window: the metrics window, as for `compute_metrics`.
+    Parameters
+    ----------
+    trajectory
+        a run of the exact driver (uniformly sampled from t = 0).
+    params
+        the plant's `VehicleParams` (for the tyre load).
+    window
+        the metrics window, as for `compute_metrics`.
 
-    Returns:
+    Returns
+    -------
+    tuple[Metrics, float]
         The `Metrics` (units `metric_unit`) and the growth ratio (dimensionless).
     """
     corners, dofs = trajectory.corners, trajectory.dofs

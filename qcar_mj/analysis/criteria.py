@@ -58,17 +58,23 @@ def window_samples(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The samples of ``x`` in the clipped window, with interpolated edge values.
 
-    Args:
-        t: sample instants (s), shape (n,), strictly increasing.
-        x: the signal at ``t`` (any unit), shape (n,).
-        t_start_s, t_end_s: the window (s); None means the record's own start or end.
+    Parameters
+    ----------
+    t
+        sample instants (s), shape (n,), strictly increasing.
+    x
+        the signal at ``t`` (any unit), shape (n,).
+    t_start_s, t_end_s
+        the window (s); None means the record's own start or end.
 
     Returns ``(t_w, x_w)``, both shape (m,): m = 0 if the window misses the record,
     m = 1 if it touches it in one instant, else the edges and the samples between them.
 
-    Raises:
-        ValueError: ``t`` not 1-D or not strictly increasing, ``x`` of another shape, or
-            an empty window (``t_start_s >= t_end_s``).
+    Raises
+    ------
+    ValueError
+        ``t`` not 1-D or not strictly increasing, ``x`` of another shape, or
+        an empty window (``t_start_s >= t_end_s``).
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -116,10 +122,14 @@ def ise(
 ) -> float:
     """Integral of squared error, ∫ e² dt over the window (unit of e² times s).
 
-    Args:
-        t: sample instants (s), shape (n,), strictly increasing.
-        e: error signal at ``t``, shape (n,).
-        t_start_s, t_end_s: the window (s); None means the record's own start or end.
+    Parameters
+    ----------
+    t
+        sample instants (s), shape (n,), strictly increasing.
+    e
+        error signal at ``t``, shape (n,).
+    t_start_s, t_end_s
+        the window (s); None means the record's own start or end.
     """
     t_w, e_w = window_samples(t, e, t_start_s, t_end_s)
     return _trapezoid(t_w, e_w**2)

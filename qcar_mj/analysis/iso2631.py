@@ -224,11 +224,16 @@ def weighting_frequency_response(
 ) -> np.ndarray:
     """Complex frequency response H(j 2π f) of `weighting_system` (dimensionless).
 
-    Args:
-        weighting: `W_K`, `W_E` or other constants.
-        frequency_hz: frequencies f (Hz), any shape.
+    Parameters
+    ----------
+    weighting
+        `W_K`, `W_E` or other constants.
+    frequency_hz
+        frequencies f (Hz), any shape.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         Complex array of the shape of ``frequency_hz``.
     """
     system = weighting_system(weighting)
@@ -255,10 +260,14 @@ def weighted_signal(weighting: FrequencyWeighting, t: np.ndarray, x: np.ndarray)
     samples (`scipy.signal.lsim`, first-order hold; non-uniform records resampled, see
     the module docstring). Fewer than two samples give zeros.
 
-    Args:
-        weighting: `W_K`, `W_E` or other constants.
-        t: sample instants (s), shape (n,), strictly increasing.
-        x: the unweighted acceleration at ``t`` (m/s^2 or rad/s^2), shape (n,).
+    Parameters
+    ----------
+    weighting
+        `W_K`, `W_E` or other constants.
+    t
+        sample instants (s), shape (n,), strictly increasing.
+    x
+        the unweighted acceleration at ``t`` (m/s^2 or rad/s^2), shape (n,).
     """
     t = np.asarray(t, dtype=float)
     a = np.asarray(x, dtype=float)
@@ -355,10 +364,13 @@ def combined_weighted_rms(
 ) -> float:
     """sqrt((k_z a_w,z)² + (k_ry a_w,pitch)² + (k_rx a_w,roll)²) (m/s^2).
 
-    Args:
-        heave_m_per_s2: W_k-weighted RMS heave acceleration a_w,z (m/s^2).
-        pitch_rad_per_s2, roll_rad_per_s2: W_e-weighted RMS pitch and roll accelerations
-            (rad/s^2); None for a vehicle without that dof (no term).
+    Parameters
+    ----------
+    heave_m_per_s2
+        W_k-weighted RMS heave acceleration a_w,z (m/s^2).
+    pitch_rad_per_s2, roll_rad_per_s2
+        W_e-weighted RMS pitch and roll accelerations
+        (rad/s^2); None for a vehicle without that dof (no term).
 
     The factors are `COMFORT_K_Z`, `COMFORT_K_RY_M_PER_RAD` (pitch, about y) and
     `COMFORT_K_RX_M_PER_RAD` (roll, about x), ISO 2631-1:1997, 8.2.2 / Table 1, the

@@ -118,16 +118,24 @@ OMEGA_UNITS = ("m/s", "m/s^2", "m/s", "m/s^2")
 class BoundCheck:
     """Condition (14) for one i: k_i > w_i = max |ω_i| over the audited window.
 
-    Attributes:
-        index: i (1..4).
-        gain: k_i (unit: `GAIN_UNITS[i-1]`, the same as ω_i's).
-        max_abs: w_i, the largest |ω_i| seen.
-        time_of_max_s: when it was seen (s).
-        max_abs_between_switches: largest |ω_i| at instants whose α̇ finite difference
-            is not touched by an α switch (equal to max_abs for i = 1, 3); None if
-            there are no such instants.
-        holds: k_i > max_abs.
-        fraction_below: fraction of instants with |ω_i| < k_i.
+    Attributes
+    ----------
+    index
+        i (1..4).
+    gain
+        k_i (unit: `GAIN_UNITS[i-1]`, the same as ω_i's).
+    max_abs
+        w_i, the largest |ω_i| seen.
+    time_of_max_s
+        when it was seen (s).
+    max_abs_between_switches
+        largest |ω_i| at instants whose α̇ finite difference
+        is not touched by an α switch (equal to max_abs for i = 1, 3); None if
+        there are no such instants.
+    holds
+        k_i > max_abs.
+    fraction_below
+        fraction of instants with |ω_i| < k_i.
     """
 
     index: int
@@ -157,11 +165,15 @@ class ReachingBound:
 class StructuralBound:
     """The lower bounds on w_2, w_4 that make (14) infeasible for any gains (module doc).
 
-    Attributes:
-        w2_lower: (m̂_u/m̂_s) k_4 (m/s^2); u2_over_ms_max: measured max |u_2 / m̂_s|.
-        w4_lower: (m̂_s/m̂_u) k_2 (m/s^2); u1_over_mu_max: measured max |u_1 / m̂_u|.
-        contradiction: the chain k_4 > w_4 >= (m̂_s/m̂_u) k_2 > (m̂_s/m̂_u) w_2 >= k_4
-            (always true: the ratio of the two bounds is 1).
+    Attributes
+    ----------
+    w2_lower
+        (m̂_u/m̂_s) k_4 (m/s^2); u2_over_ms_max: measured max |u_2 / m̂_s|.
+    w4_lower
+        (m̂_s/m̂_u) k_2 (m/s^2); u1_over_mu_max: measured max |u_1 / m̂_u|.
+    contradiction
+        the chain k_4 > w_4 >= (m̂_s/m̂_u) k_2 > (m̂_s/m̂_u) w_2 >= k_4
+        (always true: the ratio of the two bounds is 1).
     """
 
     w2_lower: float
@@ -180,22 +192,37 @@ class LyapunovAudit:
 
     Arrays are over the audited window t >= t0 (n instants).
 
-    Attributes:
-        t_s: (n,) instants (s).
-        omega: (n, 4) ω_1 .. ω_4 of eq. (8) (units `OMEGA_UNITS`).
-        omega_effective: (n, 4) the ω that make eq. (10) exact for the controller as built.
-        checks, checks_effective: condition (14) per i, for each set.
-        alpha_switches: (number of α_1 switches, number of α_2 switches) in the window.
-        omega_terms: largest |term| of eq. (8)'s ω_2 and ω_4, by term (for the report).
-        z0: (4,) z_1 .. z_4 at t0.
-        t0_s: start of the window (s).
-        V: (n,) recorded V.
-        v_threshold: the threshold of the settling time.
-        settle_time_s: first instant after which V stays below the threshold (s,
-            absolute), or None if V ends above it.
-        v_nonincreasing_fraction: fraction of periods with V_{k+1} <= V_k.
-        reaching_bound, reaching_bound_effective: T_r of eq. (22) for each set.
-        settings: the controller settings audited; delay, delay_estimate: the profiles.
+    Attributes
+    ----------
+    t_s
+        (n,) instants (s).
+    omega
+        (n, 4) ω_1 .. ω_4 of eq. (8) (units `OMEGA_UNITS`).
+    omega_effective
+        (n, 4) the ω that make eq. (10) exact for the controller as built.
+    checks, checks_effective
+        condition (14) per i, for each set.
+    alpha_switches
+        (number of α_1 switches, number of α_2 switches) in the window.
+    omega_terms
+        largest |term| of eq. (8)'s ω_2 and ω_4, by term (for the report).
+    z0
+        (4,) z_1 .. z_4 at t0.
+    t0_s
+        start of the window (s).
+    V
+        (n,) recorded V.
+    v_threshold
+        the threshold of the settling time.
+    settle_time_s
+        first instant after which V stays below the threshold (s,
+        absolute), or None if V ends above it.
+    v_nonincreasing_fraction
+        fraction of periods with V_{k+1} <= V_k.
+    reaching_bound, reaching_bound_effective
+        T_r of eq. (22) for each set.
+    settings
+        the controller settings audited; delay, delay_estimate: the profiles.
     """
 
     t_s: np.ndarray
@@ -461,22 +488,33 @@ def audit(
 ) -> LyapunovAudit:
     """Evaluate eq. (8) and (14)-(22) on a sliding-mode run (module docstring).
 
-    Args:
-        trajectory: a run of the sliding-mode controller (its internals recorded).
-        plant_params: the TRUE plant parameters (``vehicle.params``). For a vehicle with
-            several corners the audited corner is read as a quarter car with its static
-            share of the sprung mass, which is exact only at dynamic index 1.
-        controller: the controller (or its settings) that produced the run.
-        delay: the true actuator delay; None rebuilds it from the trajectory metadata.
-        delay_estimate: the controller's ĥ; None takes the controller's, or ``delay``
-            if only settings are given.
-        v_threshold: V level for the measured settling time.
-        t0_s: start of the audited window (s); None for the first instant. z(t0) is
-            the z(0) of eq. (22).
-        corner: which corner (index) to audit.
+    Parameters
+    ----------
+    trajectory
+        a run of the sliding-mode controller (its internals recorded).
+    plant_params
+        the TRUE plant parameters (``vehicle.params``). For a vehicle with
+        several corners the audited corner is read as a quarter car with its static
+        share of the sprung mass, which is exact only at dynamic index 1.
+    controller
+        the controller (or its settings) that produced the run.
+    delay
+        the true actuator delay; None rebuilds it from the trajectory metadata.
+    delay_estimate
+        the controller's ĥ; None takes the controller's, or ``delay``
+        if only settings are given.
+    v_threshold
+        V level for the measured settling time.
+    t0_s
+        start of the audited window (s); None for the first instant. z(t0) is
+        the z(0) of eq. (22).
+    corner
+        which corner (index) to audit.
 
-    Raises:
-        ValueError: missing internals, an empty window, no way to get the delay.
+    Raises
+    ------
+    ValueError
+        missing internals, an empty window, no way to get the delay.
     """
     missing = [name for name in REQUIRED_INTERNALS if name not in trajectory.internals]
     if missing:

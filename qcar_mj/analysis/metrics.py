@@ -188,8 +188,10 @@ def metric_keys(corners: Sequence[str], dofs: Sequence[str] = ("heave",)) -> tup
 def metric_unit(key: str) -> str:
     """The unit of a metric key, with or without a corner suffix (``max_control_rr``: N).
 
-    Raises:
-        ValueError: not a metric key.
+    Raises
+    ------
+    ValueError
+        not a metric key.
     """
     if key in METRIC_UNITS:
         return METRIC_UNITS[key]
@@ -263,20 +265,27 @@ def tyre_load_ratio(trajectory: Trajectory, params: Any = None) -> np.ndarray:
     quarter car). A value above 1 means a real
     wheel would lift off (the model's linear tyre holds it in tension instead).
 
-    Args:
-        trajectory: the run.
-        params: the *plant's* parameters: a `VehicleParams` with the trajectory's
-            corners; for one corner also a `QuarterCarParams` or a mapping with ``m_s``,
-            ``m_u``, ``k_f``, ``b_f``; or a sequence of those, one per corner, each
-            ``m_s`` the corner's static sprung share. None reads
-            ``trajectory.metadata["params"]`` (one corner only).
+    Parameters
+    ----------
+    trajectory
+        the run.
+    params
+        the *plant's* parameters: a `VehicleParams` with the trajectory's
+        corners; for one corner also a `QuarterCarParams` or a mapping with ``m_s``,
+        ``m_u``, ``k_f``, ``b_f``; or a sequence of those, one per corner, each
+        ``m_s`` the corner's static sprung share. None reads
+        ``trajectory.metadata["params"]`` (one corner only).
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
         Shape (n, C), dimensionless, corners in the trajectory's order.
 
-    Raises:
-        InputError: no parameters given or found, one of the four missing, or parameters
-            that do not fit the trajectory's corners.
+    Raises
+    ------
+    InputError
+        no parameters given or found, one of the four missing, or parameters
+        that do not fit the trajectory's corners.
     """
     out = np.empty_like(trajectory.zu)
     for i, p in enumerate(_tyre_parameters(trajectory, params)):
@@ -315,9 +324,12 @@ class Metrics:
     A metric reads as an attribute (``metrics.rms_control``, ``metrics.ise_suspension_fl``)
     or by key (``metrics["rms_weighted_acc"]``); `as_dict` gives them all in order.
 
-    Attributes:
-        values: (key, value) pairs, in order; a mapping is accepted and converted.
-        corners, dofs: the vehicle's corners and chassis dofs.
+    Attributes
+    ----------
+    values
+        (key, value) pairs, in order; a mapping is accepted and converted.
+    corners, dofs
+        the vehicle's corners and chassis dofs.
     """
 
     values: tuple[tuple[str, float], ...]
@@ -362,8 +374,10 @@ class Metrics:
     def replace(self, **changes: float) -> Metrics:
         """A copy with the metrics ``changes`` (by key) set, in the same order.
 
-        Raises:
-            KeyError: a key this `Metrics` does not have.
+        Raises
+        ------
+        KeyError
+            a key this `Metrics` does not have.
         """
         unknown = [key for key in changes if key not in self._by_key]
         if unknown:
@@ -451,18 +465,26 @@ def compute_metrics(
     """All metrics of ``trajectory`` over ``window``: per corner, and of the chassis for
     a vehicle with more than one corner (keys `metric_keys`, units `metric_unit`).
 
-    Args:
-        trajectory: the run; a partial one (``status`` not ``"completed"``) is measured
-            over the instants it has.
-        params: the plant's parameters for the tyre load (see `tyre_load_ratio`); None
-            reads ``trajectory.metadata["params"]`` (one corner only).
-        window: ``(t_start_s, t_end_s)`` (s), either None for the record's own end;
-            None for the whole run. Clipped to the record.
-        time_origin_s: origin of the weight t in ITSE and ITAE (s).
+    Parameters
+    ----------
+    trajectory
+        the run; a partial one (``status`` not ``"completed"``) is measured
+        over the instants it has.
+    params
+        the plant's parameters for the tyre load (see `tyre_load_ratio`); None
+        reads ``trajectory.metadata["params"]`` (one corner only).
+    window
+        ``(t_start_s, t_end_s)`` (s), either None for the record's own end;
+        None for the whole run. Clipped to the record.
+    time_origin_s
+        origin of the weight t in ITSE and ITAE (s).
 
-    Raises:
-        InputError: no or unfitting plant parameters (see `tyre_load_ratio`).
-        ValueError: an empty window (t_start_s >= t_end_s).
+    Raises
+    ------
+    InputError
+        no or unfitting plant parameters (see `tyre_load_ratio`).
+    ValueError
+        an empty window (t_start_s >= t_end_s).
     """
     t_start_s, t_end_s = (None, None) if window is None else window
     span = {"t_start_s": t_start_s, "t_end_s": t_end_s}
@@ -488,17 +510,24 @@ def compute_metrics(
 def format_metrics_table(rows: Mapping[str, Metrics], keys: Sequence[str] | None = None) -> str:
     """A Markdown table: one row per run (the mapping's keys), one column per metric.
 
-    Args:
-        rows: label -> `Metrics`, in the order to print.
-        keys: metric keys to show, in order; None shows every key of the rows (in
-            `Metrics.as_dict` order, first row first). A row without a key shows "–".
+    Parameters
+    ----------
+    rows
+        label -> `Metrics`, in the order to print.
+    keys
+        metric keys to show, in order; None shows every key of the rows (in
+        `Metrics.as_dict` order, first row first). A row without a key shows "–".
 
-    Returns:
+    Returns
+    -------
+    str
         The table, header with units (`metric_unit`), values to 4 significant figures,
         ending in a newline.
 
-    Raises:
-        ValueError: a key no row has.
+    Raises
+    ------
+    ValueError
+        a key no row has.
     """
     tables = [metrics.as_dict() for metrics in rows.values()]
     known = list(dict.fromkeys(key for values in tables for key in values))

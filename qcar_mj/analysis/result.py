@@ -31,27 +31,42 @@ def max_travel_m(metrics: Metrics) -> float:
 class RunResult:
     """What one run gave (SI units).
 
-    Attributes:
-        scenario: the scenario's name.
-        controller: the controller's name.
-        metrics: over the scenario's metrics window, clipped to what the run reached
-            (keys and units: `qcar_mj.analysis.metrics`; `metrics_units`).
-        verdict: how the run ended (`qcar_mj.analysis.verdict`).
-        status: ``"completed"`` or the message of what stopped the run.
-        samples: control instants recorded.
-        growth_ratio: late over earlier peak deflection of the worst corner (1; inf if
-            the run diverged).
-        max_travel_m: the largest suspension travel of any corner over the metrics
-            window (m).
-        diverged_at_s, diverged_quantity: when (s) and on which quantity (``zs``,
-            ``zu_dot_fl``, ``u_rr``, ...) the run diverged; None otherwise.
-        trajectory: the run at every control instant (exact runs; None for batch runs,
-            which keep their metrics only).
-        plant_params, nominal_params: the plant's and the controller's parameters (exact
-            runs).
-        controller_settings: the controller's `describe()` (exact runs).
-        controller_object: the controller as it ran (exact runs).
-        scenario_spec: the `qcar_mj.scenarios.Scenario` run (exact runs).
+    Attributes
+    ----------
+    scenario
+        the scenario's name.
+    controller
+        the controller's name.
+    metrics
+        over the scenario's metrics window, clipped to what the run reached
+        (keys and units: `qcar_mj.analysis.metrics`; `metrics_units`).
+    verdict
+        how the run ended (`qcar_mj.analysis.verdict`).
+    status
+        ``"completed"`` or the message of what stopped the run.
+    samples
+        control instants recorded.
+    growth_ratio
+        late over earlier peak deflection of the worst corner (1; inf if
+        the run diverged).
+    max_travel_m
+        the largest suspension travel of any corner over the metrics
+        window (m).
+    diverged_at_s, diverged_quantity
+        when (s) and on which quantity (``zs``,
+        ``zu_dot_fl``, ``u_rr``, ...) the run diverged; None otherwise.
+    trajectory
+        the run at every control instant (exact runs; None for batch runs,
+        which keep their metrics only).
+    plant_params, nominal_params
+        the plant's and the controller's parameters (exact
+        runs).
+    controller_settings
+        the controller's `describe()` (exact runs).
+    controller_object
+        the controller as it ran (exact runs).
+    scenario_spec
+        the `qcar_mj.scenarios.Scenario` run (exact runs).
     """
 
     scenario: str
@@ -165,8 +180,10 @@ class RunResult:
         """The trajectory as a DataFrame, one row per control instant
         (`qcar_mj.analysis.trajectory.Trajectory.to_pandas`).
 
-        Raises:
-            ValueError: a batch run, which keeps no trajectory.
+        Raises
+        ------
+        ValueError
+            a batch run, which keeps no trajectory.
         """
         if self.trajectory is None:
             raise ValueError(f"run {self.scenario}/{self.controller}: a batch run keeps no "

@@ -61,22 +61,32 @@ _CHASSIS_SUFFIXES = ("", "_dot", "_ddot")
 class Trajectory:
     """A run sampled at the control instants t_k = k T_c (SI).
 
-    Attributes:
-        t: (n,) instants (s).
-        zs ... disturbance: (n, C) per corner (`CORNER_ARRAYS`); (n,) is accepted for a
-            single corner. States, road and
-            accelerations are those at t_k; ``u`` is the controller output computed at
-            t_k and ``u_applied`` the actuator force just after t_k, u(t_k - h(t_k))
-            (right limit).
-        corners: the corner names, C of them; dofs: the chassis dofs, D of them (by
-            default one corner ``fl`` and heave: a quarter car).
-        q, q_dot, q_ddot: (n, D) chassis coordinates and their derivatives; a quarter
-            car's default to z_s and its derivatives.
-        internals: name -> (n, C) controller signals.
-        status: ``"completed"`` or what stopped the run early (the arrays then end at
-            the last good instant).
-        metadata: the run's provenance, known before it starts; diagnostics: what the
-            driver counted while stepping (e.g. ``damper_kinks_located``).
+    Attributes
+    ----------
+    t
+        (n,) instants (s).
+    zs, ..., disturbance
+        (n, C) per corner (`CORNER_ARRAYS`); (n,) is accepted for a
+        single corner. States, road and
+        accelerations are those at t_k; ``u`` is the controller output computed at
+        t_k and ``u_applied`` the actuator force just after t_k, u(t_k - h(t_k))
+        (right limit).
+    corners
+        the corner names, C of them (by default one corner ``fl``: a quarter car).
+    dofs
+        the chassis dofs, D of them (by default heave).
+    q, q_dot, q_ddot
+        (n, D) chassis coordinates and their derivatives; a quarter
+        car's default to z_s and its derivatives.
+    internals
+        name -> (n, C) controller signals.
+    status
+        ``"completed"`` or what stopped the run early (the arrays then end at
+        the last good instant).
+    metadata
+        the run's provenance, known before it starts.
+    diagnostics
+        what the driver counted while stepping (e.g. ``damper_kinks_located``).
     """
 
     t: np.ndarray
@@ -249,9 +259,12 @@ class Trajectory:
         """Write a ``.npz`` file (arrays as above plus ``metadata_json``), atomically:
         under a temporary name, renamed when complete (`qcar_mj.outputs`).
 
-        Raises:
-            InputError: the name does not end in ``.npz``.
-            OutputError: the file could not be written (it is then left as it was).
+        Raises
+        ------
+        InputError
+            the name does not end in ``.npz``.
+        OutputError
+            the file could not be written (it is then left as it was).
         """
         path = Path(path)
         if path.suffix != ".npz":

@@ -78,11 +78,14 @@ MIN_GROWTH_SAMPLES = 10
 class Verdict:
     """How a run ended.
 
-    Attributes:
-        word: one of `VERDICTS`.
-        figure: the number behind it, in words with its unit (e.g. ``late/earlier peak
-            deflection ratio 1.68``, ``travel 0.562 m > 0.5 m``, or the divergence
-            message).
+    Attributes
+    ----------
+    word
+        one of `VERDICTS`.
+    figure
+        the number behind it, in words with its unit (e.g. ``late/earlier peak
+        deflection ratio 1.68``, ``travel 0.562 m > 0.5 m``, or the divergence
+        message).
     """
 
     word: str
@@ -108,11 +111,16 @@ class Verdict:
 def growth_ratio(deflection_m: np.ndarray, diverged: bool = False) -> float:
     """Late over earlier peak deflection of the worst corner (module docstring).
 
-    Args:
-        deflection_m: (n,) or (n, C) suspension deflection z_s - z_u (m) over the run.
-        diverged: the run stopped at a divergence (the ratio is then inf).
+    Parameters
+    ----------
+    deflection_m
+        (n,) or (n, C) suspension deflection z_s - z_u (m) over the run.
+    diverged
+        the run stopped at a divergence (the ratio is then inf).
 
-    Returns:
+    Returns
+    -------
+    float
         The ratio (1), inf for a diverged run or one of fewer than `MIN_GROWTH_SAMPLES`
         samples, 0 for a run at rest.
     """
@@ -136,14 +144,20 @@ def judge(
 ) -> Verdict:
     """The verdict of a run (module docstring).
 
-    Args:
-        status: ``"completed"`` or the message of what stopped the run (the figure of a
-            diverged or stopped verdict).
-        diverged: the run stopped at a divergence.
-        stopped: the run stopped before its end for another reason.
-        growth_ratio: late/earlier peak deflection ratio (`growth_ratio`).
-        max_travel_m: the largest suspension travel of any corner over the metrics
-            window (m).
+    Parameters
+    ----------
+    status
+        ``"completed"`` or the message of what stopped the run (the figure of a
+        diverged or stopped verdict).
+    diverged
+        the run stopped at a divergence.
+    stopped
+        the run stopped before its end for another reason.
+    growth_ratio
+        late/earlier peak deflection ratio (`growth_ratio`).
+    max_travel_m
+        the largest suspension travel of any corner over the metrics
+        window (m).
     """
     if stopped:
         return Verdict(STOPPED, status)

@@ -65,14 +65,19 @@ class CommandHistory(Protocol):
 class Controller(Protocol):
     """One control law for a vehicle.
 
-    Attributes:
-        name: short identifier (``"passive"``, ``"smc"``, ``"hinf"``, ...).
-        internal_names: names of the internal signals the law exposes each instant
-            (e.g. sliding variables), each one value per corner; empty if none.
-        internal_units: their units, in the same order (optional: a law without it has
-            its internals recorded without units).
-        history_needed_s: how far back (s) the law reads its own output through the
-            `CommandHistory` (optional, default 0): the delay queues keep at least that.
+    Attributes
+    ----------
+    name
+        short identifier (``"passive"``, ``"smc"``, ``"hinf"``, ...).
+    internal_names
+        names of the internal signals the law exposes each instant
+        (e.g. sliding variables), each one value per corner; empty if none.
+    internal_units
+        their units, in the same order (optional: a law without it has
+        its internals recorded without units).
+    history_needed_s
+        how far back (s) the law reads its own output through the
+        `CommandHistory` (optional, default 0): the delay queues keep at least that.
     """
 
     name: str

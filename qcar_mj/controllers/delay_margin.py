@@ -71,15 +71,21 @@ STABILITY_TOL_PER_S = 1e-9
 class DelayMargin:
     """The largest constant input delay the linear closed loop tolerates.
 
-    Attributes:
-        delay_s: τ_max (s); ``math.inf`` without gain crossover; 0 if the loop is
-            unstable without delay.
-        crossovers_rad_s: gain crossover frequencies ω_c (rad/s), ascending: where
-            |L(jω)| = 1, or with several inputs an eigenvalue λ of L(jω) has |λ| = 1.
-        phase_margins_rad: the phase margin arg λ + π at each crossover (rad, in
-            (-π, π]); the delay that puts a root at jω_c is (margin mod 2π) / ω_c.
-        critical_rad_s: the crossover that sets τ_max (rad/s), or None.
-        stable_without_delay: whether A + B K is Hurwitz.
+    Attributes
+    ----------
+    delay_s
+        τ_max (s); ``math.inf`` without gain crossover; 0 if the loop is
+        unstable without delay.
+    crossovers_rad_s
+        gain crossover frequencies ω_c (rad/s), ascending: where
+        |L(jω)| = 1, or with several inputs an eigenvalue λ of L(jω) has |λ| = 1.
+    phase_margins_rad
+        the phase margin arg λ + π at each crossover (rad, in
+        (-π, π]); the delay that puts a root at jω_c is (margin mod 2π) / ω_c.
+    critical_rad_s
+        the crossover that sets τ_max (rad/s), or None.
+    stable_without_delay
+        whether A + B K is Hurwitz.
     """
 
     delay_s: float

@@ -42,18 +42,26 @@ class Option:
 class ControllerEntry:
     """A controller as the registry knows it.
 
-    Attributes:
-        name: the name scenario files and ``--controller`` use.
-        description: one line: what the law is.
-        cls: the controller class (`qcar_mj.controllers.base.Controller` protocol).
-        options: the options a ``[controller.options.<name>]`` table may give.
-        build: (nominal, delay estimate(s), options) -> the controller; checks the options
-            and raises `InputError` naming a bad one.
-        law: (controller, n corners, n dofs) -> its compiled law, or None where it has none
-            (this controller as built cannot run on the compiled law: e.g. an SMC with a
-            reference signal in Python).
-        no_law_reason: why the class has no compiled law at all (``law`` is then None):
-            it runs in the single-run driver through Python, and sweeps refuse it.
+    Attributes
+    ----------
+    name
+        the name scenario files and ``--controller`` use.
+    description
+        one line: what the law is.
+    cls
+        the controller class (`qcar_mj.controllers.base.Controller` protocol).
+    options
+        the options a ``[controller.options.<name>]`` table may give.
+    build
+        (nominal, delay estimate(s), options) -> the controller; checks the options
+        and raises `InputError` naming a bad one.
+    law
+        (controller, n corners, n dofs) -> its compiled law, or None where it has none
+        (this controller as built cannot run on the compiled law: e.g. an SMC with a
+        reference signal in Python).
+    no_law_reason
+        why the class has no compiled law at all (``law`` is then None):
+        it runs in the single-run driver through Python, and sweeps refuse it.
     """
 
     name: str

@@ -138,20 +138,32 @@ class RiccatiSolution:
 class HInfinityDesign:
     """Result of the γ-iteration (gains in N per unit of each state, module docstring).
 
-    Attributes:
-        K: (C, n) state-feedback gain, u = K x, units `LinearVehicle.gain_units`.
-        gamma_optimal: infimum of admissible γ from the bisection (s/m: e is
-            dimensionless, w in m/s).
-        gamma_design: the γ the Riccati equation was solved at.
-        gamma_achieved: closed-loop H∞ norm from ż_r to e with this K (<= gamma_design).
-        X: (n, n) Riccati solution at gamma_design.
-        closed_loop_poles: (n,) eigenvalues of A + B_u K (1/s).
-        delay_margin: the largest constant delay, the same on every actuator, the linear
-            loop tolerates.
-        limits: the limits as given.
-        scales: the output normalisation used (with the force scales if any).
-        control_effort_output: why the u_i / F_i outputs are in e, or that they are not.
-        model: the linear model designed on (its ``params``: the linearised nominal).
+    Attributes
+    ----------
+    K
+        (C, n) state-feedback gain, u = K x, units `LinearVehicle.gain_units`.
+    gamma_optimal
+        infimum of admissible γ from the bisection (s/m: e is
+        dimensionless, w in m/s).
+    gamma_design
+        the γ the Riccati equation was solved at.
+    gamma_achieved
+        closed-loop H∞ norm from ż_r to e with this K (<= gamma_design).
+    X
+        (n, n) Riccati solution at gamma_design.
+    closed_loop_poles
+        (n,) eigenvalues of A + B_u K (1/s).
+    delay_margin
+        the largest constant delay, the same on every actuator, the linear
+        loop tolerates.
+    limits
+        the limits as given.
+    scales
+        the output normalisation used (with the force scales if any).
+    control_effort_output
+        why the u_i / F_i outputs are in e, or that they are not.
+    model
+        the linear model designed on (its ``params``: the linearised nominal).
     """
 
     K: np.ndarray

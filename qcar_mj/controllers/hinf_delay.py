@@ -122,13 +122,20 @@ MAX_PADE_ORDER = 6
 class PadeAugmentedPlant:
     """The design plant with the Padé delay model (module docstring, step 2).
 
-    Attributes:
-        A, B_u, B_w: (n + C N, ·) augmented state, command and road-velocity matrices.
-        C_e, D_e: performance outputs on the augmented state and the command.
-        A_p, B_p, C_p, D_p: the one-corner Padé model of the delay ``h_max_s``, (N, N),
-            (N, 1), (1, N), (1, 1): `pade_delay`'s realisation with ξ scaled by
-            1 / t, t = |B_p| / |B_u[:, 0]| (the same transfer function; `augmented_plant`).
-        h_max_s: the modelled delay (s); order: N.
+    Attributes
+    ----------
+    A, B_u, B_w
+        (n + C N, ·) augmented state, command and road-velocity matrices.
+    C_e, D_e
+        performance outputs on the augmented state and the command.
+    A_p, B_p, C_p, D_p
+        the one-corner Padé model of the delay ``h_max_s``, (N, N),
+        (N, 1), (1, N), (1, 1): `pade_delay`'s realisation with ξ scaled by
+        1 / t, t = |B_p| / |B_u[:, 0]| (the same transfer function; `augmented_plant`).
+    h_max_s
+        the modelled delay (s).
+    order
+        N.
     """
 
     A: np.ndarray
@@ -172,20 +179,34 @@ def augmented_plant(
 class DelayAwareHInfinityDesign:
     """The delay-aware H∞ design (module docstring); forces in N, SI throughout.
 
-    Attributes:
-        K_x: (C, n) gain on the plant state x (units `LinearVehicle.gain_units`).
-        K_xi: (C, C N) gain on the Padé states (N per N s^0: ξ has the units of a force
-            times the realisation's scaling; zeros (C, 0) with h_max = 0).
-        h_max_s: the delay designed for (s); pade_order: N (0 with h_max = 0).
-        gamma_optimal, gamma_design: γ_opt and the design γ on the augmented model
-            (s/m; e dimensionless, w in m/s); with h_max = 0 those of `hinf`.
-        gamma_achieved: closed-loop H∞ norm from ż_r to e on the augmented (Padé) model.
-        gamma_optimal_delay_free: γ_opt of the delay-free problem (the same outputs).
-        closed_loop_poles: eigenvalues of the augmented closed loop (1/s).
-        controller: the implementable dynamic state feedback x -> u.
-        delay_margin: of ``controller`` on the nominal linear plant with a true delay.
-        limits, scales, control_effort_output, model: as in `hinf.HInfinityDesign`.
-        plant: the augmented design plant (None with h_max = 0).
+    Attributes
+    ----------
+    K_x
+        (C, n) gain on the plant state x (units `LinearVehicle.gain_units`).
+    K_xi
+        (C, C N) gain on the Padé states (N per N s^0: ξ has the units of a force
+        times the realisation's scaling; zeros (C, 0) with h_max = 0).
+    h_max_s
+        the delay designed for (s).
+    pade_order
+        N (0 with h_max = 0).
+    gamma_optimal, gamma_design
+        γ_opt and the design γ on the augmented model
+        (s/m; e dimensionless, w in m/s); with h_max = 0 those of `hinf`.
+    gamma_achieved
+        closed-loop H∞ norm from ż_r to e on the augmented (Padé) model.
+    gamma_optimal_delay_free
+        γ_opt of the delay-free problem (the same outputs).
+    closed_loop_poles
+        eigenvalues of the augmented closed loop (1/s).
+    controller
+        the implementable dynamic state feedback x -> u.
+    delay_margin
+        of ``controller`` on the nominal linear plant with a true delay.
+    limits, scales, control_effort_output, model
+        as in `hinf.HInfinityDesign`.
+    plant
+        the augmented design plant (None with h_max = 0).
     """
 
     K_x: np.ndarray
@@ -260,9 +281,11 @@ def design_hinf_delay(
     """The delay-aware H∞ design for an input delay ``h_max_s`` (s) on every actuator
     (module docstring). ``h_max_s = 0`` gives the delay-free `hinf.design_hinf` design.
 
-    Raises:
-        ValueError: h_max_s < 0 or not finite, suboptimality <= 1, pade_order not an
-            integer in 1..`MAX_PADE_ORDER`.
+    Raises
+    ------
+    ValueError
+        h_max_s < 0 or not finite, suboptimality <= 1, pade_order not an
+        integer in 1..`MAX_PADE_ORDER`.
     """
     if not (isinstance(h_max_s, int | float) and math.isfinite(h_max_s) and h_max_s >= 0.0):
         raise ValueError(f"h_max_s must be a finite delay >= 0 s, got {h_max_s!r}")

@@ -45,16 +45,25 @@ ISSUE_PLANT_M_S_KG = (600.0, 650.0, 700.0)
 class HInfMarginCase:
     """One design's delay margin on one plant (SI).
 
-    Attributes:
-        suboptimality: design γ / γ_opt.
-        design_b_f_N_s_per_m: tyre damping in the design model (N s/m).
-        plant_m_s_kg: sprung mass of the plant the margin is computed on (kg).
-        h_max_s: the delay the design models (s); 0 for the delay-free ``hinf``.
-        gamma_optimal, gamma_design: of the design (s/m).
-        delay_margin_s: τ_max on the plant (s; ``math.inf`` without crossover, 0 if
-            unstable without delay).
-        critical_rad_s: the crossover that sets it (rad/s), or None.
-        stable_without_delay: whether the undelayed linear loop on the plant is stable.
+    Attributes
+    ----------
+    suboptimality
+        design γ / γ_opt.
+    design_b_f_N_s_per_m
+        tyre damping in the design model (N s/m).
+    plant_m_s_kg
+        sprung mass of the plant the margin is computed on (kg).
+    h_max_s
+        the delay the design models (s); 0 for the delay-free ``hinf``.
+    gamma_optimal, gamma_design
+        of the design (s/m).
+    delay_margin_s
+        τ_max on the plant (s; ``math.inf`` without crossover, 0 if
+        unstable without delay).
+    critical_rad_s
+        the crossover that sets it (rad/s), or None.
+    stable_without_delay
+        whether the undelayed linear loop on the plant is stable.
     """
 
     suboptimality: float

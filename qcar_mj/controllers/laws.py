@@ -58,13 +58,20 @@ N_SMC_INTERNALS = 10
 class LawParams:
     """One vehicle's compiled law.
 
-    Attributes:
-        kind: a ``LAW_*`` code.
-        corner: (C, `LAW_FLOAT_WIDTH`) per-corner parameters.
-        gain: (C, n) the state-feedback gain K (zeros (C, 0) for the other laws).
-        j_pinv: (D, C) J⁺ of the feedback state (zeros (0, C) for the other laws).
-        estimates: the SMC's delay estimates ĥ, one profile per corner (None otherwise).
-        name: the controller's name.
+    Attributes
+    ----------
+    kind
+        a ``LAW_*`` code.
+    corner
+        (C, `LAW_FLOAT_WIDTH`) per-corner parameters.
+    gain
+        (C, n) the state-feedback gain K (zeros (C, 0) for the other laws).
+    j_pinv
+        (D, C) J⁺ of the feedback state (zeros (0, C) for the other laws).
+    estimates
+        the SMC's delay estimates ĥ, one profile per corner (None otherwise).
+    name
+        the controller's name.
     """
 
     kind: int

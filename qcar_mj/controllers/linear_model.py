@@ -144,16 +144,26 @@ _RATE_UNITS = {"m": "m/s", "rad": "rad/s"}
 class LinearVehicle:
     """ẋ = A x + B_u u + B_w w,  y = C x + D u  (state and outputs: module docstring).
 
-    Attributes:
-        A: (n, n) state matrix (1/s, 1/s^2 blocks), n = 2 (D + C).
-        B_u: (n, C) force inputs (m/s^2 per N and rad/s^2 per N in the velocity rows).
-        B_w: (n, C) road-velocity inputs (dimensionless and 1/s blocks).
-        C: (3 C, n) outputs [z̈_s, d, z_u - z_r], each per corner.
-        D: (3 C, C) feedthrough of u to the outputs (only z̈_s: J M_q⁻¹ Jᵀ, 1/kg).
-        J: (C, D) lever arms (m/m, m/rad).
-        J_pinv: (D, C) their least-squares inverse (JᵀJ)⁻¹Jᵀ.
-        P: (C, C) I - J J⁺, the projector on the warp the chassis cannot follow.
-        params: the linearised vehicle the matrices were built from.
+    Attributes
+    ----------
+    A
+        (n, n) state matrix (1/s, 1/s^2 blocks), n = 2 (D + C).
+    B_u
+        (n, C) force inputs (m/s^2 per N and rad/s^2 per N in the velocity rows).
+    B_w
+        (n, C) road-velocity inputs (dimensionless and 1/s blocks).
+    C
+        (3 C, n) outputs [z̈_s, d, z_u - z_r], each per corner.
+    D
+        (3 C, C) feedthrough of u to the outputs (only z̈_s: J M_q⁻¹ Jᵀ, 1/kg).
+    J
+        (C, D) lever arms (m/m, m/rad).
+    J_pinv
+        (D, C) their least-squares inverse (JᵀJ)⁻¹Jᵀ.
+    P
+        (C, C) I - J J⁺, the projector on the warp the chassis cannot follow.
+    params
+        the linearised vehicle the matrices were built from.
     """
 
     A: np.ndarray
@@ -327,18 +337,23 @@ def state_from_measurement(measurement: Measurement, J_pinv: np.ndarray) -> np.n
 class DesignLimits:
     """Limits that normalise the design outputs (Bryson's rule), SI.
 
-    Attributes:
-        acceleration_m_per_s2: sprung acceleration at which the ride is "extremely
-            uncomfortable" (ISO 2631-1), at every strut.
-        travel_m: suspension stroke limit on |z_s - z_u|, at every corner.
-        tyre_deflection_m: tyre deflection at which the dynamic tyre load equals the
-            static load and the wheel leaves the road; None derives it per corner,
-            (static sprung share + m_u) g / k_f (for a quarter car (m_s + m_u) g / k_f).
-        force_N: actuator force scale of an explicit control-effort output, the same at
-            every corner; None for the default: none for ``hinf`` unless it needs one
-            (z̈_s already contains u), each corner's static sprung load
-            (`static_sprung_loads_N`: a force that can carry the corner's sprung weight)
-            for ``lqr`` and for a ``hinf`` that needs one.
+    Attributes
+    ----------
+    acceleration_m_per_s2
+        sprung acceleration at which the ride is "extremely
+        uncomfortable" (ISO 2631-1), at every strut.
+    travel_m
+        suspension stroke limit on |z_s - z_u|, at every corner.
+    tyre_deflection_m
+        tyre deflection at which the dynamic tyre load equals the
+        static load and the wheel leaves the road; None derives it per corner,
+        (static sprung share + m_u) g / k_f (for a quarter car (m_s + m_u) g / k_f).
+    force_N
+        actuator force scale of an explicit control-effort output, the same at
+        every corner; None for the default: none for ``hinf`` unless it needs one
+        (z̈_s already contains u), each corner's static sprung load
+        (`static_sprung_loads_N`: a force that can carry the corner's sprung weight)
+        for ``lqr`` and for a ``hinf`` that needs one.
     """
 
     acceleration_m_per_s2: float = ISO2631_EXTREMELY_UNCOMFORTABLE_M_PER_S2
@@ -389,10 +404,14 @@ def static_sprung_load_N(params: QuarterCarParams | VehicleParams) -> float:
 class OutputScales:
     """The limit each normalised output is divided by, per corner (SI).
 
-    Attributes:
-        corner_names: the corners, in order.
-        acceleration_m_per_s2, travel_m, tyre_deflection_m: (C,) each.
-        force_N: (C,) force scales of the control-effort outputs, or None for none.
+    Attributes
+    ----------
+    corner_names
+        the corners, in order.
+    acceleration_m_per_s2, travel_m, tyre_deflection_m
+        (C,) each.
+    force_N
+        (C,) force scales of the control-effort outputs, or None for none.
     """
 
     corner_names: tuple[str, ...]

@@ -58,16 +58,25 @@ __all__ = [
 class LQRDesign:
     """Result of the LQR design.
 
-    Attributes:
-        K: (C, n) gain, u = K x (units `LinearVehicle.gain_units`).
-        X: (n, n) Riccati solution.
-        Q, N, R: the cost matrices, shapes (n, n), (n, C), (C, C).
-        closed_loop_poles: (n,) eigenvalues of A + B_u K (1/s).
-        delay_margin: the largest constant delay, the same on every actuator, the linear
-            loop tolerates.
-        limits: the limits as given.
-        scales: the output normalisation used (force scales filled in).
-        model: the linear model designed on (its ``params``: the linearised nominal).
+    Attributes
+    ----------
+    K
+        (C, n) gain, u = K x (units `LinearVehicle.gain_units`).
+    X
+        (n, n) Riccati solution.
+    Q, N, R
+        the cost matrices, shapes (n, n), (n, C), (C, C).
+    closed_loop_poles
+        (n,) eigenvalues of A + B_u K (1/s).
+    delay_margin
+        the largest constant delay, the same on every actuator, the linear
+        loop tolerates.
+    limits
+        the limits as given.
+    scales
+        the output normalisation used (force scales filled in).
+    model
+        the linear model designed on (its ``params``: the linearised nominal).
     """
 
     K: np.ndarray

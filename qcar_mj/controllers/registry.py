@@ -75,8 +75,10 @@ def entries() -> tuple[ControllerEntry, ...]:
 def entry(name: str) -> ControllerEntry:
     """The registered controller ``name``.
 
-    Raises:
-        InputError: an unknown name (the message lists the known ones).
+    Raises
+    ------
+    InputError
+        an unknown name (the message lists the known ones).
     """
     found = _ENTRIES.get(name)
     if found is None:
@@ -93,18 +95,25 @@ def make_controller(
 ) -> Controller:
     """A controller by ``name`` from its nominal parameters and delay estimate.
 
-    Args:
-        name: a registered name (`CONTROLLER_NAMES`), or ``FILE.py:ClassName`` for a
-            class of the user's own (`controller_from_file`).
-        nominal: the controller's nominal vehicle (not necessarily the plant's); a
-            `QuarterCarParams` is the one-corner vehicle.
-        delay_estimate: the controller's delay estimate ĥ, one for every corner or one per
-            corner.
-        options: the controller's options (its entry's; a user class gets them as
-            keyword arguments).
+    Parameters
+    ----------
+    name
+        a registered name (`CONTROLLER_NAMES`), or ``FILE.py:ClassName`` for a
+        class of the user's own (`controller_from_file`).
+    nominal
+        the controller's nominal vehicle (not necessarily the plant's); a
+        `QuarterCarParams` is the one-corner vehicle.
+    delay_estimate
+        the controller's delay estimate ĥ, one for every corner or one per
+        corner.
+    options
+        the controller's options (its entry's; a user class gets them as
+        keyword arguments).
 
-    Raises:
-        InputError: an unknown name, an unknown option or a bad value, naming it.
+    Raises
+    ------
+    InputError
+        an unknown name, an unknown option or a bad value, naming it.
     """
     nominal = as_vehicle(nominal)
     options = dict(options or {})
@@ -154,10 +163,12 @@ def controller_from_file(
     runs in the single-run driver through Python; sweeps refuse it. A relative path is
     taken from ``base_dir`` (a scenario file's folder) or the working directory.
 
-    Raises:
-        InputError: a missing or unreadable file, a file that fails to import (its error
-            in one line), no such class, a constructor that refuses the arguments, or an
-            object that does not follow the protocol, naming what is wrong.
+    Raises
+    ------
+    InputError
+        a missing or unreadable file, a file that fails to import (its error
+        in one line), no such class, a constructor that refuses the arguments, or an
+        object that does not follow the protocol, naming what is wrong.
     """
     file_name, _, class_name = reference.rpartition(FILE_SEPARATOR)
     path = Path(file_name)

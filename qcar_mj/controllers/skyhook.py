@@ -63,9 +63,12 @@ class SkyhookController:
 
     Build with `SkyhookController.from_params` to derive c_sky from nominal parameters.
 
-    Args:
-        c_sky_N_s_per_m: one gain for every corner or one per corner.
-        c_ground_N_s_per_m: the same for the groundhook gain (default 0).
+    Parameters
+    ----------
+    c_sky_N_s_per_m
+        one gain for every corner or one per corner.
+    c_ground_N_s_per_m
+        the same for the groundhook gain (default 0).
     """
 
     name = "skyhook"

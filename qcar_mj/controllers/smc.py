@@ -114,13 +114,18 @@ def zero_reference(t_s: float) -> tuple[float, float]:
 class SmcSettings:
     """Everything the law of eq. (11) needs besides the delay estimates and the reference.
 
-    Attributes:
-        m_s_kg, m_u_kg: the controller's nominal masses m̂_s, m̂_u (kg), one per corner
-            (a quarter car: one value each; more corners: each corner's static share of
-            the sprung mass and its own unsprung mass).
-        k1_m_per_s, k2_m_per_s2, k3_m_per_s, k4_m_per_s2: the gains k_1 .. k_4.
-        boundary_layer: None (sgn), or φ_1 .. φ_4 in the units `Z_UNITS`.
-        z4_zu_sign: +1 (eq. (5) as printed) or -1 (the z_4 of eq. (7)-(8)).
+    Attributes
+    ----------
+    m_s_kg, m_u_kg
+        the controller's nominal masses m̂_s, m̂_u (kg), one per corner
+        (a quarter car: one value each; more corners: each corner's static share of
+        the sprung mass and its own unsprung mass).
+    k1_m_per_s, k2_m_per_s2, k3_m_per_s, k4_m_per_s2
+        the gains k_1 .. k_4.
+    boundary_layer
+        None (sgn), or φ_1 .. φ_4 in the units `Z_UNITS`.
+    z4_zu_sign
+        +1 (eq. (5) as printed) or -1 (the z_4 of eq. (7)-(8)).
     """
 
     m_s_kg: tuple[float, ...]
@@ -211,16 +216,23 @@ def corner_coupling(nominal: VehicleParams) -> dict:
 class SlidingModeController:
     """The paper's law, eq. (5), (9), (11) (module docstring), name ``"smc"``, per corner.
 
-    Args:
-        nominal: the controller's nominal parameters: each corner's static share of m_s
-            and its m_u are used.
-        delay_estimate: ĥ(t) for the integral window, one profile for every corner or one
-            per corner (the caller passes the true profile for the paper's "known delay"
-            reading, or e.g. a ConstantDelay estimate).
-        k1, k2, k3, k4: gains k_1 .. k_4 (`GAIN_UNITS`), the paper's 1 by default.
-        boundary_layer: None (sgn, the paper) or φ (one value or four, `Z_UNITS`).
-        reference: t -> (y_d, ẏ_d) in (m, m/s), the same for every corner; None for 0.
-        z4_zu_sign: +1 (eq. (5) as printed) or -1 (the z_4 of the paper's eq. (7)).
+    Parameters
+    ----------
+    nominal
+        the controller's nominal parameters: each corner's static share of m_s
+        and its m_u are used.
+    delay_estimate
+        ĥ(t) for the integral window, one profile for every corner or one
+        per corner (the caller passes the true profile for the paper's "known delay"
+        reading, or e.g. a ConstantDelay estimate).
+    k1, k2, k3, k4
+        gains k_1 .. k_4 (`GAIN_UNITS`), the paper's 1 by default.
+    boundary_layer
+        None (sgn, the paper) or φ (one value or four, `Z_UNITS`).
+    reference
+        t -> (y_d, ẏ_d) in (m, m/s), the same for every corner; None for 0.
+    z4_zu_sign
+        +1 (eq. (5) as printed) or -1 (the z_4 of the paper's eq. (7)).
 
     Internal signals (``internal_names``, recorded per instant and corner): z1 .. z4
     (`Z_UNITS`), V (eq. (6), mixed units squared), u_integral (N s), u1, u2 (N), alpha1,

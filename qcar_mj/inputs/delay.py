@@ -432,9 +432,11 @@ def _config_numbers(key: str, value: Any) -> tuple[float, ...]:
 def delay_from_config(table: Mapping[str, Any]) -> DelayProfile:
     """Build a profile from a TOML ``[delay]`` table (keys in the module docstring).
 
-    Raises:
-        ValueError: missing ``type``, unknown type, unknown or missing key, a value of the
-            wrong kind, or invalid parameters (the constructor's message).
+    Raises
+    ------
+    ValueError
+        missing ``type``, unknown type, unknown or missing key, a value of the
+        wrong kind, or invalid parameters (the constructor's message).
     """
     if not isinstance(table, Mapping):
         raise InputError(f"delay: expected a table, got {table!r}")

@@ -87,8 +87,10 @@ def ring_push(k: int, period: float, u: np.ndarray, values: np.ndarray,
 def last_at_or_before(n: int, x: float, period: float, ring: int) -> int:
     """The latest push j < n with j T <= x (-1 if none): bisect_right(t[:n], x) - 1.
 
-    Raises:
-        ValueError: the push is older than the ring keeps.
+    Raises
+    ------
+    ValueError
+        the push is older than the ring keeps.
     """
     if n == 0 or x < 0.0:
         return -1

@@ -40,9 +40,11 @@ MAX_CSV_BYTES = 200 * 2**20
 def check_readable(path: str | os.PathLike[str], what: str, max_bytes: int) -> Path:
     """``path`` as a `Path` if it is a regular file of at most ``max_bytes`` bytes.
 
-    Raises:
-        InputError: naming ``what`` and the path: missing, a folder, not a regular file,
-            too large, or an error of the file system (its message).
+    Raises
+    ------
+    InputError
+        naming ``what`` and the path: missing, a folder, not a regular file,
+        too large, or an error of the file system (its message).
     """
     path = Path(path)
     if not str(path).strip() or str(path) == ".":
@@ -70,8 +72,10 @@ def check_readable(path: str | os.PathLike[str], what: str, max_bytes: int) -> P
 def read_text(path: str | os.PathLike[str], what: str, max_bytes: int = MAX_TEXT_BYTES) -> str:
     """The UTF-8 text of a file (a leading byte-order mark is dropped).
 
-    Raises:
-        InputError: as `check_readable`, or the file is not UTF-8 text.
+    Raises
+    ------
+    InputError
+        as `check_readable`, or the file is not UTF-8 text.
     """
     path = check_readable(path, what, max_bytes)
     try:
@@ -93,9 +97,11 @@ def read_text(path: str | os.PathLike[str], what: str, max_bytes: int = MAX_TEXT
 def read_toml(path: str | os.PathLike[str], what: str) -> tuple[dict[str, Any], str]:
     """(the parsed table, the text) of a TOML file.
 
-    Raises:
-        InputError: as `read_text`, or the text is not valid TOML (the parser's message,
-            with its line and column), or it nests too deeply to parse.
+    Raises
+    ------
+    InputError
+        as `read_text`, or the text is not valid TOML (the parser's message,
+        with its line and column), or it nests too deeply to parse.
     """
     text = read_text(path, what)
     return parse_toml(text, f"{what} {shown(Path(path))}"), text
@@ -122,9 +128,11 @@ def bundled_or_path(
 ) -> Path:
     """A bundled file by its name (``"paper-1"``), or a path ending in ``suffix``.
 
-    Raises:
-        InputError: an empty name, an unknown bundled name (listing the bundled ones),
-            or a name that is neither.
+    Raises
+    ------
+    InputError
+        an empty name, an unknown bundled name (listing the bundled ones),
+        or a name that is neither.
     """
     if isinstance(name_or_path, str) and not name_or_path.strip():
         raise InputError(f"{what}: an empty name (give a bundled name or a {suffix} path)")

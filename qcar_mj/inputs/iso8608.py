@@ -76,11 +76,14 @@ _ISO_BLOCK_ELEMENTS = 1 << 19
 def iso8608_displacement_psd_m3(road_class: str, n_cycles_per_m: npt.ArrayLike) -> np.ndarray:
     """ISO 8608 displacement PSD G_d(n) = G_d(n0) (n / n0)^(-2), in m³ (m² per cycle/m).
 
-    Args:
+    Parameters
+    ----------
       road_class: "A" … "H"; G_d(n0) is the geometric mean of the class.
       n_cycles_per_m: spatial frequencies n (cycles/m), > 0, any shape.
 
-    Returns:
+    Returns
+    -------
+    np.ndarray
       G_d(n) with the shape of ``n_cycles_per_m``.
     """
     g0 = _iso_class_g0("iso8608_displacement_psd_m3", road_class)
@@ -149,7 +152,8 @@ class IsoRoad(Road):
     a flat road and z_r is C2; the breakpoints are 0 and T_f. Without fade-in the road is
     smooth and has no breakpoints.
 
-    Attributes:
+    Attributes
+    ----------
       road_class: "A" … "H".
       speed_m_per_s: vehicle speed V (m/s), > 0.
       seed: seed (int >= 0) of ``numpy.random.default_rng`` for the phases.
@@ -305,7 +309,9 @@ def iso_table(road: IsoRoad, x_min_m: float, x_max_m: float) -> tuple[float, flo
     S(x_m) = M ifft(c)_m and S'(x_m) = M ifft(i 2π j Δn c_j)_m exactly (to rounding), and
     z, dz/dx follow at every node m of the range (S taken at m mod M).
 
-    Returns:
+    Returns
+    -------
+    tuple[float, float, np.ndarray]
         (x0_m, dx_m, nodes): the first node's distance (m), the spacing (m) and an array
         (2, n) of heights z (m) and slopes dz/dx (m/m) at the nodes.
     """

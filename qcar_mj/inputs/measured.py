@@ -39,7 +39,8 @@ class MeasuredRoad(Road):
     ends z_r and ż_r are continuous there; z̈_r jumps, and the two end times
     x_first / V and x_last / V are the breakpoints.
 
-    Attributes:
+    Attributes
+    ----------
       distance_m: distances x_i (m), shape (n,), strictly increasing, n >= 4.
       height_m: heights h_i (m), shape (n,).
       speed_m_per_s: vehicle speed V (m/s), > 0.

@@ -82,10 +82,13 @@ class PythonErrors:
 class PythonFunction:
     """``fn(t, which) -> float`` as a C function pointer (``address``), exceptions caught.
 
-    Args:
-        fn: the Python function; ``which`` selects the value (e.g. 0 a road's height,
-            1 its rate), so one pointer serves a road or a delay profile.
-        errors: where an exception is recorded; the function then returns NaN.
+    Parameters
+    ----------
+    fn
+        the Python function; ``which`` selects the value (e.g. 0 a road's height,
+        1 its rate), so one pointer serves a road or a delay profile.
+    errors
+        where an exception is recorded; the function then returns NaN.
     """
 
     def __init__(self, fn: Callable[[float, int], float], errors: PythonErrors) -> None:

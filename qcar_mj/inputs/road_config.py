@@ -127,12 +127,14 @@ def road_from_config(
 ) -> Road:
     """Build a road from a scenario's ``[road]`` table (the keys are in the module doc).
 
-    Args:
+    Parameters
+    ----------
       table: the ``[road]`` table, e.g. ``{"type": "bump", "speed_km_per_h": 45}``.
       base_dir: directory against which a relative ``path`` of a ``csv`` road is
         resolved (normally the scenario file's directory); the working directory if None.
 
-    Raises:
+    Raises
+    ------
       InputError: (a ``ValueError``) unknown type, unknown / missing / duplicated key,
         a value of the wrong type, NaN/inf or a non-physical value; the message names
         the key.
@@ -229,7 +231,8 @@ def tracks_from_config(
 ) -> Tracks:
     """The left and right tracks of a scenario's ``[road]`` table (module docstring).
 
-    Raises:
+    Raises
+    ------
       InputError: a bad table, key or value; the message names it.
     """
     if not isinstance(table, Mapping):

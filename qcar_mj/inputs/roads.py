@@ -194,7 +194,8 @@ class BumpRoad(Road):
 
     z_r and ż_r are continuous; z̈_r jumps at the breakpoints t0 and t0 + L/V.
 
-    Attributes:
+    Attributes
+    ----------
       height_m: bump height H (m), >= 0.
       length_m: bump length L along the road (m), > 0.
       speed_m_per_s: vehicle speed V (m/s), > 0. Default 45 km/h as in the paper.
@@ -238,7 +239,8 @@ class SineRoad(Road):
 
     ż_r(t) = 2π f A cos(2π f t + φ). Smooth: no breakpoints.
 
-    Attributes:
+    Attributes
+    ----------
       amplitude_m: A (m), >= 0. Default 0.2 m (eq. (24)).
       frequency_hz: f (Hz), > 0. Default 3 Hz (eq. (24): sin(6π t)).
       phase_rad: φ (rad).
@@ -273,7 +275,8 @@ class SmoothStepRoad(Road):
     t0 and t0 + T. With T = 0 the road is a true step, z_r = H for t >= t0, and ż_r = 0
     everywhere (the impulse at t0 is not represented); the only breakpoint is t0.
 
-    Attributes:
+    Attributes
+    ----------
       height_m: step height H (m); negative for a step down.
       start_s: time t0 (s) at which the rise starts.
       rise_time_s: rise time T (s), >= 0.

@@ -89,11 +89,15 @@ class ShiftedRoad(Road):
 class Tracks:
     """The left and right track profiles and the speed at which they are driven.
 
-    Attributes:
-        left: the left track (also the only track of a vehicle on its centre line).
-        right: the right track; None for the same profile as the left.
-        speed_m_per_s: V for the wheelbase delay of roads defined in time; None takes the
-            left road's own ``speed_m_per_s``.
+    Attributes
+    ----------
+    left
+        the left track (also the only track of a vehicle on its centre line).
+    right
+        the right track; None for the same profile as the left.
+    speed_m_per_s
+        V for the wheelbase delay of roads defined in time; None takes the
+        left road's own ``speed_m_per_s``.
     """
 
     left: Road
@@ -155,9 +159,11 @@ class CornerRoads:
 def corner_roads(tracks: Tracks | Road, corners: Sequence[CornerPosition]) -> CornerRoads:
     """The road under each of ``corners`` (e.g. ``VehicleParams.corners``; module docstring).
 
-    Raises:
-        InputError: separate tracks for a vehicle on its centre line, or a trailing axle
-            on a road with no known speed.
+    Raises
+    ------
+    InputError
+        separate tracks for a vehicle on its centre line, or a trailing axle
+        on a road with no known speed.
     """
     if isinstance(tracks, Road):
         tracks = Tracks(tracks)

@@ -36,11 +36,15 @@ def pipes_available() -> bool:
 class FilePump:
     """Copies what Rerun writes into ``pipe`` to ``path``, in a daemon thread.
 
-    Args:
-        path: the file to write (created or truncated).
+    Parameters
+    ----------
+    path
+        the file to write (created or truncated).
 
-    Raises:
-        OSError: the file cannot be opened.
+    Raises
+    ------
+    OSError
+        the file cannot be opened.
     """
 
     def __init__(self, path: Path) -> None:

@@ -96,12 +96,17 @@ MAX_PLOTS_PER_COLUMN = 4
 class Series:
     """One Scalars entity of a run: a quantity with one column per corner.
 
-    Attributes:
-        entity: the entity name under ``runs/<run>/``.
-        symbol: how the series are named (``z_s − z_u``), followed by the corner and the
-            run's label where they are needed, and the unit.
-        unit: the unit of every column.
-        title: the view title (the unit is appended).
+    Attributes
+    ----------
+    entity
+        the entity name under ``runs/<run>/``.
+    symbol
+        how the series are named (``z_s − z_u``), followed by the corner and the
+        run's label where they are needed, and the unit.
+    unit
+        the unit of every column.
+    title
+        the view title (the unit is appended).
     """
 
     entity: str
@@ -205,8 +210,10 @@ def run_entity_path(run_path: str) -> str:
     """The entity path (under ``runs/``) of a run path: parts separated by '/', none
     empty, no control characters; each escaped for Rerun (`entity_part`).
 
-    Raises:
-        InputError: a run path that is not such a text.
+    Raises
+    ------
+    InputError
+        a run path that is not such a text.
     """
     if not isinstance(run_path, str) or not run_path or _CONTROL.search(run_path):
         raise InputError(
@@ -366,11 +373,16 @@ def study_blueprint(
 ) -> rrb.Blueprint:
     """The summary tab, then one tab per group of runs (module docstring).
 
-    Args:
-        runs: run path -> layout; ``layout.group`` is the tab (the scenario).
-        y_ranges: (group, series entity) -> y range from the stable runs of the group.
-        extents: group -> where its cars stand in its 3D view.
-        active_tab: the tab shown first (0: the summary).
+    Parameters
+    ----------
+    runs
+        run path -> layout; ``layout.group`` is the tab (the scenario).
+    y_ranges
+        (group, series entity) -> y range from the stable runs of the group.
+    extents
+        group -> where its cars stand in its 3D view.
+    active_tab
+        the tab shown first (0: the summary).
     """
     summary = rrb.Horizontal(
         _documents("Tables 1–2: ours / the paper's", f"{SUMMARY_ROOT}/tables"),

@@ -45,9 +45,11 @@ class DataRanges:
         """(group, series entity) -> the y range of the group's stable runs, rounded out
         to 1, 2 or 5 × 10^k (the viewer labels its axis at round values).
 
-        Args:
-            runs: run path -> layout (its ``group`` and ``stable``); runs not in it are
-                left out.
+        Parameters
+        ----------
+        runs
+            run path -> layout (its ``group`` and ``stable``); runs not in it are
+            left out.
         """
         out: dict[tuple[str, str], tuple[float, float]] = {}
         for (run_path, entity), (lo, hi) in self._ranges.items():

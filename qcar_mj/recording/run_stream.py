@@ -109,14 +109,20 @@ class RunStream:
     `close` (it ended, its status taken from the last block) or `fail` (it was stopped).
     As a context manager it does either, and lets the exception propagate.
 
-    Args:
-        recording: the recording that holds the run (a `RunHost`).
-        sinks: where the recording's data goes (its `RecordingSinks`).
-        layout: what the blueprints know of the run; the run fills in what it finds
-            (chassis angles, controller units).
-        run_path, metadata, scenario_text, roads, send_interval_s: as in `Recording.stream`.
-        ranges: where a study tracks the data ranges of the series it sends (its shared
-            y ranges, `qcar_mj.recording.ranges`); None in the other layouts.
+    Parameters
+    ----------
+    recording
+        the recording that holds the run (a `RunHost`).
+    sinks
+        where the recording's data goes (its `RecordingSinks`).
+    layout
+        what the blueprints know of the run; the run fills in what it finds
+        (chassis angles, controller units).
+    run_path, metadata, scenario_text, roads, send_interval_s
+        as in `Recording.stream`.
+    ranges
+        where a study tracks the data ranges of the series it sends (its shared
+        y ranges, `qcar_mj.recording.ranges`); None in the other layouts.
     """
 
     def __init__(

@@ -78,21 +78,31 @@ DRAWING_SPEED_M_PER_S = 10.0
 class SceneGeometry:
     """Where the 3D view draws a vehicle (m, at static equilibrium), and how.
 
-    Attributes:
-        wheel_radius_m, wheel_half_width_m: the wheel cylinders (axle along y).
-        wheel_centre_height_m: the wheel centre at z_u = 0 (on a road at z_r = 0).
-        chassis_height_m: the body's centre at heave 0; its box is ``chassis_half_height_m``
-            high on each side, and reaches `chassis_margin_x_m` beyond the axles.
-        strut_offset_x_m: the spring is drawn this far ahead of the corner, the damper as
-            far behind it, the actuator force arrows at the corner.
-        road_margin_m: how far the road is drawn beyond the axles; road_step_m its spacing.
-        force_arrow_m_per_N: the arrows' length per newton (1 kN -> 0.25 m).
-        lane_spacing_m, row_spacing_m, lanes_per_row: several cars in one view stand side
-            by side across it (along x), ``lanes_per_row`` in a row, further rows below
-            (along -z), never behind each other.
-        motion_scale: factor on every displacement and angle (1 = true scale).
-        frame_rate_hz: frames of the scene per second of simulated time (the plots keep
-            every sample).
+    Attributes
+    ----------
+    wheel_radius_m, wheel_half_width_m
+        the wheel cylinders (axle along y).
+    wheel_centre_height_m
+        the wheel centre at z_u = 0 (on a road at z_r = 0).
+    chassis_height_m
+        the body's centre at heave 0; its box is ``chassis_half_height_m``
+        high on each side, and reaches `chassis_margin_x_m` beyond the axles.
+    strut_offset_x_m
+        the spring is drawn this far ahead of the corner, the damper as
+        far behind it, the actuator force arrows at the corner.
+    road_margin_m
+        how far the road is drawn beyond the axles; road_step_m its spacing.
+    force_arrow_m_per_N
+        the arrows' length per newton (1 kN -> 0.25 m).
+    lane_spacing_m, row_spacing_m, lanes_per_row
+        several cars in one view stand side
+        by side across it (along x), ``lanes_per_row`` in a row, further rows below
+        (along -z), never behind each other.
+    motion_scale
+        factor on every displacement and angle (1 = true scale).
+    frame_rate_hz
+        frames of the scene per second of simulated time (the plots keep
+        every sample).
     """
 
     wheel_radius_m: float = 0.3

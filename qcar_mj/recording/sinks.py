@@ -52,15 +52,23 @@ FULL_DISK_BYTES = 1 << 20
 class RecordingSinks:
     """The file and the live viewer that one `rerun.RecordingStream` writes to.
 
-    Args:
-        stream: the recording stream (never Rerun's global one).
-        path: the ``.rrd`` file to write (its folder is created), or None.
-        spawn: start a live viewer and stream to it as well.
-        default_blueprint: the layout the sinks start with.
+    Parameters
+    ----------
+    stream
+        the recording stream (never Rerun's global one).
+    path
+        the ``.rrd`` file to write (its folder is created), or None.
+    spawn
+        start a live viewer and stream to it as well.
+    default_blueprint
+        the layout the sinks start with.
 
-    Raises:
-        ViewerError: ``spawn=True`` and the viewer cannot be started.
-        OutputError: the file cannot be opened.
+    Raises
+    ------
+    ViewerError
+        ``spawn=True`` and the viewer cannot be started.
+    OutputError
+        the file cannot be opened.
     """
 
     def __init__(

@@ -90,19 +90,30 @@ class Recording:
         with Recording("out.rrd") as rec:
             rec.record_trajectory(trajectory, "bump/passive", metrics=metrics)
 
-    Args:
-        path: the ``.rrd`` file to write; None only with ``spawn=True``.
-        spawn: start a live viewer and stream to it (as well as to ``path``, if given).
-        layout: ``"single"``, ``"study"`` or ``"validation"`` (`qcar_mj.recording.layout`).
-        scene: the 3D drawing (its ``motion_scale`` exaggerates the motion).
-        sample_rate_hz: keep only the samples on this rate's grid (Hz); None keeps all.
-        application_id, recording_name, recording_id: Rerun's names for the recording.
+    Parameters
+    ----------
+    path
+        the ``.rrd`` file to write; None only with ``spawn=True``.
+    spawn
+        start a live viewer and stream to it (as well as to ``path``, if given).
+    layout
+        ``"single"``, ``"study"`` or ``"validation"`` (`qcar_mj.recording.layout`).
+    scene
+        the 3D drawing (its ``motion_scale`` exaggerates the motion).
+    sample_rate_hz
+        keep only the samples on this rate's grid (Hz); None keeps all.
+    application_id, recording_name, recording_id
+        Rerun's names for the recording.
 
-    Raises:
-        InputError: no path and no spawn, a path that does not end in ``.rrd``, a bad
-            layout or rate.
-        ViewerError: ``spawn=True`` and the viewer cannot be started.
-        OutputError: the file cannot be opened (`qcar_mj.recording.sinks`).
+    Raises
+    ------
+    InputError
+        no path and no spawn, a path that does not end in ``.rrd``, a bad
+        layout or rate.
+    ViewerError
+        ``spawn=True`` and the viewer cannot be started.
+    OutputError
+        the file cannot be opened (`qcar_mj.recording.sinks`).
     """
 
     def __init__(
@@ -205,20 +216,30 @@ class Recording:
     ) -> RunStream:
         """Start a run whose samples arrive in blocks (`RunStream.on_block`).
 
-        Args:
-            run_path: where the run goes, under ``runs/`` (e.g. ``"paper-1/smc"``); its
-                parts may hold spaces or non-ASCII characters.
-            metadata: the run's provenance (a `Trajectory.metadata`); None takes the
-                first block's.
-            label: what names the run's series in a view shared by several runs (default
-                the last part of the path, e.g. the controller).
-            group: the tab of a study (the scenario), or empty.
-            scenario_text: the scenario file, stored verbatim in the run's context.
-            roads: the road under each corner, for drawing the road profile in 3D.
-            send_interval_s: shortest wall-clock time between two sends (s).
+        Parameters
+        ----------
+        run_path
+            where the run goes, under ``runs/`` (e.g. ``"paper-1/smc"``); its
+            parts may hold spaces or non-ASCII characters.
+        metadata
+            the run's provenance (a `Trajectory.metadata`); None takes the
+            first block's.
+        label
+            what names the run's series in a view shared by several runs (default
+            the last part of the path, e.g. the controller).
+        group
+            the tab of a study (the scenario), or empty.
+        scenario_text
+            the scenario file, stored verbatim in the run's context.
+        roads
+            the road under each corner, for drawing the road profile in 3D.
+        send_interval_s
+            shortest wall-clock time between two sends (s).
 
-        Raises:
-            InputError: a malformed or already used run path.
+        Raises
+        ------
+        InputError
+            a malformed or already used run path.
         """
         self._check_open()
         entity_path = run_entity_path(run_path)
@@ -399,9 +420,11 @@ class Recording:
     def close(self, reason: str | None = None) -> None:
         """Flush and disconnect; runs still streaming are marked as stopped.
 
-        Args:
-            reason: what stopped the still-open runs (default: "recording closed before
-                the run ended"). Idempotent.
+        Parameters
+        ----------
+        reason
+            what stopped the still-open runs (default: "recording closed before
+            the run ended"). Idempotent.
         """
         if self._closed:
             return

@@ -35,13 +35,19 @@ _NO_VIEWER = (
 def view(path: str | Path, *, wait: bool = True) -> subprocess.Popen:
     """Open a saved recording in the Rerun viewer (the ``rerun`` command).
 
-    Args:
-        path: a ``.rrd`` file.
-        wait: block until the viewer is closed.
+    Parameters
+    ----------
+    path
+        a ``.rrd`` file.
+    wait
+        block until the viewer is closed.
 
-    Raises:
-        InputError: the file does not exist, or is not a Rerun recording.
-        ViewerError: the viewer is not installed or could not start.
+    Raises
+    ------
+    InputError
+        the file does not exist, or is not a Rerun recording.
+    ViewerError
+        the viewer is not installed or could not start.
     """
     path = check_recording_file(path)
     executable = viewer_executable()
@@ -62,9 +68,11 @@ def view(path: str | Path, *, wait: bool = True) -> subprocess.Popen:
 def check_recording_file(path: str | Path) -> Path:
     """``path`` if it is a readable ``.rrd`` file that starts as Rerun's files do.
 
-    Raises:
-        InputError: naming the file: missing, not ``.rrd``, not a regular file, empty, or
-            without Rerun's header.
+    Raises
+    ------
+    InputError
+        naming the file: missing, not ``.rrd``, not a regular file, empty, or
+        without Rerun's header.
     """
     path = Path(path)
     if path.suffix != ".rrd":

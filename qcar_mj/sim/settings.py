@@ -24,26 +24,38 @@ MAX_STEPS = 10_000_000
 class SimSettings:
     """How to run (SI units).
 
-    Attributes:
-        duration_s: end time; a whole number of control periods.
-        control_rate_hz: controller calls per second (the output is held in between).
-        timestep_s: longest physics step; None keeps the model file's.
-        integrator: ``"rk4"``, ``"euler"``, ``"implicit"``, ``"implicitfast"``; None
-            keeps the file's.
-        split_at_jumps: split steps at force, road and delay discontinuities.
-        locate_damper_kinks: end a step where the suspension's relative velocity crosses
-            zero and the damper switches between b_e and b_c (`qcar_mj.sim.stepping`).
-        locate_tyre_events: with a unilateral tyre (``VehicleParams.tyre``), end a step
-            where a wheel lifts off or touches down (the kink of its contact force).
-        force_limit_N: actuator force limit |u| <= limit applied before the delay
-            queue (None: unlimited).
-        max_displacement_m, max_velocity_m_per_s: divergence bounds on |z_s|, |z_u| and
-            |z_s'|, |z_u'|; a quarter car beyond them is not a suspension any more.
-        max_force_N: divergence bound on the controller output |u|; MuJoCo itself
-            replaces a ctrl above 1e10 by zero with only a warning, which would hide it.
-        max_samples, max_steps: the largest run accepted, in samples (control periods
-            + 1) and in physics steps (duration / timestep, before any splitting); a run
-            beyond them is refused before it starts (raise them to allow it).
+    Attributes
+    ----------
+    duration_s
+        end time; a whole number of control periods.
+    control_rate_hz
+        controller calls per second (the output is held in between).
+    timestep_s
+        longest physics step; None keeps the model file's.
+    integrator
+        ``"rk4"``, ``"euler"``, ``"implicit"``, ``"implicitfast"``; None
+        keeps the file's.
+    split_at_jumps
+        split steps at force, road and delay discontinuities.
+    locate_damper_kinks
+        end a step where the suspension's relative velocity crosses
+        zero and the damper switches between b_e and b_c (`qcar_mj.sim.stepping`).
+    locate_tyre_events
+        with a unilateral tyre (``VehicleParams.tyre``), end a step
+        where a wheel lifts off or touches down (the kink of its contact force).
+    force_limit_N
+        actuator force limit |u| <= limit applied before the delay
+        queue (None: unlimited).
+    max_displacement_m, max_velocity_m_per_s
+        divergence bounds on |z_s|, |z_u| and
+        |z_s'|, |z_u'|; a quarter car beyond them is not a suspension any more.
+    max_force_N
+        divergence bound on the controller output |u|; MuJoCo itself
+        replaces a ctrl above 1e10 by zero with only a warning, which would hide it.
+    max_samples, max_steps
+        the largest run accepted, in samples (control periods
+        + 1) and in physics steps (duration / timestep, before any splitting); a run
+        beyond them is refused before it starts (raise them to allow it).
     """
 
     duration_s: float = 5.0
@@ -95,8 +107,10 @@ class SimSettings:
     def check_steps(self, timestep_s: float) -> None:
         """Refuse a run of more than ``max_steps`` physics steps of ``timestep_s`` (s).
 
-        Raises:
-            InputError: naming duration_s, timestep_s and max_steps.
+        Raises
+        ------
+        InputError
+            naming duration_s, timestep_s and max_steps.
         """
         steps = self.duration_s / timestep_s
         if steps > self.max_steps:

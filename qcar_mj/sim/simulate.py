@@ -128,30 +128,45 @@ def simulate(
 ) -> Trajectory:
     """Run one vehicle on its road under one controller (module docstring).
 
-    Args:
-        vehicle: a compiled vehicle (`qcar_mj.vehicle.model.load_vehicle`), any corners.
-        road: one profile for every track, the left/right `Tracks`, or the road under
-            each corner (`qcar_mj.inputs.tracks.corner_roads`); trailing axles meet the
-            profile wheelbase / speed later.
-        controller: called at each control instant (`qcar_mj.controllers.Controller`),
-            returns one force per corner (N).
-        delay: the actuator delay h(t) between controller and actuator: one profile for
-            every corner or one per corner (none by default).
-        settings: duration, rates, timestep, integrator, limits.
-        disturbance: F_l on the sprung mass at each corner (none by default).
-        initial_state: deviations from equilibrium at t = 0.
-        progress: called with the fraction done (0..1) about a hundred times.
-        on_block: called with each new block of ``block_size`` samples as a
-            `Trajectory` (for streaming to a recording), and with the last, shorter
-            block when the run ends, also when it stops early (before the exception).
-        block_size: samples per block (the compiled loop returns to Python after each).
+    Parameters
+    ----------
+    vehicle
+        a compiled vehicle (`qcar_mj.vehicle.model.load_vehicle`), any corners.
+    road
+        one profile for every track, the left/right `Tracks`, or the road under
+        each corner (`qcar_mj.inputs.tracks.corner_roads`); trailing axles meet the
+        profile wheelbase / speed later.
+    controller
+        called at each control instant (`qcar_mj.controllers.Controller`),
+        returns one force per corner (N).
+    delay
+        the actuator delay h(t) between controller and actuator: one profile for
+        every corner or one per corner (none by default).
+    settings
+        duration, rates, timestep, integrator, limits.
+    disturbance
+        F_l on the sprung mass at each corner (none by default).
+    initial_state
+        deviations from equilibrium at t = 0.
+    progress
+        called with the fraction done (0..1) about a hundred times.
+    on_block
+        called with each new block of ``block_size`` samples as a
+        `Trajectory` (for streaming to a recording), and with the last, shorter
+        block when the run ends, also when it stops early (before the exception).
+    block_size
+        samples per block (the compiled loop returns to Python after each).
 
-    Returns:
+    Returns
+    -------
+    Trajectory
         The trajectory at every control instant, t = 0 .. duration inclusive.
 
-    Raises:
-        DivergenceError, SimulationError, SimulationInterrupted: the run stopped early;
-            the exception carries the partial trajectory.
+    Raises
+    ------
+    DivergenceError, SimulationError, SimulationInterrupted
+        the run stopped early;
+        the exception carries the partial trajectory.
     """
     settings = settings or SimSettings()
     params = vehicle.params

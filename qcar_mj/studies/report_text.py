@@ -62,12 +62,17 @@ TABLE_NUMBERS = {"suspension": 1, "tyre": 2}
 class TableRow:
     """One row of a table of ours beside the paper's.
 
-    Attributes:
-        lead: the cells before the criteria (run, controller, scenario, ...).
-        ours: criterion (``"ise"``, ...) -> our value (m²s, m²s², m s, m s²).
-        paper: the paper's (ISE, ITSE, IAE, ITAE) in the same units, or None where it
-            prints none.
-        trail: the cells after the criteria (the verdict, ...).
+    Attributes
+    ----------
+    lead
+        the cells before the criteria (run, controller, scenario, ...).
+    ours
+        criterion (``"ise"``, ...) -> our value (m²s, m²s², m s, m s²).
+    paper
+        the paper's (ISE, ITSE, IAE, ITAE) in the same units, or None where it
+        prints none.
+    trail
+        the cells after the criteria (the verdict, ...).
     """
 
     lead: tuple[str, ...]

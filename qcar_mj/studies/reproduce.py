@@ -427,17 +427,25 @@ def reproduce(
 ) -> Reproduction:
     """Run every scenario (and its uncertain variant) with every controller.
 
-    Args:
-        window_s: duration and metrics window of every run (s).
-        short_window_s: the second, earlier window (s) for the second table; None: none.
-        hinf_variants: the H∞ designs to compare against (`HINF_VARIANTS`; missing ones
-            are skipped with a note).
-        variants: also run the sliding-mode controller with z4_zu_sign = -1 and with the
-            boundary layers `BOUNDARY_LAYERS` (audited).
-        ranges_dir: where the range sweeps go (`qcar_mj.studies.ranges`); None: no ranges.
-        range_settings: their grids (default `RangeSettings` with ``window_s``).
-        tyres: also run the last scenario (paper-3, whose wheel would leave the road) with
-            every controller under the unilateral tyre beside the linear one.
+    Parameters
+    ----------
+    window_s
+        duration and metrics window of every run (s).
+    short_window_s
+        the second, earlier window (s) for the second table; None: none.
+    hinf_variants
+        the H∞ designs to compare against (`HINF_VARIANTS`; missing ones
+        are skipped with a note).
+    variants
+        also run the sliding-mode controller with z4_zu_sign = -1 and with the
+        boundary layers `BOUNDARY_LAYERS` (audited).
+    ranges_dir
+        where the range sweeps go (`qcar_mj.studies.ranges`); None: no ranges.
+    range_settings
+        their grids (default `RangeSettings` with ``window_s``).
+    tyres
+        also run the last scenario (paper-3, whose wheel would leave the road) with
+        every controller under the unilateral tyre beside the linear one.
     """
     hinf_names, notes = available_hinf_variants(hinf_variants)
     controllers = tuple(controllers) + tuple(n for n in hinf_names if n not in controllers)

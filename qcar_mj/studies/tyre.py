@@ -45,14 +45,21 @@ def with_tyre(scenario: Scenario, tyre: str) -> Scenario:
 class TyreRun:
     """One run under one tyre law.
 
-    Attributes:
-        tyre: the law.
-        status: ``"completed"`` or the divergence message.
-        metrics: every metric of the run (keys of `qcar_mj.analysis.metrics`).
-        airborne_time_fraction: per corner, share of the window with F > W (-).
-        peak_tyre_load_ratio: per corner, max |F| / W (linear) or max |min(F, W)| / W
-            (unilateral) over the window (-).
-        tyre_events: lift-offs and touch-downs the driver located (unilateral), else None.
+    Attributes
+    ----------
+    tyre
+        the law.
+    status
+        ``"completed"`` or the divergence message.
+    metrics
+        every metric of the run (keys of `qcar_mj.analysis.metrics`).
+    airborne_time_fraction
+        per corner, share of the window with F > W (-).
+    peak_tyre_load_ratio
+        per corner, max |F| / W (linear) or max |min(F, W)| / W
+        (unilateral) over the window (-).
+    tyre_events
+        lift-offs and touch-downs the driver located (unilateral), else None.
     """
 
     tyre: str
@@ -67,10 +74,14 @@ class TyreRun:
 class TyreComparison:
     """One scenario × controller under both tyre laws.
 
-    Attributes:
-        scenario, controller: names.
-        static_tyre_loads_N: W per corner (N), `VehicleParams.static_tyre_loads_N`.
-        linear, unilateral: the two runs.
+    Attributes
+    ----------
+    scenario, controller
+        names.
+    static_tyre_loads_N
+        W per corner (N), `VehicleParams.static_tyre_loads_N`.
+    linear, unilateral
+        the two runs.
     """
 
     scenario: str
@@ -167,8 +178,10 @@ def unilateral_tyre_report(reproduction) -> list[str]:
     """The report's lines on the reproduction's unilateral-tyre runs (Markdown): the
     static load, the table of `format_tyre_table` and what changes.
 
-    Args:
-        reproduction: a `qcar_mj.studies.reproduce.Reproduction`.
+    Parameters
+    ----------
+    reproduction
+        a `qcar_mj.studies.reproduce.Reproduction`.
     """
     comparisons = reproduction.tyre_comparisons
     if not comparisons:

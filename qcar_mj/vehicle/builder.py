@@ -71,13 +71,18 @@ def build_spec(
 ) -> mujoco.MjSpec:
     """The MjSpec of a vehicle (the conventions of the module docstring).
 
-    Args:
-        description: the vehicle; its ``params`` (SI: masses kg, inertias kg m^2, corner
-            positions m, force-law coefficients as in `qcar_mj.vehicle.params`), drawing
-            (m), timestep (s) and integrator.
-        params: parameters that replace the description's (e.g. an uncertain plant).
+    Parameters
+    ----------
+    description
+        the vehicle; its ``params`` (SI: masses kg, inertias kg m^2, corner
+        positions m, force-law coefficients as in `qcar_mj.vehicle.params`), drawing
+        (m), timestep (s) and integrator.
+    params
+        parameters that replace the description's (e.g. an uncertain plant).
 
-    Returns:
+    Returns
+    -------
+    mujoco.MjSpec
         A new `mujoco.MjSpec`, not compiled.
     """
     p = params if params is not None else description.params

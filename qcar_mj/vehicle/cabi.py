@@ -217,8 +217,10 @@ class DataLayout:
     def verify(self, data: mujoco.MjData) -> None:
         """Read every field through its offset and compare with the binding.
 
-        Raises:
-            CompiledUnavailableError: a pointer or the time does not match.
+        Raises
+        ------
+        CompiledUnavailableError
+            a pointer or the time does not match.
         """
         base = data._address
         words = (ctypes.c_int64 * (max(self.offsets) + 1)).from_address(base)
@@ -304,8 +306,10 @@ _timestep_offset: int | None = None
 def timestep_offset(model: mujoco.MjModel) -> int:
     """The word offset of ``opt.timestep`` in mjModel, found by sentinels and verified.
 
-    Raises:
-        CompiledUnavailableError: not found, or it does not read back as the binding's.
+    Raises
+    ------
+    CompiledUnavailableError
+        not found, or it does not read back as the binding's.
     """
     global _timestep_offset
     base = model._address
@@ -344,8 +348,10 @@ def timestep_offset(model: mujoco.MjModel) -> int:
 def data_layout(data: mujoco.MjData) -> DataLayout:
     """The verified offsets of `FIELDS` (found once per process, verified for ``data``).
 
-    Raises:
-        CompiledUnavailableError: the layout could not be found or does not verify.
+    Raises
+    ------
+    CompiledUnavailableError
+        the layout could not be found or does not verify.
     """
     global _layout
     if _layout is None:
@@ -408,8 +414,10 @@ def registered(
 
     The caller installs the callbacks (`callbacks.installed`) inside this block.
 
-    Raises:
-        CompiledUnavailableError: the mjData layout does not verify, or the registry is full.
+    Raises
+    ------
+    CompiledUnavailableError
+        the mjData layout does not verify, or the registry is full.
     """
     data_layout(data)
     key = data._address

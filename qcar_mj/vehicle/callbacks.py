@@ -151,9 +151,11 @@ def installed(
     the trampolines are installed with the first and removed with the last, also when
     the body of the ``with`` raises.
 
-    Raises:
-        CallbackConflictError: a foreign callback (not qcar_mj's) is installed, or
-            ``data`` is already registered.
+    Raises
+    ------
+    CallbackConflictError
+        a foreign callback (not qcar_mj's) is installed, or
+        ``data`` is already registered.
     """
     key = id(data)
     with _lock:

@@ -245,8 +245,10 @@ def half_car_of(full: VehicleDescription, name: str = "half_car") -> VehicleDesc
     corner is named after the axle. On identical tracks and without anti-roll bars the
     full car's heave and pitch are then exactly the half car's, and its roll stays 0.
 
-    Raises:
-        InputError: a vehicle without roll, or a corner that is on no anti-roll axle.
+    Raises
+    ------
+    InputError
+        a vehicle without roll, or a corner that is on no anti-roll axle.
     """
     p = full.params
     if "roll" not in p.dofs:

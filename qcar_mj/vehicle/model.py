@@ -75,9 +75,11 @@ def bundled_models() -> tuple[str, ...]:
 def resolve_model_path(name_or_path: str | Path) -> Path:
     """A bundled model name (``"quarter_car"``) or a path to an MJCF ``.xml`` file.
 
-    Raises:
-        InputError: an unknown name, or a path that is not a readable regular file
-            (`qcar_mj.inputs.files.check_readable`).
+    Raises
+    ------
+    InputError
+        an unknown name, or a path that is not a readable regular file
+        (`qcar_mj.inputs.files.check_readable`).
     """
     path = bundled_or_path(name_or_path, ".xml", models_dir(), "vehicle model", bundled_models)
     return check_readable(path, "model file", MAX_TEXT_BYTES)
@@ -106,15 +108,22 @@ class Corner:
 class Vehicle:
     """A compiled MJCF vehicle with its parameters and handles.
 
-    Attributes:
-        model: the compiled model (its ``opt.timestep`` is changed while stepping and
-            restored afterwards).
-        path: the MJCF file it came from (or a description's name when built in memory).
-        params: the parameters read back from the compiled model.
-        corners: one `Corner` per ``suspension_<corner>`` tendon, in tendon order.
-        chassis_body_id: the sprung body.
-        chassis_qpos_adr, chassis_dof_adr: qpos and dof addresses of its joints, in the
-            order of ``params.dofs``.
+    Attributes
+    ----------
+    model
+        the compiled model (its ``opt.timestep`` is changed while stepping and
+        restored afterwards).
+    path
+        the MJCF file it came from (or a description's name when built in memory).
+    params
+        the parameters read back from the compiled model.
+    corners
+        one `Corner` per ``suspension_<corner>`` tendon, in tendon order.
+    chassis_body_id
+        the sprung body.
+    chassis_qpos_adr, chassis_dof_adr
+        qpos and dof addresses of its joints, in the
+        order of ``params.dofs``.
     """
 
     model: mujoco.MjModel
@@ -159,17 +168,25 @@ def load_vehicle(
 ) -> Vehicle:
     """Compile an MJCF vehicle and apply parameter overrides to it.
 
-    Args:
-        name_or_path: a bundled model name or an MJCF path.
-        overrides: flat-key parameter overrides (`qcar_mj.vehicle.params`), validated:
-            unknown keys and impossible values raise `InputError`.
-        timestep_s: physics timestep (s), default the file's.
-        integrator: ``"rk4"``, ``"euler"``, ``"implicit"`` or ``"implicitfast"``,
-            default the file's.
+    Parameters
+    ----------
+    name_or_path
+        a bundled model name or an MJCF path.
+    overrides
+        flat-key parameter overrides (`qcar_mj.vehicle.params`), validated:
+        unknown keys and impossible values raise `InputError`.
+    timestep_s
+        physics timestep (s), default the file's.
+    integrator
+        ``"rk4"``, ``"euler"``, ``"implicit"`` or ``"implicitfast"``,
+        default the file's.
 
-    Raises:
-        InputError: bad name, file, override or setting.
-        CallbackConflictError: a MuJoCo callback is installed (MuJoCo cannot compile then).
+    Raises
+    ------
+    InputError
+        bad name, file, override or setting.
+    CallbackConflictError
+        a MuJoCo callback is installed (MuJoCo cannot compile then).
     """
     path = resolve_model_path(name_or_path)
     callbacks.ensure_none_installed(f"compile {path.name}")

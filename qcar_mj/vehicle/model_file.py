@@ -30,10 +30,12 @@ HEADER_WIDTH = 86
 def model_xml(description: VehicleDescription, source_name: str | None = None) -> str:
     """The MJCF text of a description: a header comment, then the builder's model.
 
-    Raises:
-        InputError: MuJoCo cannot compile it, or a number does not survive the XML:
-            MuJoCo's writer keeps 6 significant digits, so a value with more would be
-            stepped as a different one; the message names it.
+    Raises
+    ------
+    InputError
+        MuJoCo cannot compile it, or a number does not survive the XML:
+        MuJoCo's writer keeps 6 significant digits, so a value with more would be
+        stepped as a different one; the message names it.
     """
     spec = build_spec(description)
     try:
@@ -68,9 +70,12 @@ def write_model(
 ) -> Path:
     """Write the MJCF of ``description`` to ``path`` (a ``.xml`` file); returns the path.
 
-    Raises:
-        InputError: the name does not end in ``.xml``, or `model_xml` refuses the model.
-        OutputError: the file could not be written.
+    Raises
+    ------
+    InputError
+        the name does not end in ``.xml``, or `model_xml` refuses the model.
+    OutputError
+        the file could not be written.
     """
     path = Path(path)
     if path.suffix != ".xml":

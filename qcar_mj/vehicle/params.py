@@ -201,8 +201,10 @@ PARAMETER_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Quart
 def with_overrides(base: QuarterCarParams, overrides: Mapping[str, Any]) -> QuarterCarParams:
     """Apply ``overrides`` to a quarter car, checking every key and value.
 
-    Raises:
-        InputError: an unknown key (named, with the allowed keys) or an impossible value.
+    Raises
+    ------
+    InputError
+        an unknown key (named, with the allowed keys) or an impossible value.
     """
     unknown = sorted(set(overrides) - set(PARAMETER_KEYS))
     if unknown:
@@ -216,11 +218,15 @@ def with_overrides(base: QuarterCarParams, overrides: Mapping[str, Any]) -> Quar
 class CornerParams:
     """One suspension corner: where it is, its unsprung mass and its force laws (SI).
 
-    Attributes:
-        name: the corner's name in the model (``fl``, ``r``, ...): letters, digits, ``_``.
-        x_m, y_m: position of the strut relative to the sprung centre of mass (m; x
-            forward, y left).
-        m_u, k_s1, k_n1, b_e, b_c, k_f, b_f: see the module table.
+    Attributes
+    ----------
+    name
+        the corner's name in the model (``fl``, ``r``, ...): letters, digits, ``_``.
+    x_m, y_m
+        position of the strut relative to the sprung centre of mass (m; x
+        forward, y left).
+    m_u, k_s1, k_n1, b_e, b_c, k_f, b_f
+        see the module table.
     """
 
     name: str
@@ -277,16 +283,23 @@ class AntiRollBar:
 class VehicleParams:
     """A vehicle: the sprung body, its degrees of freedom, its corners and anti-roll bars.
 
-    Attributes:
-        m_s: sprung mass (kg).
-        corners: the corners, in model order.
-        dofs: the chassis degrees of freedom, one of `DOF_SETS`.
-        i_pitch, i_roll, i_yaw: principal inertias of the sprung body about y, x, z
-            (kg m^2). Only those of the rotations the vehicle has enter the dynamics
-            (i_yaw through the pitch inertia of a rolled body: see
-            `qcar_mj.reference.multibody`); all must be > 0 for MuJoCo.
-        anti_roll_bars: per axle, between a left and a right corner.
-        tyre: the tyre model of every corner, one of `TYRE_MODELS` (module docstring).
+    Attributes
+    ----------
+    m_s
+        sprung mass (kg).
+    corners
+        the corners, in model order.
+    dofs
+        the chassis degrees of freedom, one of `DOF_SETS`.
+    i_pitch, i_roll, i_yaw
+        principal inertias of the sprung body about y, x, z
+        (kg m^2). Only those of the rotations the vehicle has enter the dynamics
+        (i_yaw through the pitch inertia of a rolled body: see
+        `qcar_mj.reference.multibody`); all must be > 0 for MuJoCo.
+    anti_roll_bars
+        per axle, between a left and a right corner.
+    tyre
+        the tyre model of every corner, one of `TYRE_MODELS` (module docstring).
     """
 
     m_s: float
@@ -519,8 +532,10 @@ class VehicleParams:
         """A copy with flat-key ``overrides`` (a bare corner key sets every corner);
         ``tyre`` sets the tyre model (`TYRE_MODELS`).
 
-        Raises:
-            InputError: an unknown key (named, with the allowed keys) or a bad value.
+        Raises
+        ------
+        InputError
+            an unknown key (named, with the allowed keys) or a bad value.
         """
         allowed = self.override_keys()
         unknown = [key for key in overrides if key not in allowed]
@@ -570,8 +585,10 @@ def parse_overrides(table: Mapping[str, Any], where: str = "[vehicle]") -> dict[
     """Flat overrides from a TOML table: flat keys, or one sub-table per corner
     (``[vehicle.fl] k_s1 = ...`` is ``k_s1_fl``).
 
-    Raises:
-        InputError: a sub-table that is not a mapping of numbers.
+    Raises
+    ------
+    InputError
+        a sub-table that is not a mapping of numbers.
     """
     out: dict[str, Any] = {}
     for key, value in table.items():

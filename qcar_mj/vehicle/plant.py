@@ -145,14 +145,22 @@ class PlantTables(NamedTuple):
 class CornerHandle:
     """One corner of one vehicle (replica) in a compiled model.
 
-    Attributes:
-        tendon_id: the suspension tendon (-1 where the model has none, a batch replica).
-        wheel_qpos_adr, wheel_dof_adr: the wheel's slide joint.
-        sprung: ((chassis dof address, lever arm), ...) in the tendon's order.
-        coefficients: k_s1, k_n1, b_e, b_c, k_f, b_f (SI), read from the model.
-        static_load_N: W of a unilateral tyre (N), NaN for the linear tyre.
-        wraps: the tendon's (qpos address, dof address, coefficient), in its order.
-        replica, road, disturbance: set per run (`dataclasses.replace`).
+    Attributes
+    ----------
+    tendon_id
+        the suspension tendon (-1 where the model has none, a batch replica).
+    wheel_qpos_adr, wheel_dof_adr
+        the wheel's slide joint.
+    sprung
+        ((chassis dof address, lever arm), ...) in the tendon's order.
+    coefficients
+        k_s1, k_n1, b_e, b_c, k_f, b_f (SI), read from the model.
+    static_load_N
+        W of a unilateral tyre (N), NaN for the linear tyre.
+    wraps
+        the tendon's (qpos address, dof address, coefficient), in its order.
+    replica, road, disturbance
+        set per run (`dataclasses.replace`).
     """
 
     tendon_id: int
@@ -198,12 +206,16 @@ def vehicle_handles(
 ) -> tuple[tuple[CornerHandle, ...], tuple[BarHandle, ...]]:
     """The corners and bars of one vehicle in ``model``: derived once, read by every path.
 
-    Args:
-        model: the model stepped: the vehicle's own (``prefix`` "") or a batch model
-            holding it as a replica with names prefixed by ``prefix``.
-        vehicle: the `qcar_mj.vehicle.model.Vehicle` of the file (its tendons give the
-            lever arms; a batch model has none).
-        params: the parameters stepped (the static tyre loads of a unilateral tyre).
+    Parameters
+    ----------
+    model
+        the model stepped: the vehicle's own (``prefix`` "") or a batch model
+        holding it as a replica with names prefixed by ``prefix``.
+    vehicle
+        the `qcar_mj.vehicle.model.Vehicle` of the file (its tendons give the
+        lever arms; a batch model has none).
+    params
+        the parameters stepped (the static tyre loads of a unilateral tyre).
 
     The force-law coefficients are read from ``model``'s ``<custom><numeric>`` data, so
     they are what the model holds.
@@ -481,10 +493,13 @@ def passive_context(
 ) -> Context:
     """The passive context of ``tables`` and ``roads`` for ``model`` (it keeps them alive).
 
-    Args:
-        road_values: (max(1, R), 2) float64, written with every road's value at each call.
-        forces: None to read MuJoCo's tendons (`MODE_TENDONS`); (alpha, beta, start) for
-            `MODE_WRAPS`: per corner row, the actuator force alpha + beta (t - start[0]).
+    Parameters
+    ----------
+    road_values
+        (max(1, R), 2) float64, written with every road's value at each call.
+    forces
+        None to read MuJoCo's tendons (`MODE_TENDONS`); (alpha, beta, start) for
+        `MODE_WRAPS`: per corner row, the actuator force alpha + beta (t - start[0]).
     """
     ci = tables.ci
     mode = MODE_TENDONS if forces is None else MODE_WRAPS
@@ -547,19 +562,29 @@ def control_context(model: mujoco.MjModel, actuators: np.ndarray, delays: DelayT
 class Plant:
     """One vehicle's compiled callbacks for a single run (`MODE_TENDONS`).
 
-    Args:
-        vehicle: the compiled `qcar_mj.vehicle.model.Vehicle`.
-        roads: the road table (`qcar_mj.inputs.road_kernel.road_rows`) and the road row
-            of each corner.
-        road_index: (C,) the row of each corner's road.
-        delays: the delay table, row c the delay of corner c.
-        queues: the corners' queue state (shared with the driver, which pushes).
-        disturbance: F_l on the sprung mass at each corner.
+    Parameters
+    ----------
+    vehicle
+        the compiled `qcar_mj.vehicle.model.Vehicle`.
+    roads
+        the road table (`qcar_mj.inputs.road_kernel.road_rows`) and the road row
+        of each corner.
+    road_index
+        (C,) the row of each corner's road.
+    delays
+        the delay table, row c the delay of corner c.
+    queues
+        the corners' queue state (shared with the driver, which pushes).
+    disturbance
+        F_l on the sprung mass at each corner.
 
-    Attributes:
-        start: (1,) the start time (s) of the step being integrated, written by the
-            driver and the stepper before each step and read by the control callback.
-        road_values: (max(1, R), 2) the roads' values at the latest callback.
+    Attributes
+    ----------
+    start
+        (1,) the start time (s) of the step being integrated, written by the
+        driver and the stepper before each step and read by the control callback.
+    road_values
+        (max(1, R), 2) the roads' values at the latest callback.
     """
 
     def __init__(self, vehicle, roads: RoadTable, road_index: Sequence[int], delays: DelayTable,

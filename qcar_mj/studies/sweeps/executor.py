@@ -263,21 +263,35 @@ class _Pool:
 class SweepResult:
     """What a sweep gave (the rows are in ``table``).
 
-    Attributes:
-        name: the sweep's name.
-        runs: runs in the plan.
-        completed: rows of runs that ran to their end or diverged (not failed).
-        diverged: of those, the runs stopped by the divergence bound.
-        failed: rows of runs whose batch failed (twice) or whose worker died.
-        resumed: rows kept from an earlier run of the sweep into the same folder.
-        stale_dropped: rows of that earlier table that are not in this plan (dropped).
-        interrupted: a Ctrl-C or SIGTERM stopped the sweep.
-        table, csv, report: the files written (``results.parquet``, ``results.csv``,
-            ``sweep.md``).
-        elapsed_s: wall time (s).
-        cpu_s: this process's and the workers' CPU time spent on the runs (s).
-        workers: the pool's workers.
-        executor: the executor's name (``"callable"`` for a callable).
+    Attributes
+    ----------
+    name
+        the sweep's name.
+    runs
+        runs in the plan.
+    completed
+        rows of runs that ran to their end or diverged (not failed).
+    diverged
+        of those, the runs stopped by the divergence bound.
+    failed
+        rows of runs whose batch failed (twice) or whose worker died.
+    resumed
+        rows kept from an earlier run of the sweep into the same folder.
+    stale_dropped
+        rows of that earlier table that are not in this plan (dropped).
+    interrupted
+        a Ctrl-C or SIGTERM stopped the sweep.
+    table, csv, report
+        the files written (``results.parquet``, ``results.csv``,
+        ``sweep.md``).
+    elapsed_s
+        wall time (s).
+    cpu_s
+        this process's and the workers' CPU time spent on the runs (s).
+    workers
+        the pool's workers.
+    executor
+        the executor's name (``"callable"`` for a callable).
     """
 
     name: str
@@ -348,16 +362,24 @@ def run_sweep(
 ) -> SweepResult:
     """Run the plan's runs not yet in ``out_dir``'s table, writing rows as batches finish.
 
-    Args:
-        plan: from `plan_sweep`.
-        out_dir: the folder of ``results.parquet``, ``results.csv`` and ``sweep.md``.
-        workers: worker processes (threads); default one per core.
-        executor: ``"process"`` (concurrent.futures), ``"thread"``, ``"serial"``,
-            ``"dask-local"`` or ``"dask://HOST:PORT"``, or a callable returning a
-            `concurrent.futures.Executor`.
-        batch_size: runs per batch (default the sweep's).
-        progress: show a progress bar (tqdm) on stderr.
-        report: write ``sweep.md`` and its figures.
+    Parameters
+    ----------
+    plan
+        from `plan_sweep`.
+    out_dir
+        the folder of ``results.parquet``, ``results.csv`` and ``sweep.md``.
+    workers
+        worker processes (threads); default one per core.
+    executor
+        ``"process"`` (concurrent.futures), ``"thread"``, ``"serial"``,
+        ``"dask-local"`` or ``"dask://HOST:PORT"``, or a callable returning a
+        `concurrent.futures.Executor`.
+    batch_size
+        runs per batch (default the sweep's).
+    progress
+        show a progress bar (tqdm) on stderr.
+    report
+        write ``sweep.md`` and its figures.
 
     A Ctrl-C or SIGTERM stops the workers and keeps every row already written; the
     result then says ``interrupted`` (and the caller exits 130).

@@ -56,16 +56,24 @@ ENGINE = "qcar_mj.sim.batch/1"
 class PlannedRun:
     """One run of a sweep, resolved.
 
-    Attributes:
-        index: position in the plan (rows are written in this order).
-        run_id: hash of the resolved scenario, the controller and the versions.
-        controller: the controller's name.
-        sample: the random sample's number, or None.
-        axis_values: swept key -> value (the row's axis columns; the scenario file's
-            units, SI).
-        scenario: the resolved scenario.
-        built: the controller, built as ``qcar-mj run`` builds it (shared between runs
-            with the same nominal model, options and, for smc, delay estimate).
+    Attributes
+    ----------
+    index
+        position in the plan (rows are written in this order).
+    run_id
+        hash of the resolved scenario, the controller and the versions.
+    controller
+        the controller's name.
+    sample
+        the random sample's number, or None.
+    axis_values
+        swept key -> value (the row's axis columns; the scenario file's
+        units, SI).
+    scenario
+        the resolved scenario.
+    built
+        the controller, built as ``qcar-mj run`` builds it (shared between runs
+        with the same nominal model, options and, for smc, delay estimate).
     """
 
     index: int
@@ -216,9 +224,11 @@ def run_id_of(description: Mapping[str, Any]) -> str:
 def plan_sweep(spec: SweepSpec) -> SweepPlan:
     """Resolve every combination of the sweep into a scenario and a controller.
 
-    Raises:
-        InputError: an axis value or key that makes no valid scenario, or a controller
-            name or option the registry refuses; the message names the axis and value.
+    Raises
+    ------
+    InputError
+        an axis value or key that makes no valid scenario, or a controller
+        name or option the registry refuses; the message names the axis and value.
     """
     where = Path(spec.source).name
     try:  # the checks every input file gets (size, kind, UTF-8, nesting)

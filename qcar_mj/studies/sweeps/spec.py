@@ -99,10 +99,13 @@ _SCENARIO_TABLES = ("vehicle", "road", "delay", "controller", "sim")
 class GridAxis:
     """Keys set together, and their value tuples (one per point).
 
-    Attributes:
-        keys: the dotted scenario keys this axis sets (one, or several moving together).
-        values: one tuple per grid point, one value per key, in the scenario file's
-            units (SI).
+    Attributes
+    ----------
+    keys
+        the dotted scenario keys this axis sets (one, or several moving together).
+    values
+        one tuple per grid point, one value per key, in the scenario file's
+        units (SI).
     """
 
     keys: tuple[str, ...]
@@ -113,13 +116,19 @@ class GridAxis:
 class RandomAxis:
     """One randomly sampled key: its distribution and parameters.
 
-    Attributes:
-        key: the dotted scenario key.
-        distribution: ``"uniform"``, ``"normal"`` or ``"log-uniform"``.
-        low, high: bounds of a uniform or log-uniform axis (the key's unit, SI).
-        mean, std: of a normal axis (the key's unit, SI).
-        relative: instead of the above, a fraction of the base value: ±relative × base
-            (uniform, log-uniform) or std = relative × |base| (normal); dimensionless.
+    Attributes
+    ----------
+    key
+        the dotted scenario key.
+    distribution
+        ``"uniform"``, ``"normal"`` or ``"log-uniform"``.
+    low, high
+        bounds of a uniform or log-uniform axis (the key's unit, SI).
+    mean, std
+        of a normal axis (the key's unit, SI).
+    relative
+        instead of the above, a fraction of the base value: ±relative × base
+        (uniform, log-uniform) or std = relative × |base| (normal); dimensionless.
     """
 
     key: str
@@ -135,23 +144,39 @@ class RandomAxis:
 class SweepSpec:
     """A parsed sweep file (module docstring), checked but not resolved.
 
-    Attributes:
-        name: ``[sweep] name``, default the file's stem.
-        description: ``[sweep] description`` (may be empty).
-        source: the sweep file's path, as text.
-        base: the base scenario as given (a relative ``.toml`` path made relative to the
-            sweep file).
-        base_path: the base scenario's file.
-        controllers: the controllers' registry names, or None for the base scenario's.
-        fixed: ``[set]``: dotted key -> value, applied to the base scenario.
-        grid: the ``[[grid]]`` axes, in file order.
-        random_axes: the ``[[random.axis]]`` axes (empty without ``[random]``).
-        samples: random samples (0 without ``[random]``).
-        seed: the random seed, or None.
-        method: ``"independent"``, ``"latin-hypercube"`` or ``"sobol"``.
-        map_axes: the one or two grid keys of the stability map (may be empty).
-        metrics: the metric keys of the report's figures and tables.
-        batch_size: runs per batch (`BATCH_SIZE_RUNS` unless the file says).
+    Attributes
+    ----------
+    name
+        ``[sweep] name``, default the file's stem.
+    description
+        ``[sweep] description`` (may be empty).
+    source
+        the sweep file's path, as text.
+    base
+        the base scenario as given (a relative ``.toml`` path made relative to the
+        sweep file).
+    base_path
+        the base scenario's file.
+    controllers
+        the controllers' registry names, or None for the base scenario's.
+    fixed
+        ``[set]``: dotted key -> value, applied to the base scenario.
+    grid
+        the ``[[grid]]`` axes, in file order.
+    random_axes
+        the ``[[random.axis]]`` axes (empty without ``[random]``).
+    samples
+        random samples (0 without ``[random]``).
+    seed
+        the random seed, or None.
+    method
+        ``"independent"``, ``"latin-hypercube"`` or ``"sobol"``.
+    map_axes
+        the one or two grid keys of the stability map (may be empty).
+    metrics
+        the metric keys of the report's figures and tables.
+    batch_size
+        runs per batch (`BATCH_SIZE_RUNS` unless the file says).
     """
 
     name: str
@@ -298,9 +323,11 @@ def _parse_random_axis(where: str, table: Any) -> RandomAxis:
 def load_sweep(name_or_path: str | Path) -> SweepSpec:
     """A bundled sweep by name (``"delay-margin"``) or a sweep file by path.
 
-    Raises:
-        InputError: a missing file, bad TOML, an unknown table or key, a bad value; the
-            message names the file and the key.
+    Raises
+    ------
+    InputError
+        a missing file, bad TOML, an unknown table or key, a bad value; the
+        message names the file and the key.
     """
     path = bundled_or_path(name_or_path, ".toml", bundled_sweeps_dir(), "sweep", bundled_sweeps)
     table, _ = read_toml(path, "sweep file")  # the checks every input file gets (#9)
@@ -314,14 +341,19 @@ def parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
     """A sweep file's content (a TOML table, or the same mapping built in Python) as a
     `SweepSpec`.
 
-    Args:
-        table: the file's tables (``sweep``, ``set``, ``grid``, ``random``).
-        path: the file it stands for: a relative base scenario path is taken relative
-            to its folder, and its stem is the default name (it need not exist).
+    Parameters
+    ----------
+    table
+        the file's tables (``sweep``, ``set``, ``grid``, ``random``).
+    path
+        the file it stands for: a relative base scenario path is taken relative
+        to its folder, and its stem is the default name (it need not exist).
 
-    Raises:
-        InputError: an unknown table or key, or a bad value; the message names the
-            table and key, not the file (`load_sweep` adds that).
+    Raises
+    ------
+    InputError
+        an unknown table or key, or a bad value; the message names the
+        table and key, not the file (`load_sweep` adds that).
     """
     check_keys("sweep file", table, _TOP_KEYS)
     head = table.get("sweep")

@@ -49,13 +49,18 @@ def result_row(plan: SweepPlan, run: PlannedRun, result: Mapping[str, Any] | Non
                error: str = "") -> dict[str, Any]:  # fmt: skip
     """The table row of one run.
 
-    Args:
-        plan: the sweep's plan (its name and axis keys).
-        run: the planned run (its index, key, controller, sample and axis values; a
-            mapping or list value is written as its JSON text).
-        result: what `qcar_mj.studies.sweeps.executor.run_job` returned for the run, or
-            None for a run that failed (its batch raised or its worker died).
-        error: why it failed (``result`` None).
+    Parameters
+    ----------
+    plan
+        the sweep's plan (its name and axis keys).
+    run
+        the planned run (its index, key, controller, sample and axis values; a
+        mapping or list value is written as its JSON text).
+    result
+        what `qcar_mj.studies.sweeps.executor.run_job` returned for the run, or
+        None for a run that failed (its batch raised or its worker died).
+    error
+        why it failed (``result`` None).
     """
     row: dict[str, Any] = {
         "run": run.index, "run_id": run.run_id, "sweep": plan.spec.name,
