@@ -90,6 +90,11 @@ def _native_model(n: int) -> mujoco.MjModel:
     return root.compile()
 
 
+def _same(a: list, b: list) -> bool:
+    """The same results, bit for bit (NaN metrics included)."""
+    return json.dumps([r.as_json() for r in a]) == json.dumps([r.as_json() for r in b])
+
+
 def bench_batch(n: int, repeats: int) -> dict:
     scenario, runs = _runs(n)
     steps = scenario.settings.n_periods
@@ -109,7 +114,7 @@ def bench_batch(n: int, repeats: int) -> dict:
         wall0, cpu0 = time.perf_counter(), time.process_time()
         threaded = run_batch(scenario.model, runs, threads=2)
         two.append((time.perf_counter() - wall0, time.process_time() - cpu0))
-        assert threaded == outcomes  # the same results, bit for bit
+        assert _same(threaded, outcomes)  # the same results, bit for bit
     wall, cpu = statistics.median(w for w, _ in ours), statistics.median(c for _, c in ours)
     n_cpu = statistics.median(c for _, c in floor)
     ratios = [c / f for (_, c), (_, f) in zip(ours, floor, strict=True)]
