@@ -1,0 +1,358 @@
+"""Modal analysis of a vehicle's state matrix: frequencies, damping, shapes and names.
+
+A mode is one eigenvalue λ of a state matrix A (1/s) with its eigenvector, one entry per
+conjugate pair (the one with Im λ > 0) and one per real eigenvalue (an overdamped
+mode)::
+
+    natural frequency   f_n = |λ| / 2π          (Hz)
+    damped frequency    f_d = |Im λ| / 2π       (Hz)
+    damping ratio       ζ   = -Re λ / |λ|       (1 for a real stable eigenvalue)
+
+**Shape.** The physical displacements of the eigenvector: every state matrix here has
+the velocities of the chassis dofs q (heave m, pitch rad, roll rad) and of each wheel
+z_u among its states, so the displacements are q = q̇ / λ, z_u = ż_u / λ (for the
+analytic state x = [p_q, p_t, v_q, v_u] of `qcar_mj.controllers.linear_model`: q = v_q / λ,
+z_u = v_u / λ). To compare a rotation with a displacement fairly, a chassis rotation is
+measured by the vertical displacement it causes at the farthest corner, |J_ij| q_j with
+max_i |J_ij| (pitch: the largest |x_i|, roll: the largest |y_i|); heave and wheels are
+in metres. The shape maps each coordinate (``heave``, ``pitch``, ``roll``, ``zu`` for a
+quarter car or ``zu_<corner>``) to that amplitude divided by the largest one, with the
+sign of its phase relative to the largest component (+ within ±90°, - beyond): the
+largest is exactly 1.
+
+**Name** (`mode_name`), from the shape: if a chassis coordinate is the largest, the mode is
+``heave``, ``pitch`` or ``roll``; otherwise it is a wheel hop, named by the axle of the
+largest wheel: ``wheel hop`` on a quarter car, ``wheel hop f`` / ``wheel hop r`` on a
+half car (an axle with one corner: the corner's name), and on a full car ``wheel hop f
+in phase`` or ``wheel hop f anti-phase`` by the signs of the two wheels of that axle
+(axles are the corners with the same x_m; an axle's name is the common prefix of its
+corners' names, ``f`` for ``fl``, ``fr``). A real (overdamped) eigenvalue adds
+`` (overdamped)``; a name that repeats within one source gets `` 2``, `` 3`` in order of
+frequency.
+
+`analytic_modes` (the linear model's A), `mujoco_modes` (MuJoCo's own linearisation,
+`qcar_mj.analysis.linearise`), `closed_loop_modes` (A + B_u K of a linear controller,
+without and with a Padé model of a constant delay) and `compare_modes` (the two sources
+side by side) build on `modes_of`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from qcar_mj.analysis.linearise import Linearisation, linearise
+from qcar_mj.controllers.delay_margin import DynamicStateFeedback, closed_loop_matrix, pade_delay
+from qcar_mj.controllers.linear_model import LinearVehicle, linear_vehicle
+from qcar_mj.vehicle.model import Vehicle
+from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
+
+__all__ = [
+    "CLOSED_LOOP_PADE_ORDER",
+    "DELAY_MODE_NAME",
+    "REAL_EIGENVALUE_RTOL",
+    "SOURCE_ANALYTIC",
+    "SOURCE_CLOSED_LOOP",
+    "SOURCE_CLOSED_LOOP_DELAY",
+    "SOURCE_MUJOCO",
+    "Mode",
+    "ModeComparison",
+    "analytic_modes",
+    "closed_loop_modes",
+    "compare_modes",
+    "coordinate_names",
+    "mode_name",
+    "modes_of",
+    "mujoco_modes",
+]
+
+SOURCE_ANALYTIC = "analytic"
+SOURCE_MUJOCO = "mujoco"
+SOURCE_CLOSED_LOOP = "closed_loop"
+SOURCE_CLOSED_LOOP_DELAY = "closed_loop_delay"
+#: An eigenvalue with |Im λ| <= this times |λ| is real (an overdamped mode).
+REAL_EIGENVALUE_RTOL = 1e-9
+#: Order of the Padé model of the constant delay in `closed_loop_modes`: our choice, 4
+#: (per actuator; `qcar_mj.controllers.delay_margin.pade_delay`).
+CLOSED_LOOP_PADE_ORDER = 4
+#: Name of a closed-loop mode that belongs to the delay model or to a dynamic
+#: controller's own states rather than to the vehicle (`closed_loop_modes`).
+DELAY_MODE_NAME = "delay/controller state"
+
+
+@dataclasses.dataclass(frozen=True)
+class Mode:
+    """One mode (module docstring).
+
+    Attributes
+    ----------
+    source
+        ``analytic``, ``mujoco``, ``closed_loop`` or ``closed_loop_delay``.
+    name
+        from the shape (module docstring), e.g. ``heave``, ``wheel hop f in phase``.
+    eigenvalue
+        λ (1/s), Im λ >= 0.
+    shape
+        coordinate -> normalised amplitude (dimensionless, the largest 1).
+    """
+
+    source: str
+    name: str
+    eigenvalue: complex
+    shape: Mapping[str, float]
+
+    @property
+    def natural_frequency_hz(self) -> float:
+        """|λ| / 2π (Hz)."""
+        return abs(self.eigenvalue) / (2.0 * math.pi)
+
+    @property
+    def damped_frequency_hz(self) -> float:
+        """|Im λ| / 2π (Hz)."""
+        return abs(self.eigenvalue.imag) / (2.0 * math.pi)
+
+    @property
+    def damping_ratio(self) -> float:
+        """-Re λ / |λ| (dimensionless; < 0: unstable)."""
+        return -self.eigenvalue.real / abs(self.eigenvalue)
+
+    def as_dict(self) -> dict:
+        """The ``qcar-mj modes --json`` entry (DESIGN.md), with the eigenvalue as
+        [Re, Im] (1/s)."""
+        return {
+            "source": self.source,
+            "name": self.name,
+            "natural_frequency_hz": self.natural_frequency_hz,
+            "damped_frequency_hz": self.damped_frequency_hz,
+            "damping_ratio": self.damping_ratio,
+            "eigenvalue_per_s": [self.eigenvalue.real, self.eigenvalue.imag],
+            "shape": dict(self.shape),
+        }
+
+
+def coordinate_names(params: VehicleParams | QuarterCarParams) -> tuple[str, ...]:
+    """The shape's coordinates: the chassis dofs, then ``zu`` (one corner) or
+    ``zu_<corner>`` per corner."""
+    p = as_vehicle(params)
+    wheels = ("zu",) if p.n_corners == 1 else tuple(f"zu_{c}" for c in p.corner_names)
+    return (*p.dofs, *wheels)
+
+
+def _axles(params: VehicleParams) -> list[tuple[str, tuple[int, ...]]]:
+    """(name, corner indices) per axle: the corners with the same x_m, in corner order."""
+    groups: dict[float, list[int]] = {}
+    for i, c in enumerate(params.corners):
+        groups.setdefault(round(c.x_m, 9), []).append(i)
+    axles = []
+    for k, members in enumerate(groups.values()):
+        names = [params.corners[i].name for i in members]
+        prefix = names[0]
+        for other in names[1:]:  # the common prefix of the corner names
+            while not other.startswith(prefix):
+                prefix = prefix[:-1]
+        axles.append((prefix or f"axle {k + 1}", tuple(members)))
+    return axles
+
+
+def mode_name(params: VehicleParams | QuarterCarParams, amplitudes: np.ndarray,
+              signs: np.ndarray) -> str:  # fmt: skip
+    """The name of a mode from its fair amplitudes (D + C,) and signs (module docstring)."""
+    p = as_vehicle(params)
+    n_d = len(p.dofs)
+    largest = int(np.argmax(amplitudes))
+    if largest < n_d:
+        return p.dofs[largest]
+    if p.n_corners == 1:
+        return "wheel hop"
+    wheel = largest - n_d
+    for axle, members in _axles(p):
+        if wheel in members:
+            if len(members) != 2:
+                return f"wheel hop {axle}"
+            a, b = (signs[n_d + i] for i in members)
+            return f"wheel hop {axle} {'in phase' if a == b else 'anti-phase'}"
+    raise AssertionError("a wheel on no axle")  # pragma: no cover
+
+
+def _fair_scales(params: VehicleParams) -> np.ndarray:
+    """Per coordinate: the vertical displacement per unit of it at the farthest corner."""
+    J = params.lever_arms()
+    return np.concatenate([np.max(np.abs(J), axis=0), np.ones(params.n_corners)])
+
+
+def modes_of(A: np.ndarray, velocity_rows: Sequence[int], params: VehicleParams | QuarterCarParams,
+             source: str) -> tuple[Mode, ...]:  # fmt: skip
+    """The modes of a state matrix, sorted by natural frequency (module docstring).
+
+    Parameters
+    ----------
+    A
+        (n, n) state matrix (1/s).
+    velocity_rows
+        (D + C,) the state index of each chassis dof's rate and each wheel's ż_u,
+        in the order of `coordinate_names`.
+    params
+        the vehicle (dofs, corners and their positions, for the shape and names).
+    source
+        the `Mode.source` of every mode.
+    """
+    p = as_vehicle(params)
+    eigenvalues, vectors = np.linalg.eig(np.asarray(A, dtype=float))
+    names = coordinate_names(p)
+    scales = _fair_scales(p)
+    rows = list(velocity_rows)
+    found = []
+    for lam, vec in zip(eigenvalues, vectors.T, strict=True):
+        real = abs(lam.imag) <= REAL_EIGENVALUE_RTOL * abs(lam)
+        if not real and lam.imag < 0.0:
+            continue  # the conjugate of a pair already counted
+        lam = complex(lam.real, 0.0) if real else complex(lam)
+        displacement = vec[rows] / lam if lam != 0 else vec[rows]
+        fair = displacement * scales
+        ref = fair[int(np.argmax(np.abs(fair)))]
+        magnitude = np.abs(fair) / abs(ref)
+        phase = np.angle(fair / ref) if abs(ref) > 0 else np.zeros(len(fair))
+        signs = np.where(np.cos(phase) >= 0.0, 1.0, -1.0)
+        name = mode_name(p, magnitude, signs) + (" (overdamped)" if real else "")
+        shape = {n: float(s * m) for n, s, m in zip(names, signs, magnitude, strict=True)}
+        found.append(Mode(source, name, lam, shape))
+    found.sort(key=lambda m: (abs(m.eigenvalue), m.eigenvalue.real))
+    return _unique_names(found)
+
+
+def _unique_names(modes: Sequence[Mode]) -> tuple[Mode, ...]:
+    seen: dict[str, int] = {}
+    out = []
+    for m in modes:
+        seen[m.name] = seen.get(m.name, 0) + 1
+        count = seen[m.name]
+        out.append(m if count == 1 else dataclasses.replace(m, name=f"{m.name} {count}"))
+    return tuple(out)
+
+
+def _analytic_velocity_rows(model: LinearVehicle) -> list[int]:
+    n_d, n_c = model.n_dofs, model.n_corners
+    return list(range(n_d + n_c, 2 * (n_d + n_c)))
+
+
+def analytic_modes(params: VehicleParams | QuarterCarParams) -> tuple[Mode, ...]:
+    """The modes of `linear_vehicle(params).A` (source ``analytic``), by frequency."""
+    model = linear_vehicle(params)
+    return modes_of(model.A, _analytic_velocity_rows(model), model.params, SOURCE_ANALYTIC)
+
+
+def mujoco_modes(vehicle: Vehicle | Linearisation, centred: bool = True) -> tuple[Mode, ...]:
+    """The modes of MuJoCo's own linearisation (source ``mujoco``), by frequency.
+
+    ``vehicle``: a compiled vehicle (linearised here with ``centred``) or a
+    `Linearisation` already made. The A used is MuJoCo's, in MuJoCo's coordinates (the
+    shape reads its joint velocities directly).
+    """
+    lin = vehicle if isinstance(vehicle, Linearisation) else linearise(vehicle, centred=centred)
+    p = lin.params
+    nv = len(lin.coordinates)
+    joint_of = {dof: f"chassis_{dof}" for dof in p.dofs}
+    joint_of.update({f"zu_{c}" if p.n_corners > 1 else "zu": f"wheel_{c}_z"
+                     for c in p.corner_names})  # fmt: skip
+    rows = [nv + lin.coordinates.index(joint_of[name]) for name in coordinate_names(p)]
+    return modes_of(lin.A, rows, p, SOURCE_MUJOCO)
+
+
+def closed_loop_modes(
+    params: VehicleParams | QuarterCarParams,
+    feedback: DynamicStateFeedback,
+    delay_s: float = 0.0,
+    pade_order: int = CLOSED_LOOP_PADE_ORDER,
+) -> tuple[Mode, ...]:
+    """The modes of the linear model under a linear controller (source ``closed_loop``,
+    or ``closed_loop_delay`` with ``delay_s`` > 0), by frequency.
+
+    Parameters
+    ----------
+    feedback
+        the controller's linear form on the analytic state (a static gain has no
+        states: ``A_c`` (0, 0), ``D_c`` = K (C, n)).
+    delay_s
+        a constant delay (s) on every actuator, through a [N/N] Padé model per
+        actuator (N = ``pade_order``); 0: none.
+
+    The closed loop has more eigenvalues than the vehicle when the controller has states
+    or a delay is modelled: the vehicle's are those matched (by least total |Δλ|/|λ|,
+    `scipy.optimize.linear_sum_assignment`) to the eigenvalues of A + B_u D_c (the
+    undelayed static part of the law); the others are named `DELAY_MODE_NAME`.
+    """
+    model = linear_vehicle(params)
+    A, B = model.A, model.B_u
+    n = A.shape[0]
+    if delay_s > 0.0:
+        A_p, B_p, C_p, D_p = pade_delay(delay_s, pade_order)
+        eye = np.eye(B.shape[1])
+        A_d, B_d, C_d, D_d = (np.kron(eye, M) for M in (A_p, B_p, C_p, D_p))
+        c, k, m = feedback, feedback.A_c.shape[0], A_d.shape[0]
+        u_of = np.hstack([c.D_c, c.C_c, np.zeros((B.shape[1], m))])
+        closed = np.vstack([
+            np.hstack([A, np.zeros((n, k)), B @ C_d]) + B @ D_d @ u_of,
+            np.hstack([c.B_c, c.A_c, np.zeros((k, m))]),
+            np.hstack([np.zeros((m, n + k)), A_d]) + B_d @ u_of,
+        ])  # fmt: skip
+        source = SOURCE_CLOSED_LOOP_DELAY
+    else:
+        closed = closed_loop_matrix(A, B, feedback)
+        source = SOURCE_CLOSED_LOOP
+    found = modes_of(closed, _analytic_velocity_rows(model), model.params, source)
+    if closed.shape[0] == n:
+        return found
+    reference = modes_of(A + B @ feedback.D_c, _analytic_velocity_rows(model), model.params,
+                         source)  # fmt: skip
+    cost = np.array([[abs(f.eigenvalue - r.eigenvalue) / abs(r.eigenvalue) for r in reference]
+                     for f in found])  # fmt: skip
+    rows, _ = linear_sum_assignment(cost)
+    vehicle = set(rows.tolist())
+    renamed = [m if i in vehicle else dataclasses.replace(m, name=DELAY_MODE_NAME)
+               for i, m in enumerate(found)]  # fmt: skip
+    vehicle_modes = _unique_names([m for i, m in enumerate(renamed) if i in vehicle])
+    others = _unique_names([m for i, m in enumerate(renamed) if i not in vehicle])
+    return tuple(sorted((*vehicle_modes, *others), key=lambda m: abs(m.eigenvalue)))
+
+
+@dataclasses.dataclass(frozen=True)
+class ModeComparison:
+    """The modes of two sources, matched by name.
+
+    Attributes
+    ----------
+    analytic, mujoco
+        each source's modes, by frequency.
+    pairs
+        (analytic, mujoco) matched by name (by frequency order where the names
+        differ).
+    """
+
+    analytic: tuple[Mode, ...]
+    mujoco: tuple[Mode, ...]
+    pairs: tuple[tuple[Mode, Mode], ...]
+
+    @property
+    def relative_differences(self) -> tuple[float, ...]:
+        """|λ_mujoco - λ_analytic| / |λ_analytic| per pair (dimensionless)."""
+        return tuple(abs(m.eigenvalue - a.eigenvalue) / abs(a.eigenvalue) for a, m in self.pairs)
+
+    @property
+    def max_relative_difference(self) -> float:
+        """The largest of `relative_differences`: it bounds the relative differences of
+        the natural frequency and the damping ratio's too (both are smooth in λ)."""
+        return max(self.relative_differences)
+
+
+def compare_modes(analytic: Sequence[Mode], mujoco: Sequence[Mode]) -> ModeComparison:
+    """Match two sources' modes by name (else by frequency order)."""
+    by_name = {m.name: m for m in mujoco}
+    if len(analytic) == len(mujoco) and all(a.name in by_name for a in analytic):
+        pairs = tuple((a, by_name[a.name]) for a in analytic)
+    else:
+        pairs = tuple(zip(analytic, mujoco, strict=False))
+    return ModeComparison(tuple(analytic), tuple(mujoco), pairs)
