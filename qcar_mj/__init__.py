@@ -43,6 +43,12 @@ _API = {
     "InitialState": "qcar_mj.sim.settings",
     # vehicles
     "load_vehicle": "qcar_mj.api",
+    # frequency domain
+    "modes": "qcar_mj.api",
+    "Mode": "qcar_mj.analysis.modes",
+    "ModalAnalysis": "qcar_mj.analysis.modes",
+    "linearise": "qcar_mj.analysis.linearise",
+    "Linearisation": "qcar_mj.analysis.linearise",
     "build_model": "qcar_mj.api",
     "Vehicle": "qcar_mj.vehicle.model",
     "VehicleParams": "qcar_mj.vehicle.params",

@@ -18,11 +18,21 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from qcar_mj.analysis.modes import (
+    CLOSED_LOOP_PADE_ORDER,
+    DEFAULT_DELAY_S,
+    ModalAnalysis,
+    modal_analysis,
+)
 from qcar_mj.analysis.result import RunResult
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.base import Controller
+from qcar_mj.controllers.linear_form import linear_feedback
+from qcar_mj.controllers.linear_model import linear_vehicle
+from qcar_mj.controllers.registry import make_controller
 from qcar_mj.errors import InputError
 from qcar_mj.experiment import run_scenario
+from qcar_mj.inputs.delay import ConstantDelay
 from qcar_mj.reference.cases import ValidationCase
 from qcar_mj.reference.validate import CaseResult, run_validation
 from qcar_mj.scenarios import Scenario, load_scenario
@@ -32,7 +42,7 @@ from qcar_mj.vehicle.model import Vehicle, build_vehicle
 from qcar_mj.vehicle.model import load_vehicle as load_model
 from qcar_mj.vehicle.model_file import write_model
 
-__all__ = ["build_model", "load_vehicle", "reproduce", "run", "sweep", "validate"]
+__all__ = ["build_model", "load_vehicle", "modes", "reproduce", "run", "sweep", "validate"]
 
 
 def load_vehicle(
@@ -64,6 +74,55 @@ def load_vehicle(
         params = description.params.replace(**dict(overrides or {}))
         return build_vehicle(description, params, timestep_s=timestep_s, integrator=integrator)
     return load_model(name_or_path, overrides, timestep_s=timestep_s, integrator=integrator)
+
+
+def modes(
+    model: str | Path | Vehicle = "quarter_car",
+    controller: str | Controller | None = None,
+    *,
+    delay_s: float = DEFAULT_DELAY_S,
+    pade_order: int = CLOSED_LOOP_PADE_ORDER,
+) -> ModalAnalysis:
+    """The vehicle's modes from the analytic model and MuJoCo's own linearisation
+    (``qcar-mj modes``), and a linear controller's closed-loop modes.
+
+    Parameters
+    ----------
+    model
+        a bundled name, a vehicle TOML, an MJCF file, or a compiled `Vehicle`.
+    controller
+        None, a registered name with a linear form (``passive``, ``lqr``, ``hinf``,
+        ``hinf-delay``, ``skyhook``; built from the model's own parameters as nominal,
+        with a constant delay estimate ``delay_s``), or a built controller.
+    delay_s
+        the constant actuator delay of the delayed closed loop (s); default 15 ms,
+        OUR CHOICE (the mean of the paper's h(t) = 15 + 10 sin(πt) ms); 0: none.
+    pade_order
+        the order of its Padé model per actuator.
+
+    Returns
+    -------
+    ModalAnalysis
+        ``.comparison`` (``.analytic``, ``.mujoco``, ``.pairs``), ``.modes`` (every
+        `qcar_mj.analysis.modes.Mode`: ``natural_frequency_hz``, ``damped_frequency_hz``,
+        ``damping_ratio``, ``shape``), ``.max_relative_difference``, ``.as_json()``.
+
+    Raises
+    ------
+    InputError
+        a bad model, a controller with no linear form, a delay < 0 (each named).
+    """
+    if not (isinstance(delay_s, int | float) and delay_s >= 0.0 and delay_s < float("inf")):
+        raise InputError(f"delay_s must be a number of seconds >= 0, got {delay_s!r}")
+    if isinstance(pade_order, bool) or not isinstance(pade_order, int) or pade_order < 1:
+        raise InputError(f"pade_order must be an integer >= 1, got {pade_order!r}")
+    vehicle = model if isinstance(model, Vehicle) else load_vehicle(model)
+    if controller is None:
+        return modal_analysis(vehicle)
+    built = (make_controller(controller, vehicle.params, ConstantDelay(float(delay_s)))
+             if isinstance(controller, str) else controller)  # fmt: skip
+    feedback = linear_feedback(built, linear_vehicle(vehicle.params))
+    return modal_analysis(vehicle, feedback, built.name, float(delay_s), pade_order)
 
 
 def build_model(description: VehicleDescription | str | Path, path: str | Path, *,

@@ -1,4 +1,4 @@
-"""The command line: ``qcar-mj validate | run | reproduce | sweep | view | model``.
+"""The command line: ``qcar-mj validate | run | reproduce | sweep | view | modes | model``.
 
 Exit statuses (README "Errors and faults"): 0 done; 1 a run diverged, a validation case
 failed, or an output could not be written (one line says which; whatever else could be
@@ -466,22 +466,29 @@ def _cmd_model_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_model_show(args: argparse.Namespace) -> int:
+    from qcar_mj.analysis.modes import analytic_modes
     from qcar_mj.vehicle.model import load_vehicle
     from qcar_mj.vehicle.params import parameter_unit
 
     vehicle = load_vehicle(args.model)
     p = vehicle.params
     shares = p.static_sprung_shares_kg()
+    loads = p.static_tyre_loads_N()
+    frequencies = [{"name": m.name, "natural_frequency_hz": m.natural_frequency_hz,
+                    "damped_frequency_hz": m.damped_frequency_hz,
+                    "damping_ratio": m.damping_ratio} for m in analytic_modes(p)]  # fmt: skip
     summary = {
         "model": str(vehicle.path),
         "dofs": list(p.dofs),
         "corners": {
-            c.name: {"x_m": c.x_m, "y_m": c.y_m, "static_sprung_share_kg": float(s)}
-            for c, s in zip(p.corners, shares, strict=True)
+            c.name: {"x_m": c.x_m, "y_m": c.y_m, "static_sprung_share_kg": float(s),
+                     "static_tyre_load_N": float(w)}
+            for c, s, w in zip(p.corners, shares, loads, strict=True)
         },
         "params": p.flat_dict(),
         "timestep_s": vehicle.timestep_s,
         "integrator": vehicle.integrator,
+        "modes": frequencies,
     }
     if args.json:
         _print_json(summary)
@@ -490,9 +497,37 @@ def _cmd_model_show(args: argparse.Namespace) -> int:
           f"{vehicle.integrator}")  # fmt: skip
     for key, value in p.flat_dict().items():
         print(f"  {key:<12} {value:12.6g}  {parameter_unit(key)}")
-    for c, share in zip(p.corners, shares, strict=True):
+    for c, share, load in zip(p.corners, shares, loads, strict=True):
         print(f"  corner {c.name:<4} x {c.x_m:+.4g} m, y {c.y_m:+.4g} m, static share of "
-              f"m_s {share:.5g} kg")  # fmt: skip
+              f"m_s {share:.5g} kg, static tyre load {load:.5g} N")  # fmt: skip
+    print("  modes of the linearised model (qcar-mj modes compares them with MuJoCo's):")
+    for m in frequencies:
+        print(f"    {m['name']:<24} undamped {m['natural_frequency_hz']:7.4f} Hz, damped "
+              f"{m['damped_frequency_hz']:7.4f} Hz, damping ratio {m['damping_ratio']:.4f}")
+    return EXIT_OK
+
+
+def _cmd_modes(args: argparse.Namespace) -> int:
+    from qcar_mj.api import modes
+
+    if args.controller is not None and not args.controller.strip():
+        raise InputError("--controller: an empty name")
+    delay_ms = args.delay_ms
+    if not (math.isfinite(delay_ms) and delay_ms >= 0.0):
+        raise InputError(f"--delay-ms must be a number of milliseconds >= 0, got {delay_ms}")
+    if args.controller is not None and not any(e.name == args.controller for e in entries()):
+        raise InputError(f"--controller: unknown controller '{args.controller}' (allowed: "
+                         f"{', '.join(e.name for e in entries())})")  # fmt: skip
+    try:
+        result = modes(args.model, args.controller, delay_s=delay_ms * 1e-3)
+    except InputError as exc:
+        if args.controller is None or args.model in str(exc):
+            raise
+        raise InputError(f"--controller {args.controller}: {exc}") from None
+    if args.json:
+        _print_json(result.as_json())
+    else:
+        print(result.format_text())
     return EXIT_OK
 
 
@@ -569,6 +604,19 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("file")
     view.set_defaults(func=_cmd_view)
 
+    modes = sub.add_parser("modes", help="natural frequencies, damping and shapes: the "
+                           "analytic model against MuJoCo's own linearisation")  # fmt: skip
+    modes.add_argument("model", help="a bundled vehicle (quarter_car, half_car, full_car), a "
+                       "vehicle .toml or an MJCF .xml")  # fmt: skip
+    modes.add_argument("--controller", metavar="NAME", help="add the closed-loop modes of a "
+                       "linear controller (passive, lqr, hinf, hinf-delay, skyhook)")  # fmt: skip
+    modes.add_argument("--delay-ms", type=float, default=15.0, metavar="MS",
+                       help="constant actuator delay of the delayed closed loop (default 15 "
+                       "ms, our choice: the mean of the paper's h(t) = 15 + 10 sin(pi t) ms; "
+                       "0: none)")  # fmt: skip
+    modes.add_argument("--json", action="store_true", help="print one JSON object")
+    modes.set_defaults(func=_cmd_modes)
+
     model = sub.add_parser("model", help="build or inspect vehicle models (MJCF)")
     model_sub = model.add_subparsers(dest="model_command", required=True)
     build = model_sub.add_parser("build", help="build an MJCF model from a vehicle description")
@@ -576,7 +624,8 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("-o", "--output", required=True, metavar="FILE.xml", help="the model file")
     build.add_argument("--force", action="store_true", help="overwrite an existing file")
     build.set_defaults(func=_cmd_model_build)
-    show = model_sub.add_parser("show", help="the parameters a model file holds")
+    show = model_sub.add_parser("show", help="the parameters a model file holds, its static "
+                                "tyre loads and natural frequencies")  # fmt: skip
     show.add_argument("model", help="a bundled model name or an MJCF path")
     show.add_argument("--json", action="store_true", help="print one JSON object")
     show.set_defaults(func=_cmd_model_show)

@@ -45,7 +45,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from qcar_mj.analysis.linearise import Linearisation, linearise
+from qcar_mj.analysis.linearise import Linearisation, linearise, relative_difference
 from qcar_mj.controllers.delay_margin import DynamicStateFeedback, closed_loop_matrix, pade_delay
 from qcar_mj.controllers.linear_model import LinearVehicle, linear_vehicle
 from qcar_mj.vehicle.model import Vehicle
@@ -53,18 +53,21 @@ from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
 
 __all__ = [
     "CLOSED_LOOP_PADE_ORDER",
+    "DEFAULT_DELAY_S",
     "DELAY_MODE_NAME",
     "REAL_EIGENVALUE_RTOL",
     "SOURCE_ANALYTIC",
     "SOURCE_CLOSED_LOOP",
     "SOURCE_CLOSED_LOOP_DELAY",
     "SOURCE_MUJOCO",
+    "ModalAnalysis",
     "Mode",
     "ModeComparison",
     "analytic_modes",
     "closed_loop_modes",
     "compare_modes",
     "coordinate_names",
+    "modal_analysis",
     "mode_name",
     "modes_of",
     "mujoco_modes",
@@ -79,6 +82,9 @@ REAL_EIGENVALUE_RTOL = 1e-9
 #: Order of the Padé model of the constant delay in `closed_loop_modes`: our choice, 4
 #: (per actuator; `qcar_mj.controllers.delay_margin.pade_delay`).
 CLOSED_LOOP_PADE_ORDER = 4
+#: The constant delay of the delayed closed-loop modes when none is given (s): OUR CHOICE,
+#: 15 ms, the mean of the paper's delay profile h(t) = 15 + 10 sin(πt) ms (scenario 2).
+DEFAULT_DELAY_S = 0.015
 #: Name of a closed-loop mode that belongs to the delay model or to a dynamic
 #: controller's own states rather than to the vehicle (`closed_loop_modes`).
 DELAY_MODE_NAME = "delay/controller state"
@@ -356,3 +362,125 @@ def compare_modes(analytic: Sequence[Mode], mujoco: Sequence[Mode]) -> ModeCompa
     else:
         pairs = tuple(zip(analytic, mujoco, strict=False))
     return ModeComparison(tuple(analytic), tuple(mujoco), pairs)
+
+
+@dataclasses.dataclass(frozen=True)
+class ModalAnalysis:
+    """What ``qcar-mj modes`` reports for one vehicle (and controller).
+
+    Attributes
+    ----------
+    model
+        the model file (or description) analysed.
+    comparison
+        the analytic and MuJoCo modes matched (`compare_modes`).
+    A_relative_difference
+        `qcar_mj.analysis.linearise.relative_difference` of MuJoCo's A (in the
+        analytic state) against the analytic A (dimensionless).
+    controller
+        the controller's name, or None.
+    closed_loop, closed_loop_delay
+        the closed-loop modes without and with the delay (empty without a controller).
+    delay_s, pade_order
+        the constant delay of ``closed_loop_delay`` (s) and its Padé order.
+    """
+
+    model: str
+    comparison: ModeComparison
+    A_relative_difference: float
+    controller: str | None = None
+    closed_loop: tuple[Mode, ...] = ()
+    closed_loop_delay: tuple[Mode, ...] = ()
+    delay_s: float | None = None
+    pade_order: int | None = None
+
+    @property
+    def modes(self) -> tuple[Mode, ...]:
+        """Every mode: analytic, MuJoCo, then the closed loop's."""
+        c = self.comparison
+        return (*c.analytic, *c.mujoco, *self.closed_loop, *self.closed_loop_delay)
+
+    @property
+    def max_relative_difference(self) -> float:
+        """`ModeComparison.max_relative_difference` (dimensionless)."""
+        return self.comparison.max_relative_difference
+
+    def as_json(self) -> dict:
+        """The ``qcar-mj modes --json`` object (DESIGN.md): ``modes`` (each MuJoCo mode
+        also with its ``relative_difference`` to the analytic one of its name) and
+        ``max_relative_difference``, with the model, controller and delay."""
+        difference = {id(m): d for (_, m), d in zip(self.comparison.pairs,
+                                                    self.comparison.relative_differences,
+                                                    strict=True)}  # fmt: skip
+        entries = []
+        for mode in self.modes:
+            entry = mode.as_dict()
+            if id(mode) in difference:
+                entry["relative_difference"] = difference[id(mode)]
+            entries.append(entry)
+        return {
+            "model": self.model,
+            "modes": entries,
+            "max_relative_difference": self.max_relative_difference,
+            "max_relative_difference_A": self.A_relative_difference,
+            "controller": self.controller,
+            "delay_s": self.delay_s,
+            "pade_order": self.pade_order,
+        }
+
+    def format_text(self) -> str:
+        """Tables: the two sources side by side with their difference; the closed loop
+        without and with the delay side by side."""
+        lines = [f"modes of {self.model} (f_n = |λ|/2π, f_d = |Im λ|/2π, ζ = -Re λ/|λ|)", "",
+                 f"{'mode':<26} {'analytic f_n':>12} {'f_d':>8} {'ζ':>7}   "
+                 f"{'mujoco f_n':>10} {'f_d':>8} {'ζ':>7}   {'|Δλ|/|λ|':>9}"]  # fmt: skip
+        for (a, m), d in zip(self.comparison.pairs, self.comparison.relative_differences,
+                             strict=True):  # fmt: skip
+            lines.append(f"{a.name:<26} {a.natural_frequency_hz:9.4f} Hz "
+                         f"{a.damped_frequency_hz:8.4f} {a.damping_ratio:7.4f}   "
+                         f"{m.natural_frequency_hz:7.4f} Hz "
+                         f"{m.damped_frequency_hz:8.4f} {m.damping_ratio:7.4f}   {d:9.2e}")
+        lines.append(f"largest relative difference: modes {self.max_relative_difference:.2e}, "
+                     f"A {self.A_relative_difference:.2e}")  # fmt: skip
+        if self.controller is not None:
+            lines += ["", f"closed loop with {self.controller} (analytic model): without delay, "
+                      f"and with a constant {1e3 * (self.delay_s or 0.0):g} ms delay "
+                      f"([{self.pade_order}/{self.pade_order}] Padé)",
+                      f"{'mode':<26} {'f_n':>12} {'f_d':>8} {'ζ':>7}   {'delayed f_n':>11} "
+                      f"{'f_d':>8} {'ζ':>7}"]  # fmt: skip
+            delayed = {m.name: m for m in self.closed_loop_delay}
+            shown = set()
+            for m in self.closed_loop:
+                d = delayed.get(m.name)
+                shown.add(m.name)
+                right = ("" if d is None else f"{d.natural_frequency_hz:8.4f} Hz "
+                         f"{d.damped_frequency_hz:8.4f} {d.damping_ratio:7.4f}")  # fmt: skip
+                lines.append(f"{m.name:<26} {m.natural_frequency_hz:9.4f} Hz "
+                             f"{m.damped_frequency_hz:8.4f} {m.damping_ratio:7.4f}   {right}")
+            for d in self.closed_loop_delay:
+                if d.name not in shown:
+                    lines.append(f"{d.name:<26} {'':>12} {'':>8} {'':>7}   "
+                                 f"{d.natural_frequency_hz:8.4f} Hz {d.damped_frequency_hz:8.4f} "
+                                 f"{d.damping_ratio:7.4f}")  # fmt: skip
+        return "\n".join(lines)
+
+
+def modal_analysis(vehicle: Vehicle, feedback: DynamicStateFeedback | None = None,
+                   controller: str | None = None, delay_s: float = DEFAULT_DELAY_S,
+                   pade_order: int = CLOSED_LOOP_PADE_ORDER) -> ModalAnalysis:  # fmt: skip
+    """The modes of ``vehicle`` from both sources and, with ``feedback`` (the linear form
+    of the controller named ``controller``), of its closed loop without and with a
+    constant delay ``delay_s`` (s; 0: no delayed rows)."""
+    lin = linearise(vehicle)
+    model = linear_vehicle(vehicle.params)
+    A_mj, _ = lin.in_analytic_state()
+    comparison = compare_modes(analytic_modes(vehicle.params), mujoco_modes(lin))
+    result = ModalAnalysis(str(vehicle.path), comparison, relative_difference(model.A, A_mj))
+    if feedback is None:
+        return result
+    delayed = (closed_loop_modes(vehicle.params, feedback, delay_s, pade_order)
+               if delay_s > 0 else ())  # fmt: skip
+    return dataclasses.replace(
+        result, controller=controller, closed_loop=closed_loop_modes(vehicle.params, feedback),
+        closed_loop_delay=delayed, delay_s=delay_s, pade_order=pade_order,
+    )  # fmt: skip
