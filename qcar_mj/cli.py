@@ -83,7 +83,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         )  # fmt: skip
 
     def progress(result) -> None:
-        if not args.json:
+        if not args.json and result.max_error_zs is None:  # a linearisation case
+            mark = "ok  " if result.passed else "FAIL"
+            print(f"  {mark} {result.name:<33} A relative {result.max_relative_error:.2e}  "
+                  f"B {result.max_relative_error_B:.2e}  modes "
+                  f"{result.max_relative_difference_modes:.2e}  ({result.elapsed_s:.1f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+        elif not args.json:
             mark = "ok  " if result.passed else "FAIL"
             chassis = "".join(
                 f"{dof} {error:.2e} {DOF_UNITS[dof]}  "

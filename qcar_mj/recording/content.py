@@ -122,10 +122,11 @@ def validation_markdown(results: Sequence[Any]) -> str:
     ]
     for r in results:
         order = "—" if r.order is None else f"{r.order:.2f}"
-        lines.append(
-            f"| {r.name} | {r.max_error_zs:.2e} | {r.max_error_zu:.2e} | {order} | "
-            f"{'yes' if r.passed else '**NO**'} |"
-        )
+        if r.max_error_zs is None:  # a linearisation case: no trajectory
+            errors = f"A relative {r.max_relative_error:.2e} | — "
+        else:
+            errors = f"{r.max_error_zs:.2e} | {r.max_error_zu:.2e} "
+        lines.append(f"| {r.name} | {errors}| {order} | {'yes' if r.passed else '**NO**'} |")
     lines += ["", "## The cases", ""]
     lines += [f"- **{r.name}**: {r.description}" for r in results]
     return "\n".join(lines) + "\n"

@@ -1,10 +1,13 @@
 """The validation cases: what MuJoCo is checked against the SciPy references on.
 
-Fourteen fixed `ValidationCase`s (`default_cases`): quarter cars (a)-(f) against
+Fourteen fixed `ValidationCase`s: quarter cars (a)-(f) against
 `qcar_mj.reference.quarter_car`, half and full cars (g)-(j) against
 `qcar_mj.reference.multibody`, the unilateral tyre (l), (m), and the decoupling checks
-(k1), (k2); their tolerances, timesteps and the test values they use (each labelled where
-it is our choice). Running them is `qcar_mj.reference.validate`'s.
+(k1), (k2); and three `LinearisationCase`s (n1)-(n3): MuJoCo's own linearisation of the
+bundled quarter, half and full car (with the anti-roll bars of case (h)) against the
+analytic A of `qcar_mj.controllers.linear_model` (`qcar_mj.analysis.linearise`).
+`default_cases` gives all seventeen; their tolerances, timesteps and the test values they
+use (each labelled where it is our choice). Running them is `qcar_mj.reference.validate`'s.
 """
 
 from __future__ import annotations
@@ -39,15 +42,18 @@ __all__ = [
     "COMPARE_QUARTER_CARS",
     "COMPARE_REFERENCE",
     "DECOUPLING_TOLERANCE_M",
+    "LINEARISATION_RTOL",
     "RK4_MIN_ORDER",
     "STRONG_CUBIC_N_PER_M3",
     "TIMESTEPS_S",
     "TOLERANCE_M",
     "VALIDATION_CONTROL_RATE_HZ",
+    "LinearisationCase",
     "PerCornerForce",
     "SteppedForce",
     "ValidationCase",
     "default_cases",
+    "linearisation_cases",
 ]
 
 #: Pass threshold on the largest |MuJoCo - reference| at the default timestep (m).
@@ -68,6 +74,11 @@ STRONG_CUBIC_N_PER_M3 = 5.0e6
 #: k2's grids are the same, 1e-16 m): a thousand times below `TOLERANCE_M`, and far below
 #: what a coupling term would leave (a 5 % pitch-inertia error leaves 5e-3 m).
 DECOUPLING_TOLERANCE_M = 1e-9
+#: Pass threshold of the linearisation cases (n1)-(n3): the row-wise relative difference
+#: of MuJoCo's A from the analytic A (`qcar_mj.analysis.linearise.relative_difference`),
+#: issue 16's 1e-9. Measured 4e-14 to 6e-14 (rounding); forward differences leave 4e-3
+#: to 8e-3, a lever arm 5 % off far more.
+LINEARISATION_RTOL = 1e-9
 #: Anti-roll bar stiffnesses of case (h) (N m/rad): TEST VALUES, not from a source (the
 #: bundled full car has none). The front bar nearly doubles the front axle's roll
 #: stiffness from its springs, k_s1 t² / 2 = 23.1 kN m/rad, the rear one adds 40 % to
@@ -214,14 +225,63 @@ class ValidationCase:
         return self.params.vehicle() if isinstance(self.params, QuarterCarParams) else self.params
 
 
+@dataclasses.dataclass(frozen=True)
+class LinearisationCase:
+    """MuJoCo's linearisation of a bundled model against the analytic A (cases n).
+
+    Attributes
+    ----------
+    name, description
+        as reported.
+    model
+        the bundled MJCF model.
+    overrides
+        flat-key parameter overrides applied to it (e.g. anti-roll bars).
+    centred
+        centred differences (True; False only to show that forward ones fail).
+    model_edit
+        called with the compiled model before linearising, to break the MuJoCo
+        side in a test (e.g. a tendon's ``wrap_prm``); the analytic side keeps the
+        parameters read before the edit.
+    tolerance
+        pass threshold on the row-wise relative difference (dimensionless).
+    """
+
+    name: str
+    description: str
+    model: str
+    overrides: tuple[tuple[str, float], ...] = ()
+    centred: bool = True
+    model_edit: Callable[[mujoco.MjModel], None] | None = None
+    tolerance: float = LINEARISATION_RTOL
+
+
+def linearisation_cases() -> tuple[LinearisationCase, ...]:
+    """Cases (n1)-(n3): the bundled quarter, half and full car (the full car with the
+    anti-roll bars of case (h), test values)."""
+    bars = (("k_arb_f", CASE_H_K_ARB_FRONT_N_M_PER_RAD), ("k_arb_r", CASE_H_K_ARB_REAR_N_M_PER_RAD))
+    what = ("MuJoCo's centred mjd_transitionFD linearisation of the bundled {} with the "
+            "compiled callbacks, at the static equilibrium, against the analytic A")  # fmt: skip
+    return (
+        LinearisationCase("n1_quarter_car_linearisation", what.format("quarter car"),
+                          "quarter_car"),
+        LinearisationCase("n2_half_car_linearisation", what.format("half car"), "half_car"),
+        LinearisationCase("n3_full_car_linearisation",
+                          what.format("full car with the anti-roll bars of case (h) (k_arb_f "
+                                      "= 20000, k_arb_r = 10000 N m/rad, test values)"),
+                          "full_car", bars),
+    )  # fmt: skip
+
+
 def _bundled(model: str, **overrides: float) -> VehicleParams:
     """The parameters of a bundled vehicle description, with flat-key overrides."""
     return load_description(model).params.replace(**overrides)
 
 
-def default_cases() -> tuple[ValidationCase, ...]:
+def default_cases() -> tuple[ValidationCase | LinearisationCase, ...]:
     """The fixed validation set: (a)-(f) of issue #2 (quarter car), (g)-(k) (half and
-    full cars), (l)-(m) (the unilateral tyre); the module docstring."""
+    full cars), (l)-(m) (the unilateral tyre), (n1)-(n3) (the linearisation, issue 16,
+    last so the earlier cases keep their places); the module docstring."""
     base = QuarterCarParams()
     mean_damping = 0.5 * (base.b_e + base.b_c)
     bump = BumpRoad()
@@ -279,7 +339,7 @@ def default_cases() -> tuple[ValidationCase, ...]:
             min_order=RK4_MIN_ORDER,
         ),
     )
-    return quarter + _vehicle_cases() + _tyre_cases()
+    return quarter + _vehicle_cases() + _tyre_cases() + linearisation_cases()
 
 
 def _tyre_cases() -> tuple[ValidationCase, ...]:

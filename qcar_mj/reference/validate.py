@@ -16,6 +16,12 @@ compared with an independent solution sampled at the control instants:
   ``compare_with="half_car"``): a full car on identical tracks without anti-roll bars
   against its half car (`qcar_mj.vehicle.description.half_car_of`) run by MuJoCo.
 
+The linearisation cases (n1)-(n3) (`LinearisationCase`) compare MuJoCo's own
+linearisation (`qcar_mj.analysis.linearise`) with the analytic A of
+`qcar_mj.controllers.linear_model`: `run_linearisation_case`, a `LinearisationResult`
+with the row-wise relative difference of A and of the modes' eigenvalues
+(``max_error_zs``, ``max_error_zu`` and ``order`` are null in the JSON: no trajectory).
+
 The largest differences over the control instants are reported: in z_s and z_u (m; for
 several corners the largest over the corners, also given per corner) and in each chassis
 coordinate (heave m, pitch rad, roll rad), with the observed order of convergence, the
@@ -37,7 +43,10 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from qcar_mj.analysis.linearise import linearise, relative_difference
+from qcar_mj.analysis.modes import analytic_modes, compare_modes, mujoco_modes
 from qcar_mj.analysis.trajectory import Trajectory
+from qcar_mj.controllers.linear_model import linear_vehicle
 from qcar_mj.controllers.open_loop import OpenLoopForce, PassiveController
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks
@@ -45,6 +54,7 @@ from qcar_mj.reference.cases import (
     COMPARE_HALF_CAR,
     COMPARE_QUARTER_CARS,
     COMPARE_REFERENCE,
+    LinearisationCase,
     ValidationCase,
     default_cases,
 )
@@ -68,9 +78,11 @@ from qcar_mj.vehicle.params import (
 __all__ = [
     "CaseResult",
     "Comparison",
+    "LinearisationResult",
     "format_table",
     "observed_order",
     "run_case",
+    "run_linearisation_case",
     "run_validation",
 ]
 
@@ -185,6 +197,91 @@ class CaseResult:
             out["tyre_events_mujoco"] = self.tyre_events_mujoco
             out["tyre_events_reference"] = self.tyre_events_reference
         return out
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearisationResult:
+    """The outcome of a linearisation case (n1)-(n3).
+
+    Attributes
+    ----------
+    max_relative_error
+        row-wise relative difference of MuJoCo's A (in the analytic state) from
+        the analytic A (`qcar_mj.analysis.linearise.relative_difference`).
+    max_relative_error_B
+        the same for B_u (per actuator).
+    max_relative_difference_modes
+        the largest |Δλ|/|λ| over the modes matched by name.
+    tolerance
+        the pass threshold on ``max_relative_error``.
+    """
+
+    name: str
+    description: str
+    max_relative_error: float
+    max_relative_error_B: float
+    max_relative_difference_modes: float
+    tolerance: float
+    centred: bool
+    elapsed_s: float
+    dofs: tuple[str, ...]
+    corners: tuple[str, ...]
+    compared_with: str = "analytic A (controllers/linear_model.py)"
+
+    max_error_zs = None
+    max_error_zu = None
+    order = None
+    min_order = None
+
+    @property
+    def max_error_dofs(self) -> dict[str, float]:
+        return {}
+
+    @property
+    def passed(self) -> bool:
+        worst = max(self.max_relative_error, self.max_relative_error_B)
+        return bool(np.isfinite(worst) and worst <= self.tolerance)
+
+    def as_json(self) -> dict:
+        return {
+            "name": self.name,
+            "description": self.description,
+            "max_error_zs": None,
+            "max_error_zu": None,
+            "order": None,
+            "passed": self.passed,
+            "max_relative_error": self.max_relative_error,
+            "max_relative_error_B": self.max_relative_error_B,
+            "max_relative_difference_modes": self.max_relative_difference_modes,
+            "tolerance": self.tolerance,
+            "centred": self.centred,
+            "elapsed_s": self.elapsed_s,
+            "compared_with": self.compared_with,
+            "dofs": list(self.dofs),
+            "corners": list(self.corners),
+        }
+
+
+def run_linearisation_case(case: LinearisationCase) -> LinearisationResult:
+    """MuJoCo's linearisation of ``case.model`` (edited by ``case.model_edit``) against
+    the analytic model of the parameters it holds."""
+    started = time.perf_counter()
+    vehicle = load_vehicle(case.model, overrides=dict(case.overrides) or None)
+    params = vehicle.params  # read before any edit: the analytic side stays true
+    if case.model_edit is not None:
+        case.model_edit(vehicle.model)
+    lin = linearise(vehicle, centred=case.centred)
+    A, B = lin.in_analytic_state()
+    analytic = linear_vehicle(params)
+    comparison = compare_modes(analytic_modes(params), mujoco_modes(lin))
+    return LinearisationResult(
+        name=case.name, description=case.description,
+        max_relative_error=relative_difference(analytic.A, A),
+        max_relative_error_B=relative_difference(analytic.B_u, B),
+        max_relative_difference_modes=comparison.max_relative_difference,
+        tolerance=case.tolerance, centred=case.centred,
+        elapsed_s=time.perf_counter() - started, dofs=params.dofs, corners=params.corner_names,
+    )  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -430,23 +527,42 @@ def run_case(
 
 
 def run_validation(
-    cases: Sequence[ValidationCase] | None = None,
-    progress: Callable[[CaseResult], None] | None = None,
+    cases: Sequence[ValidationCase | LinearisationCase] | None = None,
+    progress: Callable[[CaseResult | LinearisationResult], None] | None = None,
     on_default_run: Callable[[ValidationCase, Trajectory, object], None] | None = None,
-) -> tuple[CaseResult, ...]:
-    """Run every case (default: `default_cases`); see `run_case` for ``on_default_run``."""
-    results = []
+) -> tuple[CaseResult | LinearisationResult, ...]:
+    """Run every case (default: `default_cases`); see `run_case` for ``on_default_run``
+    (not called for the linearisation cases, which have no run)."""
+    results: list[CaseResult | LinearisationResult] = []
     for case in cases or default_cases():
-        result = run_case(case, on_default_run=on_default_run)
+        if isinstance(case, LinearisationCase):
+            result: CaseResult | LinearisationResult = run_linearisation_case(case)
+        else:
+            result = run_case(case, on_default_run=on_default_run)
         if progress is not None:
             progress(result)
         results.append(result)
     return tuple(results)
 
 
-def format_table(results: Sequence[CaseResult]) -> str:
+def format_table(results: Sequence[CaseResult | LinearisationResult]) -> str:
     """A Markdown table of the results: errors (z_s and z_u over all corners, each chassis
-    dof), observed order, the larger z error at each timestep, verdict and run time."""
+    dof), observed order, the larger z error at each timestep, verdict and run time; then
+    one of the linearisation cases (relative differences of A, B and the eigenvalues)."""
+    linear = [r for r in results if isinstance(r, LinearisationResult)]
+    results = [r for r in results if not isinstance(r, LinearisationResult)]
+    tables = [_trajectory_table(results)] if results else []
+    if linear:
+        rows = [f"| {r.name} | {r.max_relative_error:.2e} | {r.max_relative_error_B:.2e} | "
+                f"{r.max_relative_difference_modes:.2e} | {r.tolerance:g} | "
+                f"{'yes' if r.passed else 'NO'} | {r.elapsed_s:.1f} |" for r in linear]  # fmt: skip
+        tables.append("\n".join([
+            "| case | rel. diff. A | rel. diff. B | modes max Δλ/λ | tolerance | passed | s |",
+            "|---|---|---|---|---|---|---|", *rows]))  # fmt: skip
+    return "\n\n".join(tables)
+
+
+def _trajectory_table(results: Sequence[CaseResult]) -> str:
     lines = [
         "| case | max err z_s (m) | max err z_u (m) | heave (m) | pitch (rad) | roll (rad) "
         "| order | errors at " + " / ".join(f"{1e3 * h:g}" for h in results[0].timesteps_s)
