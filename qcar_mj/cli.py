@@ -106,8 +106,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             )
 
     if not args.json:
-        print(f"validating MuJoCo against the SciPy references and by decoupling: {len(cases)} "
-              "cases", file=sys.stderr)  # fmt: skip
+        print(f"validating MuJoCo against the SciPy references, by decoupling and its "
+              f"linearisation: {len(cases)} cases", file=sys.stderr)  # fmt: skip
     failures: list[str] = []
     try:
         results = run_validation(
@@ -560,7 +560,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="The paper's nonlinear, delayed quarter car on MuJoCo.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    validate = sub.add_parser("validate", help="check MuJoCo against the SciPy reference")
+    validate = sub.add_parser("validate", help="check MuJoCo against the SciPy reference and "
+                              "its linearisation against the analytic model")  # fmt: skip
     validate.add_argument("--json", action="store_true", help="print one JSON object")
     validate.add_argument("--rrd", metavar="FILE", help="record each case at its default "
                           "timestep with its MuJoCo - SciPy difference")  # fmt: skip

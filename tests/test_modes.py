@@ -117,10 +117,10 @@ def test_forward_differences_misstate_the_damping(vehicles):
 
 
 def test_a_symmetric_damper_needs_no_centring():
-    # with b_e = b_c the damper is linear: forward differences agree too (to O(eps))
+    # with b_e = b_c the damper is linear: forward differences agree as well as centred ones
     vehicle = load_vehicle("quarter_car", {"b_e": 2350.0, "b_c": 2350.0})
     A = linearise(vehicle, centred=False).in_analytic_state()[0]
-    assert relative_difference(linear_vehicle(vehicle.params).A, A) < 1e-6
+    assert relative_difference(linear_vehicle(vehicle.params).A, A) <= LINEARISATION_RTOL
 
 
 def _lever_arm_edit(factor):

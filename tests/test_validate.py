@@ -13,6 +13,7 @@ from qcar_mj.inputs.delay import ConstantDelay, SinusoidalDelay, StepDelay
 from qcar_mj.inputs.tracks import CornerRoads, Tracks
 from qcar_mj.reference.cases import (
     DECOUPLING_TOLERANCE_M,
+    LINEARISATION_RTOL,
     RK4_MIN_ORDER,
     TOLERANCE_M,
     default_cases,
@@ -47,12 +48,22 @@ def test_the_validation_passes_with_the_stated_targets(validation):
     # The recording holds each case's MuJoCo - SciPy difference at the default timestep
     # (nm): a quarter car's signed, a car of several corners' worst corner's |Δ|.
     differences = _recorded_differences(rrd)
+    # the linearisation cases (n1-n3) have no trajectory: null errors and order
+    linearised = [c for c in report["cases"] if c["name"].startswith("n")]
+    assert [c["name"][:2] for c in linearised] == ["n1", "n2", "n3"]
+    for case in linearised:
+        assert case["max_error_zs"] is None and case["max_error_zu"] is None
+        assert case["order"] is None and case["passed"] is True
+        assert case["max_relative_error"] <= LINEARISATION_RTOL == case["tolerance"] == 1e-9
+        assert case["max_relative_difference_modes"] <= LINEARISATION_RTOL
+    assert report["passed"] is True
+    assert [c["name"][0] for c in report["cases"]] == list("abcdefghijkklmnnn")
+    report = {**report, "cases": [c for c in report["cases"] if c not in linearised]}
     for case in report["cases"]:
         zs_difference = 1e-9 * differences[f"/runs/{case['name']}/validation/positions"][:, 0]
         assert np.max(np.abs(zs_difference)) == pytest.approx(case["max_error_zs"], rel=1e-12)
         assert case["max_error_zs"] == max(case["max_error_zs_by_corner"].values())
     assert report["passed"] is True
-    assert [c["name"][0] for c in report["cases"]] == list("abcdefghijkklm")
     for case in report["cases"]:
         assert {"name", "max_error_zs", "max_error_zu", "order", "passed"} <= set(case)
         assert case["passed"]
@@ -85,7 +96,7 @@ def test_mujoco_locates_every_damper_kink_of_every_corner(validation):
     # With several corners, MuJoCo ends a step at each corner's ḋ = 0, the earliest first;
     # the reference ends a piece at each (also those within one of its steps).
     _, report, _ = validation
-    counted = [c for c in report["cases"] if c["damper_kinks_reference"] is not None]
+    counted = [c for c in report["cases"] if c.get("damper_kinks_reference") is not None]
     assert {c["name"][0] for c in counted} == set("ghijm")
     for case in counted:
         assert case["damper_kinks_mujoco"] == case["damper_kinks_reference"], case["name"]

@@ -53,6 +53,7 @@ from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
 
 __all__ = [
     "CLOSED_LOOP_PADE_ORDER",
+    "CONTINUATION_STEPS",
     "DEFAULT_DELAY_S",
     "DELAY_MODE_NAME",
     "REAL_EIGENVALUE_RTOL",
@@ -79,12 +80,18 @@ SOURCE_CLOSED_LOOP = "closed_loop"
 SOURCE_CLOSED_LOOP_DELAY = "closed_loop_delay"
 #: An eigenvalue with |Im λ| <= this times |λ| is real (an overdamped mode).
 REAL_EIGENVALUE_RTOL = 1e-9
-#: Order of the Padé model of the constant delay in `closed_loop_modes`: our choice, 4
-#: (per actuator; `qcar_mj.controllers.delay_margin.pade_delay`).
+#: Order of the Padé model of the constant delay in `closed_loop_modes` (per actuator,
+#: `qcar_mj.controllers.delay_margin.pade_delay`): our choice, 4. At 15 ms the vehicle's
+#: closed-loop modes (quarter and half car under hinf, full car under lqr) agree with
+#: orders 6 and 8 in every printed digit (f_n to 1e-4 Hz, ζ to 1e-4); order 2 is off by
+#: up to 0.2 % in f_n and 0.0023 in ζ (measured).
 CLOSED_LOOP_PADE_ORDER = 4
 #: The constant delay of the delayed closed-loop modes when none is given (s): OUR CHOICE,
 #: 15 ms, the mean of the paper's delay profile h(t) = 15 + 10 sin(πt) ms (scenario 2).
 DEFAULT_DELAY_S = 0.015
+#: Steps of the continuations that name the closed-loop modes (`closed_loop_modes`): our
+#: choice; the named modes are the same with 20 and 100 steps on the bundled cars.
+CONTINUATION_STEPS = 50
 #: Name of a closed-loop mode that belongs to the delay model or to a dynamic
 #: controller's own states rather than to the vehicle (`closed_loop_modes`).
 DELAY_MODE_NAME = "delay/controller state"
@@ -268,6 +275,43 @@ def mujoco_modes(vehicle: Vehicle | Linearisation, centred: bool = True) -> tupl
     return modes_of(lin.A, rows, p, SOURCE_MUJOCO)
 
 
+def _delayed_matrix(A: np.ndarray, B: np.ndarray, feedback: DynamicStateFeedback,
+                    delay_s: float, pade_order: int) -> np.ndarray:  # fmt: skip
+    """The closed loop on [x, ξ, η] with a [N/N] Padé model η of the delay per actuator."""
+    n = A.shape[0]
+    A_p, B_p, C_p, D_p = pade_delay(delay_s, pade_order)
+    eye = np.eye(B.shape[1])
+    A_d, B_d, C_d, D_d = (np.kron(eye, M) for M in (A_p, B_p, C_p, D_p))
+    c, k, m = feedback, feedback.A_c.shape[0], A_d.shape[0]
+    u_of = np.hstack([c.D_c, c.C_c, np.zeros((B.shape[1], m))])
+    return np.vstack([
+        np.hstack([A, np.zeros((n, k)), B @ C_d]) + B @ D_d @ u_of,
+        np.hstack([c.B_c, c.A_c, np.zeros((k, m))]),
+        np.hstack([np.zeros((m, n + k)), A_d]) + B_d @ u_of,
+    ])  # fmt: skip
+
+
+def _continue(names: Sequence[str], start: Sequence[complex], path, rows: Sequence[int],
+              params: VehicleParams, source: str) -> tuple[Mode, ...]:  # fmt: skip
+    """Follow the modes ``start`` (named ``names``) along the matrices of ``path``: at each
+    step every followed mode goes to the nearest new one (least total |Δλ|/|λ|), and at
+    the end keeps its name; the rest are `DELAY_MODE_NAME`."""
+    current = list(start)
+    found: tuple[Mode, ...] = ()
+    chosen: list[int] = []
+    for matrix in path:
+        found = modes_of(matrix, rows, params, source)
+        cost = np.array([[abs(f.eigenvalue - lam) / abs(lam) for f in found] for lam in current])
+        _, chosen_array = linear_sum_assignment(cost)
+        chosen = chosen_array.tolist()
+        current = [found[i].eigenvalue for i in chosen]
+    name_of = dict(zip(chosen, names, strict=True))
+    vehicle = [dataclasses.replace(m, name=name_of[i]) for i, m in enumerate(found) if i in name_of]
+    others = _unique_names([dataclasses.replace(m, name=DELAY_MODE_NAME)
+                            for i, m in enumerate(found) if i not in name_of])  # fmt: skip
+    return tuple(sorted((*vehicle, *others), key=lambda m: (abs(m.eigenvalue), m.eigenvalue.real)))
+
+
 def closed_loop_modes(
     params: VehicleParams | QuarterCarParams,
     feedback: DynamicStateFeedback,
@@ -286,43 +330,34 @@ def closed_loop_modes(
         a constant delay (s) on every actuator, through a [N/N] Padé model per
         actuator (N = ``pade_order``); 0: none.
 
-    The closed loop has more eigenvalues than the vehicle when the controller has states
-    or a delay is modelled: the vehicle's are those matched (by least total |Δλ|/|λ|,
-    `scipy.optimize.linear_sum_assignment`) to the eigenvalues of A + B_u D_c (the
-    undelayed static part of the law); the others are named `DELAY_MODE_NAME`.
+    Names. A static gain's closed loop A + B_u K has the vehicle's number of modes, each
+    named from its shape. A controller's own states and the Padé states add modes, and a
+    delay can change which coordinate dominates a mode; so these closed loops are reached
+    by continuation from A + B_u D_c, whose modes are named from their shapes: the
+    controller's dynamics are switched in (C_c scaled from 0 to 1) and then the delay
+    grown from 0 to ``delay_s``, in `CONTINUATION_STEPS` steps each, every mode followed
+    to its nearest successor (`scipy.optimize.linear_sum_assignment` on |Δλ|/|λ|). A
+    followed mode keeps the name it started with (its shape is its own); the others are
+    `DELAY_MODE_NAME`.
     """
     model = linear_vehicle(params)
-    A, B = model.A, model.B_u
-    n = A.shape[0]
-    if delay_s > 0.0:
-        A_p, B_p, C_p, D_p = pade_delay(delay_s, pade_order)
-        eye = np.eye(B.shape[1])
-        A_d, B_d, C_d, D_d = (np.kron(eye, M) for M in (A_p, B_p, C_p, D_p))
-        c, k, m = feedback, feedback.A_c.shape[0], A_d.shape[0]
-        u_of = np.hstack([c.D_c, c.C_c, np.zeros((B.shape[1], m))])
-        closed = np.vstack([
-            np.hstack([A, np.zeros((n, k)), B @ C_d]) + B @ D_d @ u_of,
-            np.hstack([c.B_c, c.A_c, np.zeros((k, m))]),
-            np.hstack([np.zeros((m, n + k)), A_d]) + B_d @ u_of,
-        ])  # fmt: skip
-        source = SOURCE_CLOSED_LOOP_DELAY
-    else:
-        closed = closed_loop_matrix(A, B, feedback)
-        source = SOURCE_CLOSED_LOOP
-    found = modes_of(closed, _analytic_velocity_rows(model), model.params, source)
-    if closed.shape[0] == n:
-        return found
-    reference = modes_of(A + B @ feedback.D_c, _analytic_velocity_rows(model), model.params,
-                         source)  # fmt: skip
-    cost = np.array([[abs(f.eigenvalue - r.eigenvalue) / abs(r.eigenvalue) for r in reference]
-                     for f in found])  # fmt: skip
-    rows, _ = linear_sum_assignment(cost)
-    vehicle = set(rows.tolist())
-    renamed = [m if i in vehicle else dataclasses.replace(m, name=DELAY_MODE_NAME)
-               for i, m in enumerate(found)]  # fmt: skip
-    vehicle_modes = _unique_names([m for i, m in enumerate(renamed) if i in vehicle])
-    others = _unique_names([m for i, m in enumerate(renamed) if i not in vehicle])
-    return tuple(sorted((*vehicle_modes, *others), key=lambda m: abs(m.eigenvalue)))
+    A, B, p = model.A, model.B_u, model.params
+    rows = _analytic_velocity_rows(model)
+    static = modes_of(A + B @ feedback.D_c, rows, p, SOURCE_CLOSED_LOOP)
+    if feedback.A_c.shape[0] == 0 and delay_s == 0.0:
+        return static
+    names = [m.name for m in static]
+    steps = np.linspace(0.0, 1.0, CONTINUATION_STEPS + 1)[1:]
+    path = [closed_loop_matrix(A, B, dataclasses.replace(feedback, C_c=s * feedback.C_c))
+            for s in steps] if feedback.A_c.shape[0] else [A + B @ feedback.D_c]  # fmt: skip
+    undelayed = _continue(names, [m.eigenvalue for m in static], path, rows, p,
+                          SOURCE_CLOSED_LOOP)  # fmt: skip
+    if delay_s == 0.0:
+        return undelayed
+    followed = [m for m in undelayed if m.name != DELAY_MODE_NAME]
+    path = [_delayed_matrix(A, B, feedback, s * delay_s, pade_order) for s in steps]
+    return _continue([m.name for m in followed], [m.eigenvalue for m in followed], path, rows,
+                     p, SOURCE_CLOSED_LOOP_DELAY)  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
