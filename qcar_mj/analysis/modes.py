@@ -90,7 +90,8 @@ CLOSED_LOOP_PADE_ORDER = 4
 #: 15 ms, the mean of the paper's delay profile h(t) = 15 + 10 sin(πt) ms (scenario 2).
 DEFAULT_DELAY_S = 0.015
 #: Steps of the continuations that name the closed-loop modes (`closed_loop_modes`): our
-#: choice; the named modes are the same with 20 and 100 steps on the bundled cars.
+#: choice. Measured: every name is the same with 20, 50 and 100 steps on the three bundled
+#: cars under passive, skyhook, lqr, hinf and hinf-delay, without and with a 15 ms delay.
 CONTINUATION_STEPS = 50
 #: Name of a closed-loop mode that belongs to the delay model or to a dynamic
 #: controller's own states rather than to the vehicle (`closed_loop_modes`).
