@@ -59,7 +59,7 @@ def run_scenario(
         trajectory = simulate(
             vehicle, scenario.tracks, controller, delay=scenario.delays,
             settings=scenario.settings, disturbance=scenario.disturbance,
-            progress=progress, on_block=on_block,
+            initial_state=scenario.initial_state, progress=progress, on_block=on_block,
         )  # fmt: skip
         diverged = False
     except DivergenceError as exc:

@@ -5,7 +5,9 @@ and the simulation settings, for a vehicle with any number of corners. Bundled s
 (``qcar_mj/data/scenarios/*.toml``): ``paper-1``, ``paper-2``, ``paper-3`` (the paper's
 section 4) and a ``-uncertain`` variant of each (plant m_s = 700 kg, controllers nominal
 600 kg); ``half-bump``, ``full-bump``, ``full-one-sided-bump``, ``full-iso-c`` on the half
-and full cars. Tables and keys::
+and full cars; ``quarter-free-decay``, ``full-free-decay-heave``,
+``full-free-decay-roll``: passive free decays from an ``[initial]`` displacement on a flat
+road (`qcar_mj.analysis.free_decay`). Tables and keys::
 
     name = "paper-2"                 # optional; default the file's stem
     description = "..."              # optional
@@ -48,6 +50,13 @@ and full cars. Tables and keys::
     max_velocity_m_per_s = 1000.0
     metrics_window_s = [0.0, 5.0]    # optional; default the whole run
 
+    [initial]                        # optional: deviations from the static equilibrium
+    heave_m = 0.05                   # at t = 0 (`qcar_mj.sim.settings.InitialState`):
+    pitch_rad = 0.0                  # <dof>_<unit> (heave_m, pitch_rad, roll_rad: those
+    roll_dot_rad_per_s = 0.0         # the vehicle has), <dof>_dot_<unit>_per_s; wheels
+    zu_m = 0.0                       # zu_m, zu_dot_m_per_s (every wheel) or zu_fl_m,
+    zu_dot_fl_m_per_s = 0.0          # zu_dot_fl_m_per_s, or [initial.fl] zu_m = ...
+
 Every unknown table or key, and every bad value, is an `InputError` naming it.
 """
 
@@ -73,7 +82,7 @@ from qcar_mj.inputs.files import bundled_or_path, read_toml
 from qcar_mj.inputs.road_config import tracks_from_config
 from qcar_mj.inputs.roads import FlatRoad, Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads
-from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.settings import InitialState, SimSettings
 from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance, disturbance_from_config
 from qcar_mj.vehicle.model import Vehicle, load_vehicle, resolve_model_path
 from qcar_mj.vehicle.params import VehicleParams, parse_overrides
@@ -89,7 +98,7 @@ __all__ = [
 ]
 
 PAPER_SCENARIOS = ("paper-1", "paper-2", "paper-3")
-_TABLES = {"name", "description", "vehicle", "road", "delay", "controller", "sim"}
+_TABLES = {"name", "description", "vehicle", "road", "delay", "controller", "sim", "initial"}
 _CONTROLLER_KEYS = {"name", "delay_estimate", "nominal", "options"}
 _SIM_KEYS = {f.name for f in dataclasses.fields(SimSettings)} | {"metrics_window_s"}
 
@@ -99,7 +108,8 @@ class Scenario:
     """A parsed scenario file (SI units throughout).
 
     ``delays`` and ``delay_estimates`` have one profile per corner of the model (the same
-    object on every corner when the file gives one ``[delay]`` for all).
+    object on every corner when the file gives one ``[delay]`` for all);
+    ``initial_state`` is the ``[initial]`` table (at rest by default).
     """
 
     name: str
@@ -118,6 +128,7 @@ class Scenario:
     source_text: str
     source_path: str
     model_params: VehicleParams
+    initial_state: InitialState = dataclasses.field(default_factory=InitialState)
 
     @property
     def delay(self) -> DelayProfile:
@@ -166,6 +177,7 @@ def make_scenario(
     settings: SimSettings | None = None,
     metrics_window_s: tuple[float, float] | None = None,
     description: str = "",
+    initial: InitialState | Mapping[str, Any] | None = None,
 ) -> Scenario:
     """A scenario from Python objects: what a scenario file says, with the same checks.
 
@@ -199,6 +211,17 @@ def make_scenario(
         duration, rates, timestep, integrator, limits (`SimSettings`).
     metrics_window_s
         (start, end) of the metrics (s); the whole run by default.
+    description
+        one line saying what the scenario is.
+    initial
+        the state at t = 0 as deviations from the static equilibrium: an
+        `InitialState`, or the keys of a scenario file's ``[initial]`` table
+        (``{"heave_m": 0.05}``, `InitialState.from_table`); at rest by default.
+
+    Returns
+    -------
+    Scenario
+        The scenario, checked as `parse_scenario` checks a file.
 
     Raises
     ------
@@ -230,14 +253,29 @@ def make_scenario(
         metrics_window_s = _metrics_window(list(metrics_window_s), settings.duration_s)
     for key in {controller, *options}:
         make_controller(key, nominal_params, estimates, options.get(key, {}))
+    initial_state = _initial(initial, model_params)
     return Scenario(
         name=name, description=description, model=model, plant_overrides=plant_overrides,
         disturbance=disturbance if disturbance is not None else NoDisturbance(),
         tracks=tracks, delays=delays, controller=controller, delay_estimates=estimates,
         nominal_overrides=nominal_overrides, controller_options=options, settings=settings,
         metrics_window_s=metrics_window_s, source_text="", source_path="",
-        model_params=model_params,
+        model_params=model_params, initial_state=initial_state,
     )  # fmt: skip
+
+
+def _initial(initial: InitialState | Mapping[str, Any] | None,
+             params: VehicleParams) -> InitialState:  # fmt: skip
+    """An initial state checked against the vehicle (its count of dofs and corners)."""
+    if initial is None:
+        return InitialState()
+    if isinstance(initial, Mapping):
+        return InitialState.from_table(initial, params.dofs, params.corner_names, "initial")
+    if not isinstance(initial, InitialState):
+        raise InputError(f"initial must be an InitialState or a mapping of [initial] keys, "
+                         f"got {type(initial).__name__}")  # fmt: skip
+    initial.arrays(len(params.dofs), params.n_corners)  # names a wrong count or NaN
+    return initial
 
 
 def _profiles(what: str, value: DelayProfile | Sequence[DelayProfile] | None,
@@ -384,6 +422,7 @@ def parse_scenario(
     settings.check_steps(settings.timestep_s or float(model_vehicle.model.opt.timestep))
     if window is not None:
         window = _metrics_window(window, settings.duration_s)
+    initial = InitialState.from_table(subtable(table, "initial"), model_params.dofs, corners)
     return Scenario(
         name=name,
         description=description,
@@ -401,6 +440,7 @@ def parse_scenario(
         source_text=source_text,
         source_path=source_path,
         model_params=model_params,
+        initial_state=initial,
     )
 
 

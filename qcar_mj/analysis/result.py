@@ -174,6 +174,9 @@ class RunResult:
             out["controller_settings"] = dict(self.controller_settings)
         if self.scenario_spec is not None:
             out["duration_s"] = self.scenario_spec.settings.duration_s
+            spec = self.scenario_spec
+            out["initial_state"] = spec.initial_state.describe(spec.model_params.dofs,
+                                                               spec.model_params.corner_names)
         return out
 
     def to_pandas(self):  # -> pandas.DataFrame

@@ -35,6 +35,7 @@ _CONTEXT_SECTIONS = (
     ("controller", "Controller"),
     ("disturbance", "Disturbance F_l"),
     ("settings", "Simulation settings"),
+    ("initial_state", "Initial state (deviations from the static equilibrium)"),
 )
 _VERSION_KEYS = ("qcar_mj_version", "mujoco_version")
 

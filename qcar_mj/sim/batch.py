@@ -96,7 +96,7 @@ from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads
 from qcar_mj.sim.periods import first_beyond, measure
 from qcar_mj.sim.replicas import replica_model
-from qcar_mj.sim.settings import SimSettings
+from qcar_mj.sim.settings import InitialState, SimSettings
 from qcar_mj.sim.simulate import divergence_message
 from qcar_mj.sim.stepping import INTEGRATOR_CODES
 from qcar_mj.vehicle import cabi, callbacks, plant
@@ -142,6 +142,8 @@ class BatchRun:
         the metrics window, None for the whole run.
     scenario
         the scenario's name, for the result.
+    initial_state
+        the deviations from the static equilibrium at t = 0 (at rest by default).
     """
 
     params: VehicleParams
@@ -152,6 +154,7 @@ class BatchRun:
     disturbance: Disturbance = dataclasses.field(default_factory=NoDisturbance)
     metrics_window_s: tuple[float | None, float | None] | None = None
     scenario: str = ""
+    initial_state: InitialState = dataclasses.field(default_factory=InitialState)
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -613,6 +616,10 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
     delays = delay_rows(profiles).table
 
     data = mujoco.MjData(model_obj)
+    for r, run in enumerate(runs):  # each replica from its own initial state
+        q0, q0_dot, zu0, zu0_dot = run.initial_state.arrays(n_dofs, n_corners)
+        data.qpos[cq[r]], data.qvel[cv[r]] = q0, q0_dot
+        data.qpos[wq[r]], data.qvel[wv[r]] = zu0, zu0_dot
     time_view = cabi.time_view(data)
     n_metric_dofs = 0 if (n_corners == 1 and n_dofs == 1) else n_dofs
     acc = MetricLayout(n_corners, n_metric_dofs).new_rows(

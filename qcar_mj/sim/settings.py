@@ -3,15 +3,27 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from qcar_mj.checks import boolean, choice, integer, positive, text
+from qcar_mj.checks import boolean, choice, finite, integer, positive, text
 from qcar_mj.errors import InputError
 from qcar_mj.vehicle.model import INTEGRATORS
+from qcar_mj.vehicle.params import DOF_UNITS
 
-__all__ = ["MAX_SAMPLES", "MAX_STEPS", "InitialState", "SimSettings"]
+__all__ = [
+    "CHASSIS_DOFS",
+    "MAX_SAMPLES",
+    "MAX_STEPS",
+    "InitialState",
+    "SimSettings",
+    "initial_keys",
+]
+
+#: Every chassis coordinate a vehicle may have, in `VehicleParams.dofs` order.
+CHASSIS_DOFS = ("heave", "pitch", "roll")
 
 #: The largest run accepted by default (`SimSettings.max_samples`, ``max_steps``): 1000 s
 #: at 1 kHz control (≈ 150 MB of trajectory for a quarter car, 4× for a full car) and
@@ -129,13 +141,46 @@ class SimSettings:
         return round(self.duration_s * self.control_rate_hz)
 
 
+def _rate_unit(unit: str) -> str:
+    return f"{unit}_per_s"
+
+
+def initial_keys(dofs: Sequence[str], corners: Sequence[str]) -> tuple[str, ...]:
+    """The flat keys of an ``[initial]`` table for a vehicle with these chassis ``dofs``
+    and ``corners`` (`InitialState.from_table`), in a fixed order: per chassis dof
+    ``<dof>_<unit>`` and ``<dof>_dot_<unit>_per_s`` (``heave_m``, ``pitch_dot_rad_per_s``),
+    then ``zu_m``, ``zu_dot_m_per_s`` (every wheel) and per corner ``zu_<corner>_m``,
+    ``zu_dot_<corner>_m_per_s``."""
+    keys = []
+    for dof in dofs:
+        unit = DOF_UNITS[dof]
+        keys += [f"{dof}_{unit}", f"{dof}_dot_{_rate_unit(unit)}"]
+    keys += ["zu_m", "zu_dot_m_per_s"]
+    for corner in corners:
+        keys += [f"zu_{corner}_m", f"zu_dot_{corner}_m_per_s"]
+    return tuple(keys)
+
+
 @dataclasses.dataclass(frozen=True)
 class InitialState:
-    """Initial deviations from equilibrium (SI); zero by default.
+    """Initial deviations from the static equilibrium (SI); zero by default.
 
     ``q``, ``q_dot``: chassis coordinates (heave m, pitch rad, roll rad: the vehicle's
     dofs), ``zu``, ``zu_dot``: each corner's wheel (m, m/s). ``zs``, ``zs_dot`` are a
     quarter car's heave and its rate, for short (they set ``q[0]``, ``q_dot[0]``).
+
+    In a scenario file this is the ``[initial]`` table (`from_table`, README "Scenario
+    files")::
+
+        [initial]
+        heave_m = 0.05                # chassis: <dof>_<unit>, heave_m pitch_rad roll_rad
+        pitch_dot_rad_per_s = 0.1     # ... and rates <dof>_dot_<unit>_per_s
+        zu_m = 0.01                   # every wheel (m), zu_dot_m_per_s (m/s)
+        zu_fl_m = -0.01               # one wheel: zu_<corner>_m, zu_dot_<corner>_m_per_s
+        [initial.rr]                  # ... or one corner's wheel in a table
+        zu_dot_m_per_s = 0.2
+
+    A per-corner value wins over the every-wheel one for its corner.
     """
 
     zs: float = 0.0
@@ -146,15 +191,96 @@ class InitialState:
     q_dot: Sequence[float] | None = None
 
     def arrays(self, n_dofs: int, n_corners: int) -> tuple[np.ndarray, ...]:
-        """(q (D,), q_dot (D,), zu (C,), zu_dot (C,))."""
+        """(q (D,), q_dot (D,), zu (C,), zu_dot (C,)).
+
+        Raises
+        ------
+        InputError
+            a value of the wrong count, or not finite.
+        """
         q = np.zeros(n_dofs) if self.q is None else np.asarray(self.q, dtype=float)
         q_dot = np.zeros(n_dofs) if self.q_dot is None else np.asarray(self.q_dot, dtype=float)
         if self.q is None:
             q[0] = self.zs
         if self.q_dot is None:
             q_dot[0] = self.zs_dot
-        zu = np.broadcast_to(np.asarray(self.zu, dtype=float), (n_corners,)).copy()
-        zu_dot = np.broadcast_to(np.asarray(self.zu_dot, dtype=float), (n_corners,)).copy()
         if q.shape != (n_dofs,) or q_dot.shape != (n_dofs,):
             raise InputError(f"initial state: q and q_dot need {n_dofs} values")
+        try:
+            zu = np.broadcast_to(np.asarray(self.zu, dtype=float), (n_corners,)).copy()
+            zu_dot = np.broadcast_to(np.asarray(self.zu_dot, dtype=float), (n_corners,)).copy()
+        except ValueError:
+            raise InputError(f"initial state: zu and zu_dot need 1 or {n_corners} values") from None
+        for name, values in (("q", q), ("q_dot", q_dot), ("zu", zu), ("zu_dot", zu_dot)):
+            if not np.all(np.isfinite(values)):
+                raise InputError(f"initial state: {name} must be finite, got {values.tolist()}")
         return q, q_dot, zu, zu_dot
+
+    @property
+    def at_rest(self) -> bool:
+        """Every deviation is zero (the vehicle starts at its static equilibrium)."""
+        values = (self.zs, self.zs_dot, self.zu, self.zu_dot,
+                  0.0 if self.q is None else self.q, 0.0 if self.q_dot is None else self.q_dot)
+        return all(not np.any(np.asarray(v, dtype=float)) for v in values)
+
+    def describe(self, dofs: Sequence[str], corners: Sequence[str]) -> dict[str, float]:
+        """The state as ``[initial]`` keys (`initial_keys`), every coordinate of the
+        vehicle written out: per-corner wheel keys for several corners, ``zu_m`` and
+        ``zu_dot_m_per_s`` for one."""
+        q, q_dot, zu, zu_dot = self.arrays(len(dofs), len(corners))
+        out: dict[str, float] = {}
+        for j, dof in enumerate(dofs):
+            unit = DOF_UNITS[dof]
+            out[f"{dof}_{unit}"] = float(q[j])
+            out[f"{dof}_dot_{_rate_unit(unit)}"] = float(q_dot[j])
+        for i, corner in enumerate(corners):
+            tag = "" if len(corners) == 1 else f"_{corner}"
+            out[f"zu{tag}_m"] = float(zu[i])
+            out[f"zu_dot{tag}_m_per_s"] = float(zu_dot[i])
+        return out
+
+    @classmethod
+    def from_table(cls, table: Mapping[str, Any], dofs: Sequence[str],
+                   corners: Sequence[str], where: str = "[initial]") -> InitialState:  # fmt: skip
+        """The ``[initial]`` table of a scenario file (class docstring) for a vehicle
+        with chassis ``dofs`` and ``corners``.
+
+        Raises
+        ------
+        InputError
+            naming the key: an unknown key, a coordinate or corner the vehicle does not
+            have, a value that is not a finite number, a corner table that is not a table.
+        """
+        if not isinstance(table, Mapping):
+            raise InputError(f"{where} must be a table")
+        flat: dict[str, Any] = {}
+        for key, value in table.items():
+            if isinstance(value, Mapping):
+                if key not in corners:
+                    raise InputError(f"{where}: '{key}' is a table but not a corner "
+                                     f"(corners: {', '.join(corners)})")  # fmt: skip
+                for inner, number in value.items():
+                    if inner not in ("zu_m", "zu_dot_m_per_s"):
+                        raise InputError(f"{where}.{key}: unknown key '{inner}' (allowed: "
+                                         "zu_dot_m_per_s, zu_m)")  # fmt: skip
+                    flat[inner.replace("zu", f"zu_{key}", 1)] = (f"{where}.{key}", inner, number)
+            else:
+                flat[key] = (where, key, value)
+        allowed = initial_keys(dofs, corners)
+        for key, (owner, name, _) in flat.items():
+            if key in allowed:
+                continue
+            missing = next((d for d in CHASSIS_DOFS if d not in dofs and key in
+                            initial_keys((d,), ())), None)  # fmt: skip
+            if missing is not None:
+                raise InputError(f"{owner}: {name}: the vehicle has no {missing} (its chassis "
+                                 f"coordinates: {', '.join(dofs)})")  # fmt: skip
+            raise InputError(f"{owner}: unknown key '{name}' (allowed: {', '.join(allowed)}; "
+                             f"corners: {', '.join(corners)})")  # fmt: skip
+        values = {key: finite(owner, name, value) for key, (owner, name, value) in flat.items()}
+        q = [values.get(f"{d}_{DOF_UNITS[d]}", 0.0) for d in dofs]
+        q_dot = [values.get(f"{d}_dot_{_rate_unit(DOF_UNITS[d])}", 0.0) for d in dofs]
+        zu = [values.get(f"zu_{c}_m", values.get("zu_m", 0.0)) for c in corners]
+        zu_dot = [values.get(f"zu_dot_{c}_m_per_s", values.get("zu_dot_m_per_s", 0.0))
+                  for c in corners]  # fmt: skip
+        return cls(q=tuple(q), q_dot=tuple(q_dot), zu=tuple(zu), zu_dot=tuple(zu_dot))

@@ -221,9 +221,10 @@ def simulate(
     tyres = [(h.wheel_qpos_adr, h.wheel_dof_adr, h.road, h.coefficients[4], h.coefficients[5],
               h.static_load_N) for h in plant.corners
              if params.tyre == TYRE_UNILATERAL and settings.locate_tyre_events]  # fmt: skip
-    metadata = _metadata(vehicle, roads, controller, delays, disturbance, settings, max_step_s)
-
     q0, q0_dot, zu0, zu0_dot = initial_state.arrays(n_dofs, n_corners)
+    metadata = _metadata(vehicle, roads, controller, delays, disturbance, settings, max_step_s)
+    metadata["initial_state"] = initial_state.describe(params.dofs, vehicle.corner_names)
+
     layout = loop.Layout(
         cq=np.array(vehicle.chassis_qpos_adr, dtype=np.int64),
         cv=np.array(vehicle.chassis_dof_adr, dtype=np.int64),

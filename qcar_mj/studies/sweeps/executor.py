@@ -139,7 +139,7 @@ def batch_jobs(plan: SweepPlan, todo: Sequence[PlannedRun], batch_size: int,
                     roads=dataclasses.replace(roads, roads=tuple(intern(r) for r in roads.roads)),
                     delays=tuple(intern(p) for p in sc.delays), controller=run.built,
                     settings=sc.settings, disturbance=sc.disturbance,
-                    metrics_window_s=sc.metrics_window_s,
+                    metrics_window_s=sc.metrics_window_s, initial_state=sc.initial_state,
                 ))  # fmt: skip
             jobs.append(BatchJob(len(jobs), model, tuple(r.index for r in chunk),
                                  tuple(batch_runs)))  # fmt: skip

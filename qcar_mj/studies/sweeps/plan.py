@@ -189,6 +189,10 @@ def run_description(scenario: Scenario, controller: str) -> dict[str, Any]:
     """Everything that determines a run's result (what the run id hashes)."""
     model_path = resolve_model_path(scenario.model)
     plant = scenario.model_params.replace(**scenario.plant_overrides)
+    # the initial state only when there is one: the ids of the runs from rest (every
+    # sweep before [initial] existed) stay what they were, so their folders resume
+    initial = {} if scenario.initial_state.at_rest else {"initial": scenario.initial_state.describe(
+        scenario.model_params.dofs, scenario.model_params.corner_names)}  # fmt: skip
     return _plain({
         "qcar_mj": __version__,
         "engine": ENGINE,
@@ -203,6 +207,7 @@ def run_description(scenario: Scenario, controller: str) -> dict[str, Any]:
         "controller_options": scenario.options_for(controller),
         "settings": dataclasses.asdict(scenario.settings),
         "metrics_window_s": scenario.metrics_window_s,
+        **initial,
     })  # fmt: skip
 
 

@@ -41,7 +41,8 @@ Sweep file::
 
 Dotted keys are a scenario file's tables and keys (``vehicle.m_s``, ``vehicle.fl.k_s1``,
 ``road.seed``, ``road.left.seed``, ``delay.delay_s``, ``controller.nominal.m_s``,
-``controller.options.smc.k1``, ``sim.duration_s``, ...). Values are in the scenario
+``controller.options.smc.k1``, ``sim.duration_s``, ``initial.heave_m``,
+``initial.fl.zu_m``, ...). Values are in the scenario
 file's units (SI: kg, N/m, N s/m, s, Hz). Grid axes combine as a product (in file
 order), then the random samples, then the controllers. Every number of the sweep that
 the paper does not print (ranges, seeds, sample counts, batch sizes) is our choice, said
@@ -92,7 +93,7 @@ _RANDOM_KEYS = {"samples", "seed", "method", "axis"}
 _AXIS_KEYS = {"key", "distribution", "low", "high", "mean", "std", "relative"}
 _DISTRIBUTIONS = ("uniform", "normal", "log-uniform")
 _METHODS = ("independent", "latin-hypercube", "sobol")
-_SCENARIO_TABLES = ("vehicle", "road", "delay", "controller", "sim")
+_SCENARIO_TABLES = ("vehicle", "road", "delay", "controller", "sim", "initial")
 
 
 @dataclasses.dataclass(frozen=True)
