@@ -35,6 +35,13 @@ _API = {
     "Trajectory": "qcar_mj.analysis.trajectory",
     "Metrics": "qcar_mj.analysis.metrics",
     "compute_metrics": "qcar_mj.analysis.metrics",
+    # free decay: modes identified from a run
+    "free_decay": "qcar_mj.api",
+    "FreeDecay": "qcar_mj.analysis.free_decay",
+    "DecayMode": "qcar_mj.analysis.free_decay",
+    "ModeComparison": "qcar_mj.analysis.free_decay",
+    "analytic_eigenvalues": "qcar_mj.analysis.free_decay",
+    "compare_with_eigenvalues": "qcar_mj.analysis.free_decay",
     # scenarios and settings
     "load_scenario": "qcar_mj.scenarios",
     "make_scenario": "qcar_mj.scenarios",

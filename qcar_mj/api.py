@@ -18,6 +18,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from qcar_mj.analysis.free_decay import FreeDecay, identify_free_decay
 from qcar_mj.analysis.result import RunResult
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.base import Controller
@@ -32,7 +33,7 @@ from qcar_mj.vehicle.model import Vehicle, build_vehicle
 from qcar_mj.vehicle.model import load_vehicle as load_model
 from qcar_mj.vehicle.model_file import write_model
 
-__all__ = ["build_model", "load_vehicle", "reproduce", "run", "sweep", "validate"]
+__all__ = ["build_model", "free_decay", "load_vehicle", "reproduce", "run", "sweep", "validate"]
 
 
 def load_vehicle(
@@ -119,6 +120,38 @@ def run(
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     return run_scenario(scenario, controller, on_block=on_block, progress=progress)
+
+
+def free_decay(run_or_scenario: RunResult | Trajectory | Scenario | str | Path,
+               **options: Any) -> FreeDecay:  # fmt: skip
+    """The modes identified from a free-decay run (``qcar-mj decay``; the matrix pencil
+    method of `qcar_mj.analysis.free_decay`).
+
+    Parameters
+    ----------
+    run_or_scenario
+        a run (`RunResult` or `Trajectory`), or a scenario (a `Scenario`, a bundled
+        name such as ``"quarter-free-decay"`` or a TOML path) to run first.
+    **options
+        `qcar_mj.analysis.free_decay.identify_free_decay`'s keywords
+        (``coordinates``, ``start_s``, ``end_s``, ``sample_rate_hz``, ``order``,
+        ``rank_tolerance``).
+
+    Returns
+    -------
+    FreeDecay
+        The modes (``frequency_hz``, ``damping_ratio``, ``coordinate``, ...); pair them
+        with the analytic eigenvalues by
+        `qcar_mj.analysis.free_decay.compare_with_eigenvalues`.
+
+    Raises
+    ------
+    InputError
+        not a free decay (a road, an actuator force, a disturbance) or a bad option.
+    """
+    if isinstance(run_or_scenario, Scenario | str | Path):
+        run_or_scenario = run(run_or_scenario)
+    return identify_free_decay(run_or_scenario, **options)
 
 
 def sweep(

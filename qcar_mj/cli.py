@@ -1,4 +1,4 @@
-"""The command line: ``qcar-mj validate | run | reproduce | sweep | view | model``.
+"""The command line: ``qcar-mj validate | run | decay | reproduce | sweep | view | model``.
 
 Exit statuses (README "Errors and faults"): 0 done; 1 a run diverged, a validation case
 failed, or an output could not be written (one line says which; whatever else could be
@@ -217,6 +217,49 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # a completed run exits 0 whatever its verdict: growing and unbounded are findings
     # of a test with thresholds of our choice (`qcar_mj.analysis.verdict`), not errors
     return EXIT_FAILED if failures else EXIT_OK
+
+
+def _cmd_decay(args: argparse.Namespace) -> int:
+    """``qcar-mj decay``: run a free-decay scenario, identify its modes, and pair them
+    with the analytic linear model's eigenvalues."""
+    from qcar_mj.analysis.free_decay import (
+        analytic_eigenvalues,
+        compare_with_eigenvalues,
+        identify_free_decay,
+    )
+    from qcar_mj.experiment import run_scenario
+
+    scenario = load_scenario(args.scenario)
+    if scenario.initial_state.at_rest:
+        raise InputError(f"{args.scenario}: a free decay needs an [initial] displacement or "
+                         "velocity (the scenario starts at rest)")  # fmt: skip
+    if not args.json:
+        print(f"running {scenario.name} ({scenario.settings.duration_s:g} s simulated)",
+              file=sys.stderr)  # fmt: skip
+    outcome = run_scenario(scenario)
+    if outcome.diverged:
+        print(f"qcar-mj: {scenario.name}: {outcome.verdict}", file=sys.stderr)
+        return EXIT_FAILED
+    decay = identify_free_decay(outcome)
+    rows = compare_with_eigenvalues(decay, analytic_eigenvalues(outcome.plant_params))
+    if args.json:
+        out = decay.as_json()
+        out["modes"] = [row.as_json() for row in rows]
+        _print_json({"scenario": scenario.name, "initial_state": outcome.as_json()["initial_state"],
+                     **out})  # fmt: skip
+        return EXIT_OK
+    print(f"{scenario.name}: {decay.order} eigenvalues fitted to {', '.join(decay.coordinates)} "
+          f"at {decay.sample_rate_hz:g} Hz, {decay.start_s:g}-{decay.end_s:g} s; relative "
+          f"misfit {decay.residual:.2g}")  # fmt: skip
+    print(f"  {'f_n (Hz)':>9} {'zeta':>7} {'in':>6} {'share':>7}   {'analytic f_n':>12} "
+          f"{'zeta':>7}   {'d f_n':>9} {'d zeta':>9}")  # fmt: skip
+    for row in rows:
+        m = row.mode
+        print(f"  {m.frequency_hz:9.4f} {m.damping_ratio:7.4f} {m.coordinate:>6} "
+              f"{m.energy_share:7.1e}   {row.analytic_frequency_hz:12.4f} "
+              f"{row.analytic_damping_ratio:7.4f}   {row.frequency_relative_difference:+9.2e} "
+              f"{row.damping_relative_difference:+9.2e}")  # fmt: skip
+    return EXIT_OK
 
 
 def _check_output(path: str | Path | None, option: str, what: str, suffix: str) -> Path | None:
@@ -539,6 +582,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--save", metavar="FILE.npz", help="save the trajectory")
     run.add_argument("--json", action="store_true", help="print one JSON object")
     run.set_defaults(func=_cmd_run)
+
+    decay = sub.add_parser("decay", help="identify the modes of a free-decay run and pair "
+                           "them with the analytic eigenvalues")  # fmt: skip
+    decay.add_argument("scenario", help="a scenario with an [initial] table, a flat road and "
+                       "the passive controller (quarter-free-decay, ...), or a .toml path")
+    decay.add_argument("--json", action="store_true", help="print one JSON object")
+    decay.set_defaults(func=_cmd_decay)
 
     rep = sub.add_parser("reproduce", help="reproduce the paper's Tables 1-2 and check its claims")
     rep.add_argument("--out", default="qcar_mj_reproduction", metavar="DIR",

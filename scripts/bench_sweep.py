@@ -161,7 +161,8 @@ def agreement() -> list[dict]:
         for controller in ("smc", "hinf", "lqr", "skyhook", "passive"):
             built = build_controller(scenario, controller)
             run = BatchRun(plant, scenario.corner_roads(), scenario.delays, built,
-                           scenario.settings, scenario.disturbance, scenario.metrics_window_s)
+                           scenario.settings, scenario.disturbance, scenario.metrics_window_s,
+                           initial_state=scenario.initial_state)
             (batch,) = run_batch(scenario.model, [run])
             single = run_scenario(scenario, built)
             a, b = batch.metrics.as_dict(), single.metrics.as_dict()
