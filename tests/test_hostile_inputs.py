@@ -760,6 +760,12 @@ for _k in (
 _key("quarter", "sim.integrator", "string")
 _key("quarter", "sim.split_at_jumps", "bool")
 _key("quarter", "sim.locate_damper_kinks", "bool")
+for _k in ("heave_m", "heave_dot_m_per_s", "zu_m", "zu_dot_m_per_s", "zu_fl_m"):
+    _key("quarter", f"initial.{_k}", "number")
+_key("half", "initial.pitch_rad", "number")
+_key("half", "initial.zu_dot_r_m_per_s", "number")
+_key("full", "initial.roll_dot_rad_per_s", "number")
+_key("full", "initial.rr.zu_m", "number", "zu_m")
 
 
 def _key_cases() -> list[Case]:

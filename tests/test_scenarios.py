@@ -2,6 +2,8 @@
 
 import pytest
 
+import qcar_mj as qm
+from qcar_mj.cli import main
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import ConstantDelay, NoDelay, SinusoidalDelay
 from qcar_mj.inputs.roads import BumpRoad, SineRoad
@@ -100,3 +102,97 @@ def test_unknown_names():
         load_scenario("paper-9")
     with pytest.raises(InputError, match="not found"):
         load_scenario("missing.toml")
+
+
+# -- the [initial] table ---------------------------------------------------------------
+
+
+def test_the_initial_table(tmp_path):
+    path = _write(tmp_path, """
+[vehicle]
+model = "full_car"
+[controller]
+name = "passive"
+[sim]
+duration_s = 0.01
+[initial]
+heave_m = 0.02
+pitch_dot_rad_per_s = 0.1
+roll_rad = -0.01
+zu_m = 0.001
+zu_rr_m = 0.003
+zu_dot_fr_m_per_s = -0.2
+[initial.fl]
+zu_m = 0.002
+""")  # fmt: skip
+    s = load_scenario(path)
+    state = s.initial_state
+    assert state.q == (0.02, 0.0, -0.01) and state.q_dot == (0.0, 0.1, 0.0)
+    assert state.zu == (0.002, 0.001, 0.001, 0.003)  # a corner's own value wins
+    assert state.zu_dot == (0.0, -0.2, 0.0, 0.0)
+    result = qm.run(s)
+    traj = result.trajectory
+    assert traj.q[0].tolist() == [0.02, 0.0, -0.01] and traj.q_dot[0, 1] == 0.1
+    assert traj.zu[0].tolist() == [0.002, 0.001, 0.001, 0.003]
+    described = state.describe(s.model_params.dofs, s.model_params.corner_names)
+    assert traj.metadata["initial_state"] == described == result.as_json()["initial_state"]
+    assert described["zu_rr_m"] == 0.003 and described["roll_rad"] == -0.01
+
+
+def test_a_scenario_without_initial_starts_at_rest():
+    s = load_scenario("paper-1")
+    assert s.initial_state.at_rest
+    assert qm.make_scenario(initial={"heave_m": 0.01}).initial_state.q == (0.01,)
+    assert qm.make_scenario(initial=qm.InitialState(zs=0.01)).initial_state.zs == 0.01
+    with pytest.raises(InputError, match="q and q_dot need 1 values"):
+        qm.make_scenario(initial=qm.InitialState(q=(0.0, 0.1)))
+
+
+@pytest.mark.parametrize(
+    ("model", "initial", "names"),
+    [
+        ("quarter_car", "heave = 0.05", ["heave"]),  # no unit in the name
+        ("quarter_car", "heave_m = 0.05\nheave_dot_m = 0.1", ["heave_dot_m"]),
+        ("quarter_car", 'heave_m = "0.05"', ["heave_m"]),
+        ("quarter_car", "heave_m = true", ["heave_m"]),
+        ("quarter_car", "heave_m = nan", ["heave_m"]),
+        ("quarter_car", "zu_m = inf", ["zu_m"]),
+        ("quarter_car", "zu_m = [0.01]", ["zu_m"]),
+        ("quarter_car", "pitch_rad = 0.01", ["pitch_rad", "pitch"]),
+        ("half_car", "roll_rad = 0.01", ["roll_rad", "roll"]),
+        ("half_car", "roll_dot_rad_per_s = 0.01", ["roll_dot_rad_per_s"]),
+        ("half_car", "zu_fl_m = 0.01", ["zu_fl_m"]),  # the half car's corners are f, r
+        ("full_car", "zu_m_fl = 0.01", ["zu_m_fl"]),
+        ("full_car", "[initial.xx]\nzu_m = 0.01", ["xx"]),
+        ("full_car", "[initial.fl]\nzu = 0.01", ["zu"]),
+        ("full_car", "[initial.fl]\nzu_m = false", ["zu_m"]),
+    ],
+)
+def test_bad_initial_keys_exit_2_naming_the_key(tmp_path, capsys, model, initial, names):
+    text = f'[vehicle]\nmodel = "{model}"\n[controller]\nname = "passive"\n[initial]\n{initial}\n'
+    code = main(["run", str(_write(tmp_path, text))])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert all(name in err for name in names), err
+
+
+def test_initial_not_a_table(tmp_path, capsys):
+    assert main(["run", str(_write(tmp_path, "initial = 1\n"))]) == 2
+    assert "[initial] must be a table" in capsys.readouterr().err
+
+
+def test_a_sweep_sets_the_initial_state(tmp_path):
+    """The batch engine starts each run from its own [initial] (a release from rest would
+    give no travel at all), and twice the release gives twice the travel (linear forces:
+    no cubic term, b_e = b_c)."""
+    spec = {
+        "sweep": {"base": "quarter-free-decay", "name": "releases",
+                  "metrics": ["max_suspension_travel", "rms_sprung_acc"]},
+        "set": {"vehicle.k_n1": 0.0, "vehicle.b_c": 2500.0, "sim.duration_s": 1.0},
+        "grid": [{"key": "initial.heave_m", "values": [0.01, 0.02]}],
+    }
+    table = qm.sweep(spec, tmp_path / "out", executor="serial")
+    travel = table.sort_values("initial.heave_m")["max_suspension_travel"].to_numpy()
+    assert travel[0] > 0.005 and travel[1] == pytest.approx(2 * travel[0], rel=1e-9)
+    single = qm.run(qm.load_scenario("quarter-free-decay"))
+    assert single.metrics["max_suspension_travel"] > 0.02
