@@ -7,6 +7,7 @@ from qcar_mj.cli import main
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import ConstantDelay, NoDelay, SinusoidalDelay
 from qcar_mj.inputs.roads import BumpRoad, SineRoad
+from qcar_mj.recording.content import context_markdown
 from qcar_mj.scenarios import bundled_scenarios, load_scenario
 
 
@@ -137,6 +138,8 @@ zu_m = 0.002
     described = state.describe(s.model_params.dofs, s.model_params.corner_names)
     assert traj.metadata["initial_state"] == described == result.as_json()["initial_state"]
     assert described["zu_rr_m"] == 0.003 and described["roll_rad"] == -0.01
+    context = context_markdown("decay/passive", traj.metadata)  # the recording's context
+    assert "## Initial state" in context and "zu_rr_m" in context
 
 
 def test_a_scenario_without_initial_starts_at_rest():
@@ -196,3 +199,11 @@ def test_a_sweep_sets_the_initial_state(tmp_path):
     assert travel[0] > 0.005 and travel[1] == pytest.approx(2 * travel[0], rel=1e-9)
     single = qm.run(qm.load_scenario("quarter-free-decay"))
     assert single.metrics["max_suspension_travel"] > 0.02
+
+
+def test_a_run_from_rest_has_no_initial_state_key():
+    """The outputs of runs from rest (run --json, recordings, reproduce) stay as they were."""
+    result = qm.run(qm.make_scenario(controller="passive", settings=qm.SimSettings(
+        duration_s=0.01)))  # fmt: skip
+    assert "initial_state" not in result.as_json()
+    assert "initial_state" not in result.trajectory.metadata

@@ -175,8 +175,10 @@ class RunResult:
         if self.scenario_spec is not None:
             out["duration_s"] = self.scenario_spec.settings.duration_s
             spec = self.scenario_spec
-            out["initial_state"] = spec.initial_state.describe(spec.model_params.dofs,
-                                                               spec.model_params.corner_names)
+            if not spec.initial_state.at_rest:  # absent: from rest (the outputs of the runs
+                # from rest, reproduce's among them, stay what they were)
+                out["initial_state"] = spec.initial_state.describe(
+                    spec.model_params.dofs, spec.model_params.corner_names)  # fmt: skip
         return out
 
     def to_pandas(self):  # -> pandas.DataFrame

@@ -223,7 +223,8 @@ def simulate(
              if params.tyre == TYRE_UNILATERAL and settings.locate_tyre_events]  # fmt: skip
     q0, q0_dot, zu0, zu0_dot = initial_state.arrays(n_dofs, n_corners)
     metadata = _metadata(vehicle, roads, controller, delays, disturbance, settings, max_step_s)
-    metadata["initial_state"] = initial_state.describe(params.dofs, vehicle.corner_names)
+    if not initial_state.at_rest:  # absent: from rest (recordings of such runs unchanged)
+        metadata["initial_state"] = initial_state.describe(params.dofs, vehicle.corner_names)
 
     layout = loop.Layout(
         cq=np.array(vehicle.chassis_qpos_adr, dtype=np.int64),
