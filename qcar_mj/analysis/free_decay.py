@@ -125,7 +125,7 @@ class DecayMode:
     coordinate
         the coordinate it was found in most: where its amplitude is largest, an angle
         counted as the displacement it gives at the farthest corner (pitch × max |x|,
-        roll × max |y|; `_metres_per_unit`).
+        roll × max |y| of the run's corner geometry).
     amplitudes
         coordinate -> amplitude of the mode at ``start_s`` (m or rad, the
         coordinate's unit; a pair counts both eigenvalues).
