@@ -63,6 +63,7 @@ import mujoco
 import numba
 import numpy as np
 
+from qcar_mj.analysis.batch_harmonics import accumulate_harmonics, new_harmonic_sums
 from qcar_mj.analysis.batch_metrics import (
     CORNER_SIGNALS,
     MetricLayout,
@@ -110,6 +111,7 @@ __all__ = [
     "BatchRun",
     "check_batchable",
     "run_batch",
+    "run_batch_harmonics",
 ]
 
 #: Control periods per compiled call: between calls Python may take a Ctrl-C.
@@ -215,12 +217,15 @@ class BatchForces(NamedTuple):
 
 class BatchMetrics(NamedTuple):
     """The accumulators (R, width), the tyre rows (R, C, 4) and the weighting filters'
-    matrices (`qcar_mj.analysis.batch_metrics`)."""
+    matrices (`qcar_mj.analysis.batch_metrics`); the harmonic sums (R, S, 4) and their
+    windows (R, 3) (`qcar_mj.analysis.batch_harmonics`; windows of shape (0, 3): none)."""
 
     acc: np.ndarray
     tyre: np.ndarray
     mats: np.ndarray
     vecs: np.ndarray
+    harmonics: np.ndarray
+    harmonic_spec: np.ndarray
 
 
 @numba.njit(cache=True, nogil=True)
@@ -283,6 +288,8 @@ def _run_periods(
     corner_values = np.empty((n_corners, 6))
     dof_values = np.empty(max(n_metric_dofs, 1))
     metric_scratch = np.empty(16 + CORNER_SIGNALS * n_corners + 2 * n_dofs)
+    with_harmonics = metrics.harmonic_spec.shape[0] > 0
+    dof_acc = np.empty(n_dofs)
     k = k_begin
     while k < k_end:
         t = k * period
@@ -414,6 +421,12 @@ def _run_periods(
                     accumulate(metrics.acc[r], k, t, n_periods + 1, n_corners, n_metric_dofs,
                                corner_values, dof_values, metrics.tyre[r], metrics.mats,
                                metrics.vecs, metric_scratch)  # fmt: skip
+                    if with_harmonics:
+                        for j in range(n_dofs):
+                            dof = layout.cv[r, j]
+                            dof_acc[j] = qacc[dof] + corr_out[dof]
+                        accumulate_harmonics(metrics.harmonics[r], metrics.harmonic_spec[r], k,
+                                             t, corner_values, metrics.tyre[r], dof_acc)
                     n_rows[r] = k + 1
                 if k == n_periods:
                     break
@@ -526,6 +539,39 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
         with concurrent.futures.ThreadPoolExecutor(max_workers=len(parts)) as pool:
             done = list(pool.map(lambda part: run_batch(model, part), parts))
         return [outcome for part in done for outcome in part]
+    return _run_batch(model, runs, None)[0]
+
+
+def run_batch_harmonics(model: str | Path, runs: Sequence[BatchRun],
+                        windows: np.ndarray) -> tuple[list[RunResult], np.ndarray]:  # fmt: skip
+    """`run_batch` that also accumulates each run's harmonic sums
+    (`qcar_mj.analysis.batch_harmonics`).
+
+    Parameters
+    ----------
+    model, runs
+        as for `run_batch` (one thread).
+    windows
+        (R, 3) per run: ω (rad/s), the first and one past the last control instant
+        k of its fit window.
+
+    Returns
+    -------
+    tuple[list[RunResult], numpy.ndarray]
+        The results, and the sums (R, 4 C + D, 4): Σ y, Σ y cos ω t, Σ y sin ω t, Σ y²
+        of each signal (`qcar_mj.analysis.batch_harmonics.harmonic_signal_names`).
+    """
+    windows = np.ascontiguousarray(windows, dtype=float)
+    if windows.shape != (len(runs), 3):
+        raise InputError(f"harmonic windows: expected shape ({len(runs)}, 3), got "
+                         f"{windows.shape}")  # fmt: skip
+    results, sums = _run_batch(model, runs, windows)
+    return results, sums
+
+
+def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray | None
+               ) -> tuple[list[RunResult], np.ndarray]:  # fmt: skip
+    """The batch in this thread; harmonic sums if ``windows`` (R, 3) is given."""
     settings = _check_same(runs)
     base_params = runs[0].params
     n_corners, n_dofs = base_params.n_corners, len(base_params.dofs)
@@ -633,7 +679,9 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
                        np.zeros(n_rep, dtype=np.int64), bounds, tables.active)  # fmt: skip
     forces = BatchForces(*(np.zeros(n_g) for _ in range(5)), np.zeros(1),
                          np.zeros(model_obj.nv), np.zeros(model_obj.nv))  # fmt: skip
-    metrics = BatchMetrics(acc, tyre, mats, vecs)
+    harmonics = new_harmonic_sums(n_rep if windows is not None else 0, n_corners, n_dofs)
+    spec = windows if windows is not None else np.zeros((0, 3))
+    metrics = BatchMetrics(acc, tyre, mats, vecs, harmonics, spec)
     road_values = np.zeros((max(1, road_table.ints.shape[0]), 2))
     context = plant.passive_context(model_obj, tables, road_table, road_values,
                                     (forces.alpha, forces.beta, forces.start))  # fmt: skip
@@ -677,4 +725,4 @@ def run_batch(model: str | Path, runs: Sequence[BatchRun], *, threads: int = 1
             verdict=verdict, status=status_text, samples=n, growth_ratio=growth,
             max_travel_m=travel, diverged_at_s=at, diverged_quantity=quantity,
         ))  # fmt: skip
-    return results
+    return results, harmonics
