@@ -43,6 +43,8 @@ _API = {
     "InitialState": "qcar_mj.sim.settings",
     # vehicles
     "load_vehicle": "qcar_mj.api",
+    "response": "qcar_mj.api",
+    "spectral_ride": "qcar_mj.api",
     "build_model": "qcar_mj.api",
     "Vehicle": "qcar_mj.vehicle.model",
     "VehicleParams": "qcar_mj.vehicle.params",

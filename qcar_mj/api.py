@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from qcar_mj.analysis.result import RunResult
+from qcar_mj.analysis.spectral_ride import SpectralRide
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.base import Controller
 from qcar_mj.errors import InputError
@@ -26,13 +27,15 @@ from qcar_mj.experiment import run_scenario
 from qcar_mj.reference.cases import ValidationCase
 from qcar_mj.reference.validate import CaseResult, run_validation
 from qcar_mj.scenarios import Scenario, load_scenario
+from qcar_mj.studies.response import ResponseResult, frequency_response, ride
 from qcar_mj.studies.sweeps import SweepSpec, load_sweep, parse_sweep, plan_sweep, run_sweep
 from qcar_mj.vehicle.description import VehicleDescription, load_description
 from qcar_mj.vehicle.model import Vehicle, build_vehicle
 from qcar_mj.vehicle.model import load_vehicle as load_model
 from qcar_mj.vehicle.model_file import write_model
 
-__all__ = ["build_model", "load_vehicle", "reproduce", "run", "sweep", "validate"]
+__all__ = ["build_model", "load_vehicle", "reproduce", "response", "run", "spectral_ride",
+           "sweep", "validate"]
 
 
 def load_vehicle(
@@ -195,3 +198,88 @@ def reproduce(out_dir: str | Path = "qcar_mj_reproduction", *, quick: bool = Fal
         reproduction = run_study(progress=progress, ranges_dir=str(out / "sweeps"))
     write_report(reproduction, out)
     return reproduction
+
+
+def response(
+    scenario: Scenario | str | Path,
+    controller: str | None = None,
+    *,
+    frequencies_hz: Sequence[float] | None = None,
+    amplitudes_m: Sequence[float] | None = None,
+    inputs: Sequence[str] | None = None,
+    outputs: Sequence[str] | None = None,
+    sources: Sequence[str] = ("analytic", "mujoco"),
+    speed_m_per_s: float | None = None,
+    delay_s: float | None = None,
+) -> ResponseResult:
+    """Transmissibility, analytic and measured on MuJoCo (``qcar-mj response``).
+
+    Parameters
+    ----------
+    scenario
+        a `Scenario`, a bundled scenario or vehicle name, a scenario or vehicle
+        TOML, or an MJCF file (a vehicle: passive, no delay).
+    controller
+        a registered name; None for the scenario's.
+    frequencies_hz
+        (F,) frequencies (Hz), each > 0 and <= half the control rate; default 40
+        log-spaced from 0.5 to 20 Hz.
+    amplitudes_m
+        road amplitudes of the measured rows (m), each > 0; default 5, 20, 50 mm.
+    inputs, outputs
+        names (`qcar_mj.analysis.frequency_response`); default all.
+    sources
+        ``analytic`` and/or ``mujoco``.
+    speed_m_per_s
+        V for the wheelbase delay (m/s); default the scenario road's, else 20.
+    delay_s
+        the analytic rows' constant delay (s); default the scenario's.
+
+    Returns
+    -------
+    ResponseResult
+        ``.rows`` (each ``input``, ``output``, ``frequency_hz``, ``amplitude_m``,
+        ``source``, ``gain``, ``phase_deg``, ``unit``, ``residual``), ``.to_pandas()``,
+        ``.as_json()``.
+
+    Raises
+    ------
+    InputError
+        a bad frequency, amplitude, input, output or source; a controller with no
+        linear form for the analytic rows (named).
+    """
+    return frequency_response(scenario, controller, frequencies_hz=frequencies_hz,
+                              amplitudes_m=amplitudes_m, inputs=inputs, outputs=outputs,
+                              sources=sources, speed_m_per_s=speed_m_per_s,
+                              delay_s=delay_s)  # fmt: skip
+
+
+def spectral_ride(scenario: Scenario | str | Path, iso_class: str = "C",
+                  speed_m_per_s: float | None = None, *,
+                  controller: str | None = None) -> SpectralRide:  # fmt: skip
+    """Ride RMS on an ISO 8608 road, predicted from |H|² and measured on a long MuJoCo
+    run with its batch-means standard error (``qcar-mj response --iso-class``).
+
+    Parameters
+    ----------
+    scenario
+        as for `response`.
+    iso_class
+        ``A`` … ``H``.
+    speed_m_per_s
+        V (m/s); default 20.
+    controller
+        a registered name; None for the scenario's.
+
+    Returns
+    -------
+    SpectralRide
+        ``.rows`` (``quantity``, ``unit``, ``predicted``, ``predicted_lines``,
+        ``measured``, ``standard_error``, ``ratio``), ``.as_json()``, ``.as_text()``.
+
+    Raises
+    ------
+    InputError
+        an unknown class, a bad speed.
+    """
+    return ride(scenario, iso_class, speed_m_per_s, controller=controller)

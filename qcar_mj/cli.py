@@ -1,4 +1,4 @@
-"""The command line: ``qcar-mj validate | run | reproduce | sweep | view | model``.
+"""The command line: ``qcar-mj validate | run | reproduce | sweep | response | view | model``.
 
 Exit statuses (README "Errors and faults"): 0 done; 1 a run diverged, a validation case
 failed, or an output could not be written (one line says which; whatever else could be
@@ -496,6 +496,78 @@ def _cmd_model_show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _numbers(text: str | None, option: str) -> list[float] | None:
+    """A comma- or space-separated list of numbers, or None."""
+    if text is None:
+        return None
+    try:
+        return [float(x) for x in text.replace(",", " ").split()]
+    except ValueError:
+        raise InputError(f"{option}: numbers separated by commas, got '{shown(text)}'") from None
+
+
+def _cmd_response(args: argparse.Namespace) -> int:
+    """``qcar-mj response``: analytic and measured transmissibility (and spectral ride)."""
+    from tqdm import tqdm
+
+    from qcar_mj.studies.response import frequency_response, ride, write_response
+
+    out_dir = _creatable_folder(args.out, "--out") if args.out else None
+    speed = None if args.speed_kmh is None else args.speed_kmh / 3.6
+    sources = [s.strip() for s in args.sources.split(",") if s.strip()]
+    bar = None
+    show = not args.json and sys.stderr.isatty()
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if not show:
+            return
+        if bar is None:
+            bar = tqdm(total=total, unit="run", desc="sine runs", file=sys.stderr)
+        bar.update(done - bar.n)
+
+    if args.iso_class is not None:
+        spectral = ride(args.target, args.iso_class, speed, controller=args.controller)
+        if args.json:
+            _print_json(spectral.as_json())
+        else:
+            print(spectral.as_text())
+        return EXIT_OK
+    result = frequency_response(
+        args.target, args.controller, frequencies_hz=_numbers(args.freqs, "--freqs"),
+        amplitudes_m=_numbers(args.amplitudes, "--amplitudes"),
+        inputs=args.inputs.split(",") if args.inputs else None,
+        outputs=args.outputs.split(",") if args.outputs else None, sources=sources,
+        speed_m_per_s=speed, delay_s=args.delay_s, progress=progress,
+    )  # fmt: skip
+    if bar is not None:
+        bar.close()
+    written = write_response(result, out_dir) if out_dir is not None else {}
+    if args.json:
+        _print_json({**result.as_json(), **written})
+    else:
+        measured = [r for r in result.rows if r["source"] == "mujoco"]
+        print(f"{len(result.rows)} rows ({len(measured)} measured on MuJoCo in "
+              f"{result.elapsed_s:.1f} s wall, {result.cpu_s:.1f} s CPU)", file=sys.stderr)
+        for note in result.notes + ([written["figures_note"]] if "figures_note" in written
+                                    else []):  # fmt: skip
+            print(f"  note: {note}", file=sys.stderr)
+        if written:
+            print(f"  wrote {written['table']}, {written['csv']}"
+                  + "".join(f", {f}" for f in written.get("figures", [])), file=sys.stderr)
+        print(f"{'input':16} {'output':28} {'f (Hz)':>8} {'A (mm)':>7} {'source':8} "
+              f"{'gain':>12} {'phase':>8}")  # fmt: skip
+        for r in result.rows:
+            a = "" if r["amplitude_m"] is None else f"{1000 * r['amplitude_m']:g}"
+            print(f"{r['input']:16} {r['output']:28} {r['frequency_hz']:8.3f} {a:>7} "
+                  f"{r['source']:8} {r['gain']:12.6g} {r['phase_deg']:8.2f}")  # fmt: skip
+    if result.interrupted:
+        print("qcar-mj: interrupted; the finished rows are kept"
+              + (" in the table" if written else ""), file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
 def _exaggerate_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--exaggerate", type=float, metavar="FACTOR",
@@ -564,6 +636,32 @@ def build_parser() -> argparse.ArgumentParser:
                        "(default: the sweep's, else 250)")  # fmt: skip
     sweep.add_argument("--json", action="store_true", help="print one JSON object")
     sweep.set_defaults(func=_cmd_sweep)
+
+    resp = sub.add_parser("response", help="transmissibility: analytic and sine roads on "
+                          "MuJoCo (gain, phase); spectral ride with --iso-class")
+    resp.add_argument("target", metavar="SCENARIO_OR_MODEL", help="a bundled scenario or "
+                      "vehicle name, a scenario or vehicle .toml, or an MJCF file")
+    resp.add_argument("--controller", metavar="NAME", help="a registered controller "
+                      "(default the scenario's; a vehicle: passive)")
+    resp.add_argument("--freqs", metavar="F,...", help="frequencies (Hz; default 40 from "
+                      "0.5 to 20, log-spaced)")
+    resp.add_argument("--amplitudes", metavar="A,...", help="road amplitudes of the MuJoCo "
+                      "rows (m; default 0.005,0.02,0.05)")
+    resp.add_argument("--inputs", metavar="NAME,...", help="road, road_anti_phase, "
+                      "road_left, road_right, actuator, actuator_<corner> (default all)")
+    resp.add_argument("--outputs", metavar="NAME,...", help="default all")
+    resp.add_argument("--sources", default="analytic,mujoco", metavar="S,...",
+                      help="analytic and/or mujoco (default both)")
+    resp.add_argument("--speed-kmh", type=float, metavar="V", help="speed for the "
+                      "wheelbase delay (and the ISO road; default the scenario's, else 72)")
+    resp.add_argument("--delay-s", type=float, metavar="H", help="the analytic rows' "
+                      "constant delay (default the scenario's)")
+    resp.add_argument("--iso-class", metavar="C", help="spectral ride on an ISO 8608 road "
+                      "of this class instead: RMS predicted and measured")
+    resp.add_argument("--out", metavar="DIR", help="write response.parquet, response.csv "
+                      "and Bode figures")
+    resp.add_argument("--json", action="store_true", help="print one JSON object")
+    resp.set_defaults(func=_cmd_response)
 
     view = sub.add_parser("view", help="open a saved .rrd recording in the Rerun viewer")
     view.add_argument("file")

@@ -56,6 +56,7 @@ __all__ = [
     "ROAD_INPUTS",
     "FrequencyResponse",
     "closed_loop_poles",
+    "has_tracks",
     "input_names",
     "linear_gain",
     "output_names",
@@ -69,7 +70,8 @@ __all__ = [
 ROAD_INPUTS = ("road", "road_anti_phase", "road_left", "road_right")
 
 
-def _has_tracks(params: VehicleParams) -> bool:
+def has_tracks(params: VehicleParams) -> bool:
+    """Whether the vehicle has corners left (y > 0) and right (y < 0) of its centre line."""
     ys = [c.y_m for c in params.corners]
     return any(y > CENTRE_LINE_TOL_M for y in ys) and any(y < -CENTRE_LINE_TOL_M for y in ys)
 
@@ -78,7 +80,7 @@ def input_names(params: VehicleParams | QuarterCarParams) -> tuple[str, ...]:
     """The inputs a vehicle has: ``road`` (and the one-track inputs if it has left and
     right corners), ``actuator`` and, for several corners, ``actuator_<corner>``."""
     p = as_vehicle(params)
-    roads = ROAD_INPUTS if _has_tracks(p) else ("road",)
+    roads = ROAD_INPUTS if has_tracks(p) else ("road",)
     actuators = ("actuator",) if p.n_corners == 1 else (
         "actuator", *(f"actuator_{c}" for c in p.corner_names))  # fmt: skip
     return (*roads, *actuators)
