@@ -115,10 +115,18 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         _close_recording(recording, f"{type(exc).__name__}: {exc}")
         raise
     _close_recording(recording, None, failures)
-    passed = all(r.passed for r in results)
+    from qcar_mj.reference.frequency_cases import frequency_cases
+
+    frequency = frequency_cases()  # sine gains and spectral RMS (after the trajectory cases)
+    for case in frequency:
+        if not args.json:
+            print(f"  {'ok  ' if case.passed else 'FAIL'} {case.name:<33} "
+                  f"{case.max_relative_error:.2e} (tolerance {case.tolerance:g})  "
+                  f"({case.elapsed_s:.1f} s)", file=sys.stderr, flush=True)  # fmt: skip
+    passed = all(r.passed for r in results) and all(c.passed for c in frequency)
     if args.json:
         print(json.dumps({
-            "cases": [r.as_json() for r in results],
+            "cases": [r.as_json() for r in results] + [c.as_json() for c in frequency],
             "passed": passed,
             "elapsed_s": time.perf_counter() - started,
         }, indent=2))  # fmt: skip
