@@ -15,13 +15,18 @@ or half car has one track); ``road_anti_phase``, ``road_left``, ``road_right`` n
 and right corners. ``actuator`` is the same force at every strut, ``actuator_<corner>``
 one strut's (+ on the chassis, - on the wheel, as u).
 
-Closed loop. u = e^{-jωh} K x with K (C, n) the controller's linear form
+Closed loop. u = ZOH(jω) e^{-jωh} K x with K (C, n) the controller's linear form
 (`linear_gain`: ``lqr``, ``hinf`` u = K x; ``skyhook`` u_i = -c_sky,i ż_s,i - c_gnd,i ż_u,i,
-linear in the state with ż_s = J v_q; ``passive`` K = 0) and h a constant delay. A
+linear in the state with ż_s = J v_q; ``passive`` K = 0), h a constant delay and
+ZOH(jω) = (1 - e^{-jωT}) / (jωT) the hold of a controller sampled every T (the package's
+controllers are: T = 1 / control rate; without it a skyhook loop at 1 kHz is off by
+0.4 % at 1.2 Hz, the hold's ωT/2 phase). The accelerations are those sampled at the
+control instants with the new command just applied, as the drivers record them: their
+feedthrough of u carries no hold. A
 controller with no linear form (``smc``: its switching terms; a Python law) is refused
 (`qcar_mj.errors.InputError` naming it). With the actuator input f_a (C,):
 
-    (jω I - A - e^{-jωh} B_u K) X = jω B_w r Z + B_u (K_d P r Z + f_a)
+    (jω I - A - ZOH e^{-jωh} B_u K) X = jω B_w r Z + B_u (K_d P r Z + f_a)
 
 The last road term is the road's **warp** (the linear model's docstring: d = J p_q -
 P (p_t + z_r)), which the design model drops and which a one-sided road on a full car
@@ -234,6 +239,7 @@ def transmissibility(
     inputs: Sequence[str] | None = None,
     outputs: Sequence[str] | None = None,
     speed_m_per_s: float | None = None,
+    control_period_s: float = 0.0,
 ) -> FrequencyResponse:
     """H(jω) of the linearised vehicle (module docstring).
 
@@ -252,6 +258,9 @@ def transmissibility(
         names (`input_names`, `output_names`); None for all.
     speed_m_per_s
         V for the wheelbase delay (needed by a vehicle with a trailing axle).
+    control_period_s
+        T of a sampled controller held over each period (s): its zero-order hold
+        (1 - e^{-jωT}) / (jωT) on u (≈ a delay T/2; 0 for a continuous controller).
 
     Returns
     -------
@@ -293,7 +302,9 @@ def transmissibility(
     eye = np.eye(n)
     for f_i, f in enumerate(freqs):
         w = 2.0 * math.pi * f
-        system = 1j * w * eye - model.A - np.exp(-1j * w * delay_s) * (model.B_u @ K)
+        hold = (1.0 - np.exp(-1j * w * control_period_s)) / (1j * w * control_period_s) if (
+            control_period_s > 0.0) else 1.0  # fmt: skip
+        system = 1j * w * eye - model.A - hold * np.exp(-1j * w * delay_s) * (model.B_u @ K)
         for i_in, name in enumerate(inputs):
             if name.startswith("road"):
                 r = road_pattern(p, name, w, speed_m_per_s)
@@ -306,6 +317,8 @@ def transmissibility(
                 rhs = model.B_u @ force
             X = np.linalg.solve(system, rhs.astype(complex))
             acc = 1j * w * X[v_q]
+            if control_period_s > 0.0:  # sampled at t_k with u_k just applied (the drivers')
+                acc = acc + (1.0 - hold) * np.exp(-1j * w * delay_s) * (model.B_u[v_q] @ (K @ X))
             p_t = X[tyre_cols]
             deflection = model.J @ X[:n_d] - model.P @ (p_t + r)
             tyre_load = k_f * p_t + b_f * 1j * w * p_t

@@ -32,6 +32,7 @@ from qcar_mj.analysis.frequency_response import transmissibility
 from qcar_mj.scenarios import make_scenario
 from qcar_mj.sim.settings import SimSettings
 from qcar_mj.studies.response import frequency_response, ride
+from qcar_mj.vehicle.model import load_vehicle
 
 __all__ = [
     "SINE_GAIN_RTOL",
@@ -76,8 +77,6 @@ class FrequencyCaseResult:
 
 
 def _linear(model: str) -> dict[str, float]:
-    from qcar_mj.vehicle.model import load_vehicle
-
     p = load_vehicle(model).params
     out: dict[str, float] = {"k_n1": 0.0}
     for c in p.corners:

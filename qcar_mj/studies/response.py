@@ -309,7 +309,8 @@ def frequency_response(
         K = linear_gain(built, params)
         h = _delay_for_analytic(scenario, delay_s, notes)
         response = transmissibility(params, freqs, gain=K, delay_s=h, inputs=inputs,
-                                    outputs=outputs, speed_m_per_s=speed)  # fmt: skip
+                                    outputs=outputs, speed_m_per_s=speed,
+                                    control_period_s=settings.control_period_s)  # fmt: skip
         for i_in, name_in in enumerate(inputs):
             for i_out, out in enumerate(outputs):
                 for f_i, f in enumerate(freqs):
