@@ -1,6 +1,7 @@
 """Spectral ride: RMS on an ISO 8608 road predicted from |H|², beside a long MuJoCo run.
 
-Prediction (linear model, `qcar_mj.analysis.frequency_response`). At speed V an ISO 8608
+Prediction (linear model, `qcar_mj.analysis.frequency_response`, with the controller's
+zero-order hold at the control rate). At speed V an ISO 8608
 road of displacement PSD G_d(n) (m³, one-sided, `qcar_mj.inputs.iso8608`) has the temporal
 PSD S(f) = G_d(f / V) / V (m²/Hz), and an output's RMS is
 
@@ -203,13 +204,16 @@ def spectral_ride(
         f_lo, f_hi = left.n_min_cycles_per_m * speed, left.n_max_cycles_per_m * speed
         f = np.geomspace(f_lo, f_hi, PREDICTION_POINTS)
         psd = iso8608_displacement_psd_m3(iso_class, f / speed) / speed
+        hold = settings.control_period_s
         resp = transmissibility(params, f, gain=K, delay_s=h, inputs=track_inputs,
-                                outputs=outputs, speed_m_per_s=speed)  # fmt: skip
+                                outputs=outputs, speed_m_per_s=speed,
+                                control_period_s=hold)  # fmt: skip
         power = np.sum(np.abs(resp.H) ** 2, axis=0)  # (outputs, F), summed over tracks
         predicted = np.sqrt(np.trapezoid(power * psd, f, axis=1))
         f_lines = left.spatial_frequencies_cycles_per_m * speed
         resp_l = transmissibility(params, f_lines, gain=K, delay_s=h, inputs=track_inputs,
-                                  outputs=outputs, speed_m_per_s=speed)  # fmt: skip
+                                  outputs=outputs, speed_m_per_s=speed,
+                                  control_period_s=hold)  # fmt: skip
         line_power = np.abs(resp_l.H[0]) ** 2 @ (left.amplitudes_m ** 2 / 2.0)
         if two_tracks:
             line_power = line_power + np.abs(resp_l.H[1]) ** 2 @ (right.amplitudes_m ** 2 / 2.0)
