@@ -11,11 +11,12 @@ from qcar_mj.cli import main
 from qcar_mj.reference.frequency_cases import spectral_case
 
 
-def test_spectral_case_passes_and_the_integral_is_the_line_sum():
+def test_spectral_case_passes_and_has_teeth():
     result = spectral_case()
     assert result.passed, result.details
-    for detail in result.details.values():
-        assert detail["sigmas"] <= 3.0
+    assert result.max_relative_error < 1e-6  # against the same window's linear steady state
+    broken = spectral_case(prediction_overrides={"b_f": 0.0})  # the tyre's damping dropped
+    assert not broken.passed and broken.details["max_sigmas"] > 3.0
 
 
 def test_smc_has_measured_rows_only(capsys):

@@ -28,7 +28,19 @@ whole window, and its **sampling error** is estimated by batch means: the standa
 of the mean of the batches' mean squares, s / sqrt(B), propagated to the RMS as
 se / (2 σ) (batches of `BATCH_S`, many times the slowest correlation time 1/(ζ ω_n)
 ≈ 0.6 s, so close to independent). RMS are about zero (as the package's metrics); the
-weighted acceleration is the batch metrics' W_k-weighted RMS.
+weighted acceleration is the batch metrics' W_k-weighted RMS (its filter starts from rest
+at t = 0).
+
+**What the sampling error is, measured.** ``predicted_window`` is the linear steady state
+on the synthesised road itself, Re Σ H(f_i) A_i e^{j(ω_i t + φ_i)}, its mean square taken
+over the measured window's own control instants: no sampling error is left in the
+comparison, and a linear-forces vehicle's measured RMS agrees with it to about 1e-5
+(the full car with LQR to 2e-4, the sampled controller). Against it, the realisation's
+own error (window against the ISO integral) was up to 2.6 % on a 120 s run (the full
+car's heave under LQR), where the batch means said 0.46 %: the lines of the synthesised
+road are Δn V = 0.056 Hz apart at 20 m/s, so their beats last 18 s, longer than a batch,
+and the batches are not independent. The batch-means error is therefore a lower bound,
+stated as such.
 """
 
 from __future__ import annotations
@@ -89,7 +101,9 @@ class SpectralRide:
     rows
         one mapping per quantity: ``quantity``, ``unit``, ``predicted`` (the ISO
         integral; None without a linear form), ``predicted_lines`` (the synthesised
-        road's lines), ``measured``, ``standard_error`` (batch means), ``ratio``
+        road's lines), ``predicted_window`` (the linear steady state on the synthesised
+        road over the measured window's own samples: no sampling error), ``measured``,
+        ``standard_error`` (batch means: a lower bound, module docstring), ``ratio``
         (measured / predicted).
     meta
         class, speed, controller, tracks, durations.
@@ -107,14 +121,42 @@ class SpectralRide:
                 f"tracks: {self.meta['tracks']}; measured {self.meta['measured_s']:g} s "
                 f"({self.meta['batches']} batches)")  # fmt: skip
         lines = [head, f"{'quantity':28} {'unit':7} {'predicted':>11} {'lines':>11} "
-                       f"{'measured':>11} {'± se':>9} {'ratio':>7}"]  # fmt: skip
+                       f"{'window':>11} {'measured':>11} {'± se':>9} {'ratio':>7}"]  # fmt: skip
         for r in self.rows:
             def fmt(v, w=11):
                 return f"{'-':>{w}}" if v is None else f"{v:{w}.5g}"
             lines.append(f"{r['quantity']:28} {r['unit']:7} {fmt(r['predicted'])} "
-                         f"{fmt(r['predicted_lines'])} {fmt(r['measured'])} "
+                         f"{fmt(r['predicted_lines'])} {fmt(r['predicted_window'])} "
+                         f"{fmt(r['measured'])} "
                          f"{fmt(r['standard_error'], 9)} {fmt(r['ratio'], 7)}")  # fmt: skip
         return "\n".join(lines)
+
+
+def _window_mean_square(H: np.ndarray, tracks: Sequence[IsoRoad], period_s: float,
+                        k_lo: int, k_hi: int) -> np.ndarray:
+    """The linear steady state's mean square over the measured window's own samples,
+    y(t_k) = Re Σ_i c_i e^{jω_i t_k}, c_i = H(f_i) A_i e^{jφ_i} over the lines of every
+    track (H: (tracks, outputs, lines)), per output: the prediction with no sampling
+    error left. In closed form, mean y² = ½ Re Σ_il [c_i c_l S(ω_i + ω_l) + c_i c̄_l
+    S(ω_i - ω_l)] with S(Δ) = (1/N) Σ_k e^{jΔ t_k}, a geometric series."""
+    omega = np.concatenate([2.0 * math.pi * road.speed_m_per_s
+                            * road.spatial_frequencies_cycles_per_m for road in tracks])
+    c = np.concatenate([H[i] * (road.amplitudes_m * np.exp(1j * road.phases_rad))
+                        for i, road in enumerate(tracks)], axis=1)  # (outputs, lines)
+    n = k_hi - k_lo
+
+    def mean_phasor(delta: np.ndarray) -> np.ndarray:
+        step = np.exp(1j * delta * period_s)
+        out = np.ones_like(step)
+        moving = np.abs(delta) * period_s > 1e-12
+        out[moving] = (np.exp(1j * delta[moving] * k_lo * period_s)
+                       * (1.0 - step[moving] ** n) / (n * (1.0 - step[moving])))
+        return out
+
+    s_plus = mean_phasor(omega[:, None] + omega[None, :])
+    s_minus = mean_phasor(omega[:, None] - omega[None, :])
+    return np.array([0.5 * float(np.real(ci @ s_plus @ ci + ci @ s_minus @ ci.conj()))
+                     for ci in c])  # fmt: skip
 
 
 def _quantities(params) -> list[tuple[str, str, str]]:
@@ -140,6 +182,7 @@ def spectral_ride(
     n_batches: int = N_BATCHES,
     batch_s: float = BATCH_S,
     scenario_name: str = "",
+    prediction_params: VehicleParams | None = None,
 ) -> SpectralRide:
     """RMS predicted from the ISO spectrum and measured on MuJoCo (module docstring).
 
@@ -166,6 +209,11 @@ def spectral_ride(
         V (m/s).
     n_batches, batch_s
         the measured window: this many batches of this length (s).
+    scenario_name
+        names the runs.
+    prediction_params
+        the parameters of the linear prediction if not ``params`` (the validation
+        tests break the prediction with it).
 
     Returns
     -------
@@ -194,30 +242,36 @@ def spectral_ride(
     quantities = _quantities(params)
     outputs = [q[1] for q in quantities]
 
-    predicted = lines = None
+    predicted = lines = window_ms = None
     try:
         K = linear_gain(built, params)
     except InputError:
         K = None
+    linear = prediction_params if prediction_params is not None else params
     if K is not None:
         h = max(float(getattr(p, "value_s", 0.0)) for p in delays)
         f_lo, f_hi = left.n_min_cycles_per_m * speed, left.n_max_cycles_per_m * speed
         f = np.geomspace(f_lo, f_hi, PREDICTION_POINTS)
         psd = iso8608_displacement_psd_m3(iso_class, f / speed) / speed
         hold = settings.control_period_s
-        resp = transmissibility(params, f, gain=K, delay_s=h, inputs=track_inputs,
+        resp = transmissibility(linear, f, gain=K, delay_s=h, inputs=track_inputs,
                                 outputs=outputs, speed_m_per_s=speed,
                                 control_period_s=hold)  # fmt: skip
         power = np.sum(np.abs(resp.H) ** 2, axis=0)  # (outputs, F), summed over tracks
         predicted = np.sqrt(np.trapezoid(power * psd, f, axis=1))
         f_lines = left.spatial_frequencies_cycles_per_m * speed
-        resp_l = transmissibility(params, f_lines, gain=K, delay_s=h, inputs=track_inputs,
+        resp_l = transmissibility(linear, f_lines, gain=K, delay_s=h, inputs=track_inputs,
                                   outputs=outputs, speed_m_per_s=speed,
                                   control_period_s=hold)  # fmt: skip
         line_power = np.abs(resp_l.H[0]) ** 2 @ (left.amplitudes_m ** 2 / 2.0)
         if two_tracks:
             line_power = line_power + np.abs(resp_l.H[1]) ** 2 @ (right.amplitudes_m ** 2 / 2.0)
         lines = np.sqrt(line_power)
+        tracks_used = (left, right) if two_tracks else (left,)
+        step = settings.control_period_s
+        k_lo = round(SETTLE_S / step)
+        window_ms = _window_mean_square(resp_l.H, tracks_used, step, k_lo,
+                                        k_lo + n_batches * round(batch_s / step))
 
     # the long run: one replica per batch window
     period = settings.control_period_s
@@ -257,6 +311,7 @@ def spectral_ride(
         rows.append({
             "quantity": quantity, "unit": unit, "predicted": pred,
             "predicted_lines": None if lines is None else float(lines[q_i]),
+            "predicted_window": None if window_ms is None else math.sqrt(window_ms[q_i]),
             "measured": rms, "standard_error": se,
             "ratio": None if pred is None or pred == 0 else rms / pred,
         })  # fmt: skip

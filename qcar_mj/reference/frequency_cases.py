@@ -15,8 +15,11 @@ and ``max_relative_error`` with its ``tolerance``):
   without the wheelbase delay, fails it;
 - ``spectral_rms_quarter_iso_c``: that linear quarter car on an ISO 8608 class C road at
   20 m/s: the measured RMS of z̈_s, the deflection and the tyre load over 120 s against
-  the synthesised road's line-spectrum prediction (`qcar_mj.analysis.spectral_ride`),
-  each within `SPECTRAL_SIGMAS` batch-means standard errors.
+  the linear steady state on the same road over the same window (relative <=
+  `SPECTRAL_WINDOW_RTOL`: no sampling error in this comparison) and against the
+  synthesised road's line-spectrum prediction within `SPECTRAL_SIGMAS` batch-means
+  standard errors (`qcar_mj.analysis.spectral_ride`). Its teeth (tests): a prediction
+  with b_f = 0 fails it.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from qcar_mj.vehicle.model import load_vehicle
 __all__ = [
     "SINE_GAIN_RTOL",
     "SPECTRAL_SIGMAS",
+    "SPECTRAL_WINDOW_RTOL",
     "FrequencyCaseResult",
     "frequency_cases",
     "sine_gain_case",
@@ -45,8 +49,12 @@ __all__ = [
 
 #: Sine gains: the issue's tolerance on |H_mujoco - H| / |H|.
 SINE_GAIN_RTOL = 1e-5
-#: Spectral RMS: the measured value within this many standard errors (our choice, ≈ 99.7 %).
+#: Spectral RMS: the measured value within this many standard errors of the line-spectrum
+#: prediction (our choice, ≈ 99.7 %) ...
 SPECTRAL_SIGMAS = 3.0
+#: ... and within this of the linear steady state over the same window (our choice; found
+#: 1e-8 to 9e-8 for the linear quarter car).
+SPECTRAL_WINDOW_RTOL = 1e-5
 #: The sine cases' frequencies (Hz, the issue's) and amplitude (m, our choice).
 SINE_FREQUENCIES_HZ = (0.5, 1.0, 1.5, 3.0, 8.0, 10.0, 15.0)
 HALF_CAR_FREQUENCIES_HZ = (1.0, 3.0, 10.0)
@@ -129,28 +137,41 @@ def sine_gain_case(model: str = "quarter_car", *, lever_arm_error_m: float = 0.0
                                         "frequencies_hz": list(freqs)})  # fmt: skip
 
 
-def spectral_case() -> FrequencyCaseResult:
-    """The linear quarter car's RMS on an ISO class C road against the line-spectrum
-    prediction, within `SPECTRAL_SIGMAS` standard errors (module docstring)."""
+def spectral_case(*, prediction_overrides: dict[str, float] | None = None
+                  ) -> FrequencyCaseResult:  # fmt: skip
+    """The linear quarter car's RMS on an ISO class C road (module docstring): against the
+    linear steady state over the same window (relative <= `SPECTRAL_WINDOW_RTOL`) and
+    against the line-spectrum prediction within `SPECTRAL_SIGMAS` batch-means standard
+    errors. ``prediction_overrides`` break the prediction's parameters (the tests' teeth)."""
     started = time.perf_counter()
     scenario = make_scenario("spectral-quarter", vehicle="quarter_car",
                              overrides=_linear("quarter_car"), controller="passive",
                              settings=CASE_SETTINGS)  # fmt: skip
-    result = ride(scenario, "C", CASE_SPEED_M_PER_S)
-    worst = 0.0
+    prediction = None
+    if prediction_overrides:
+        prediction = scenario.model_params.replace(**scenario.plant_overrides,
+                                                   **prediction_overrides)  # fmt: skip
+    result = ride(scenario, "C", CASE_SPEED_M_PER_S, prediction_params=prediction)
+    worst_window = worst_sigmas = 0.0
     details = {}
     for row in result.rows:
         if row["quantity"].endswith("_weighted"):
-            continue  # (the W_k filter's own start transient; checked by the tests)
-        z = abs(row["measured"] - row["predicted_lines"]) / row["standard_error"]
+            continue  # (the W_k filter starts from rest at t = 0: 2e-4 of start transient)
+        window = abs(row["measured"] / row["predicted_window"] - 1.0)
+        sigmas = abs(row["measured"] - row["predicted_lines"]) / row["standard_error"]
         details[row["quantity"]] = {"measured": row["measured"],
+                                    "predicted_window": row["predicted_window"],
+                                    "relative_to_window": window,
                                     "predicted_lines": row["predicted_lines"],
-                                    "standard_error": row["standard_error"], "sigmas": z}
-        worst = max(worst, z)
+                                    "standard_error": row["standard_error"], "sigmas": sigmas}
+        worst_window, worst_sigmas = max(worst_window, window), max(worst_sigmas, sigmas)
+    passed = worst_window <= SPECTRAL_WINDOW_RTOL and worst_sigmas <= SPECTRAL_SIGMAS
+    details["max_sigmas"] = worst_sigmas
     return FrequencyCaseResult(
-        "spectral_rms_quarter_iso_c", "linear quarter car on ISO 8608 class C at 72 km/h: "
-        "RMS of a 120 s MuJoCo run against sqrt(Σ |H|² A_i²/2), in standard errors", worst,
-        SPECTRAL_SIGMAS, worst <= SPECTRAL_SIGMAS, time.perf_counter() - started, details,
+        "spectral_rms_quarter_iso_c", "linear quarter car on ISO 8608 class C at 72 km/h, "
+        "120 s on MuJoCo: RMS against the linear steady state over the same window "
+        "(relative) and against sqrt(Σ |H|² A_i²/2) (in standard errors)", worst_window,
+        SPECTRAL_WINDOW_RTOL, passed, time.perf_counter() - started, details,
     )  # fmt: skip
 
 

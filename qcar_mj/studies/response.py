@@ -481,7 +481,7 @@ def bode_figure(rows: Sequence[dict[str, Any]], input_name: str, path: Path, plt
 
 
 def ride(scenario: Scenario | str | Path, iso_class: str, speed_m_per_s: float | None = None,
-         *, controller: str | None = None) -> SpectralRide:  # fmt: skip
+         *, controller: str | None = None, prediction_params=None) -> SpectralRide:  # fmt: skip
     """Spectral ride of a scenario or vehicle (``qcar-mj response --iso-class``):
     `qcar_mj.analysis.spectral_ride.spectral_ride` with its plant, controller (or
     ``controller``), delays and settings; V default `DEFAULT_SPEED_M_PER_S`."""
@@ -490,4 +490,5 @@ def ride(scenario: Scenario | str | Path, iso_class: str, speed_m_per_s: float |
     built = build_controller(scenario, controller or scenario.controller)
     speed = DEFAULT_SPEED_M_PER_S if speed_m_per_s is None else speed_m_per_s
     return spectral_ride(scenario.model, params, built, scenario.delays, scenario.settings,
-                         iso_class, speed, scenario_name=scenario.name)  # fmt: skip
+                         iso_class, speed, scenario_name=scenario.name,
+                         prediction_params=prediction_params)  # fmt: skip
