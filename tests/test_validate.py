@@ -47,13 +47,13 @@ def test_the_validation_passes_with_the_stated_targets(validation):
     # The recording holds each case's MuJoCo - SciPy difference at the default timestep
     # (nm): a quarter car's signed, a car of several corners' worst corner's |Δ|.
     differences = _recorded_differences(rrd)
-    for case in report["cases"]:
+    for case in _trajectory_cases(report):
         zs_difference = 1e-9 * differences[f"/runs/{case['name']}/validation/positions"][:, 0]
         assert np.max(np.abs(zs_difference)) == pytest.approx(case["max_error_zs"], rel=1e-12)
         assert case["max_error_zs"] == max(case["max_error_zs_by_corner"].values())
     assert report["passed"] is True
-    assert [c["name"][0] for c in report["cases"]] == list("abcdefghijkklm")
-    for case in report["cases"]:
+    assert [c["name"][0] for c in _trajectory_cases(report)] == list("abcdefghijkklm")
+    for case in _trajectory_cases(report):
         assert {"name", "max_error_zs", "max_error_zu", "order", "passed"} <= set(case)
         assert case["passed"]
         assert max(case["max_error_zs"], case["max_error_zu"]) <= case["tolerance_m"]
@@ -81,11 +81,27 @@ def test_the_validation_passes_with_the_stated_targets(validation):
     assert by_name["k2"]["max_error_roll"] <= DECOUPLING_TOLERANCE_M  # the roll stays 0
 
 
+def _trajectory_cases(report: dict) -> list[dict]:
+    """The cases that compare trajectories (the frequency-domain ones have no z errors)."""
+    return [c for c in report["cases"] if "max_relative_error" not in c]
+
+
+def test_the_frequency_cases_keep_the_contract(validation):
+    _, report, _ = validation
+    frequency = [c for c in report["cases"] if "max_relative_error" in c]
+    assert [c["name"] for c in frequency] == [
+        "sine_gains_quarter_linear", "sine_gains_half_linear", "spectral_rms_quarter_iso_c"]
+    for case in frequency:
+        assert case["max_error_zs"] is None and case["max_error_zu"] is None
+        assert case["order"] is None and case["passed"] is True
+        assert case["max_relative_error"] <= case["tolerance"]
+
+
 def test_mujoco_locates_every_damper_kink_of_every_corner(validation):
     # With several corners, MuJoCo ends a step at each corner's ḋ = 0, the earliest first;
     # the reference ends a piece at each (also those within one of its steps).
     _, report, _ = validation
-    counted = [c for c in report["cases"] if c["damper_kinks_reference"] is not None]
+    counted = [c for c in report["cases"] if c.get("damper_kinks_reference") is not None]
     assert {c["name"][0] for c in counted} == set("ghijm")
     for case in counted:
         assert case["damper_kinks_mujoco"] == case["damper_kinks_reference"], case["name"]

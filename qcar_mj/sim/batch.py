@@ -43,6 +43,15 @@ by ``scripts/bench_sweep.py --agreement`` (the README's table); a test checks a 
 batch. With no delay, no damper asymmetry and no road breakpoint the batch gives the
 single-car driver's numbers to rounding.
 
+Harmonic sums. `run_batch_harmonics` also accumulates, per replica and over a window of
+its control instants, Σ y, Σ y cos ωt, Σ y sin ωt and Σ y² of a few signals
+(`qcar_mj.analysis.batch_harmonics`: deflection, tyre deflection, sprung acceleration,
+dynamic tyre load per corner, each chassis dof's acceleration), read at the same place and
+with the same values as the metrics: a steady-state sine fit (`qcar_mj.studies.response`)
+or a window's mean square (`qcar_mj.analysis.spectral_ride`) without a trajectory, in
+memory that does not grow with the run. Without it nothing changes (`run_batch`'s numbers
+are the same bit for bit; a test compares them).
+
 Determinism. Every replica's arithmetic is its own (MuJoCo's per-body pipeline, the
 per-corner laws and queues, per-replica metrics): the result of a run does not depend on
 the other runs in its batch, on its place in it, or on the process that ran it (a test
