@@ -157,3 +157,14 @@ def test_cli_json_and_tables(tmp_path, capsys):
     table = pd.read_parquet(tmp_path / "response.parquet")
     assert len(table) == len(out["rows"])
     assert (tmp_path / "response.csv").is_file()
+
+
+def test_ctrl_c_keeps_the_finished_rows():
+    def stop(done: int, total: int) -> None:
+        raise KeyboardInterrupt
+
+    result = frequency_response("quarter_car", frequencies_hz=np.geomspace(1, 10, 41),
+                                amplitudes_m=[0.01], inputs=["road"], outputs=["zs_ddot"],
+                                progress=stop)
+    measured = [r for r in result.rows if r["source"] == "mujoco"]
+    assert result.interrupted and len(measured) == 40  # the first batch of 40, not the 41st
