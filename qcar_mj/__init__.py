@@ -56,6 +56,8 @@ _API = {
     "ModalAnalysis": "qcar_mj.analysis.modes",
     "linearise": "qcar_mj.analysis.linearise",
     "Linearisation": "qcar_mj.analysis.linearise",
+    "response": "qcar_mj.api",
+    "spectral_ride": "qcar_mj.api",
     "build_model": "qcar_mj.api",
     "Vehicle": "qcar_mj.vehicle.model",
     "VehicleParams": "qcar_mj.vehicle.params",

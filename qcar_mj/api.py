@@ -26,6 +26,7 @@ from qcar_mj.analysis.modes import (
     modal_analysis,
 )
 from qcar_mj.analysis.result import RunResult
+from qcar_mj.analysis.spectral_ride import SpectralRide
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.base import Controller
 from qcar_mj.controllers.linear_form import linear_feedback
@@ -35,8 +36,10 @@ from qcar_mj.errors import InputError
 from qcar_mj.experiment import run_scenario
 from qcar_mj.inputs.delay import ConstantDelay
 from qcar_mj.reference.cases import ValidationCase
+from qcar_mj.reference.frequency_cases import frequency_cases
 from qcar_mj.reference.validate import CaseResult, run_validation
 from qcar_mj.scenarios import Scenario, load_scenario
+from qcar_mj.studies.response import ResponseResult, frequency_response, ride
 from qcar_mj.studies.sweeps import SweepSpec, load_sweep, parse_sweep, plan_sweep, run_sweep
 from qcar_mj.vehicle.description import VehicleDescription, load_description
 from qcar_mj.vehicle.model import Vehicle, build_vehicle
@@ -49,7 +52,9 @@ __all__ = [
     "load_vehicle",
     "modes",
     "reproduce",
+    "response",
     "run",
+    "spectral_ride",
     "sweep",
     "validate",
 ]
@@ -269,10 +274,31 @@ def sweep(
 
 
 def validate(cases: Sequence[ValidationCase] | None = None,
-             progress: Callable[[CaseResult], None] | None = None) -> tuple[CaseResult, ...]:
-    """MuJoCo against the independent SciPy references (``qcar-mj validate``): one
-    `CaseResult` per case (errors in m, the observed convergence order, passed)."""
-    return run_validation(cases, progress)
+             progress: Callable[[CaseResult], None] | None = None, *,
+             frequency_domain: bool = True) -> tuple:  # fmt: skip
+    """MuJoCo against the independent references (``qcar-mj validate``).
+
+    Parameters
+    ----------
+    cases
+        the cases to run; None for all of them: the trajectory cases and the
+        linearisation cases (`qcar_mj.reference.cases`), and, with ``frequency_domain``,
+        the sine-gain and spectral-RMS cases (`qcar_mj.reference.frequency_cases`), as
+        the command runs them.
+    progress
+        called with each trajectory or linearisation case's result as it is done.
+
+    Returns
+    -------
+    tuple
+        One result per case, in the command's order: `CaseResult` (errors in m, the
+        observed convergence order), `LinearisationResult` or `FrequencyCaseResult`
+        (relative errors); each has ``name``, ``passed`` and ``as_json()``.
+    """
+    results = run_validation(cases, progress)
+    if cases is None and frequency_domain:
+        results = (*results, *frequency_cases())
+    return results
 
 
 def reproduce(out_dir: str | Path = "qcar_mj_reproduction", *, quick: bool = False,
@@ -296,3 +322,88 @@ def reproduce(out_dir: str | Path = "qcar_mj_reproduction", *, quick: bool = Fal
         reproduction = run_study(progress=progress, ranges_dir=str(out / "sweeps"))
     write_report(reproduction, out)
     return reproduction
+
+
+def response(
+    scenario: Scenario | str | Path,
+    controller: str | None = None,
+    *,
+    frequencies_hz: Sequence[float] | None = None,
+    amplitudes_m: Sequence[float] | None = None,
+    inputs: Sequence[str] | None = None,
+    outputs: Sequence[str] | None = None,
+    sources: Sequence[str] = ("analytic", "mujoco"),
+    speed_m_per_s: float | None = None,
+    delay_s: float | None = None,
+) -> ResponseResult:
+    """Transmissibility, analytic and measured on MuJoCo (``qcar-mj response``).
+
+    Parameters
+    ----------
+    scenario
+        a `Scenario`, a bundled scenario or vehicle name, a scenario or vehicle
+        TOML, or an MJCF file (a vehicle: passive, no delay).
+    controller
+        a registered name; None for the scenario's.
+    frequencies_hz
+        (F,) frequencies (Hz), each > 0 and <= half the control rate; default 40
+        log-spaced from 0.5 to 20 Hz.
+    amplitudes_m
+        road amplitudes of the measured rows (m), each > 0; default 5, 20, 50 mm.
+    inputs, outputs
+        names (`qcar_mj.analysis.frequency_response`); default all.
+    sources
+        ``analytic`` and/or ``mujoco``.
+    speed_m_per_s
+        V for the wheelbase delay (m/s); default the scenario road's, else 20.
+    delay_s
+        the analytic rows' constant delay (s); default the scenario's.
+
+    Returns
+    -------
+    ResponseResult
+        ``.rows`` (each ``input``, ``output``, ``frequency_hz``, ``amplitude_m``,
+        ``source``, ``gain``, ``phase_deg``, ``unit``, ``residual``), ``.to_pandas()``,
+        ``.as_json()``.
+
+    Raises
+    ------
+    InputError
+        a bad frequency, amplitude, input, output or source; a controller with no
+        linear form for the analytic rows (named).
+    """
+    return frequency_response(scenario, controller, frequencies_hz=frequencies_hz,
+                              amplitudes_m=amplitudes_m, inputs=inputs, outputs=outputs,
+                              sources=sources, speed_m_per_s=speed_m_per_s,
+                              delay_s=delay_s)  # fmt: skip
+
+
+def spectral_ride(scenario: Scenario | str | Path, iso_class: str = "C",
+                  speed_m_per_s: float | None = None, *,
+                  controller: str | None = None) -> SpectralRide:  # fmt: skip
+    """Ride RMS on an ISO 8608 road, predicted from |H|² and measured on a long MuJoCo
+    run with its batch-means standard error (``qcar-mj response --iso-class``).
+
+    Parameters
+    ----------
+    scenario
+        as for `response`.
+    iso_class
+        ``A`` … ``H``.
+    speed_m_per_s
+        V (m/s); default 20.
+    controller
+        a registered name; None for the scenario's.
+
+    Returns
+    -------
+    SpectralRide
+        ``.rows`` (``quantity``, ``unit``, ``predicted``, ``predicted_lines``,
+        ``measured``, ``standard_error``, ``ratio``), ``.as_json()``, ``.as_text()``.
+
+    Raises
+    ------
+    InputError
+        an unknown class, a bad speed.
+    """
+    return ride(scenario, iso_class, speed_m_per_s, controller=controller)

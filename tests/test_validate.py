@@ -57,14 +57,17 @@ def test_the_validation_passes_with_the_stated_targets(validation):
         assert case["max_relative_error"] <= LINEARISATION_RTOL == case["tolerance"] == 1e-9
         assert case["max_relative_difference_modes"] <= LINEARISATION_RTOL
     assert report["passed"] is True
-    assert [c["name"][0] for c in report["cases"]] == list("abcdefghijkklmnnn")
-    report = {**report, "cases": [c for c in report["cases"] if c not in linearised]}
-    for case in report["cases"]:
+    names = [c["name"] for c in report["cases"]]
+    assert [n[0] for n in names[:17]] == list("abcdefghijkklmnnn")
+    assert names[17:] == [
+        "sine_gains_quarter_linear", "sine_gains_half_linear", "spectral_rms_quarter_iso_c"]
+    for case in _trajectory_cases(report):
         zs_difference = 1e-9 * differences[f"/runs/{case['name']}/validation/positions"][:, 0]
         assert np.max(np.abs(zs_difference)) == pytest.approx(case["max_error_zs"], rel=1e-12)
         assert case["max_error_zs"] == max(case["max_error_zs_by_corner"].values())
     assert report["passed"] is True
-    for case in report["cases"]:
+    assert [c["name"][0] for c in _trajectory_cases(report)] == list("abcdefghijkklm")
+    for case in _trajectory_cases(report):
         assert {"name", "max_error_zs", "max_error_zu", "order", "passed"} <= set(case)
         assert case["passed"]
         assert max(case["max_error_zs"], case["max_error_zu"]) <= case["tolerance_m"]
@@ -90,6 +93,24 @@ def test_the_validation_passes_with_the_stated_targets(validation):
     for letter in ("k1", "k2"):
         assert by_name[letter]["tolerance_m"] == DECOUPLING_TOLERANCE_M
     assert by_name["k2"]["max_error_roll"] <= DECOUPLING_TOLERANCE_M  # the roll stays 0
+
+
+def _trajectory_cases(report: dict) -> list[dict]:
+    """The cases that compare trajectories (the linearisation and frequency-domain ones
+    have no z errors)."""
+    return [c for c in report["cases"] if c["max_error_zs"] is not None]
+
+
+def test_the_frequency_cases_keep_the_contract(validation):
+    _, report, _ = validation
+    frequency = [c for c in report["cases"] if "max_relative_error" in c
+                 and not c["name"].startswith("n")]  # n1-n3: the linearisation cases
+    assert [c["name"] for c in frequency] == [
+        "sine_gains_quarter_linear", "sine_gains_half_linear", "spectral_rms_quarter_iso_c"]
+    for case in frequency:
+        assert case["max_error_zs"] is None and case["max_error_zu"] is None
+        assert case["order"] is None and case["passed"] is True
+        assert case["max_relative_error"] <= case["tolerance"]
 
 
 def test_mujoco_locates_every_damper_kink_of_every_corner(validation):
