@@ -67,8 +67,8 @@ from typing import Any
 
 import numpy as np
 
+from qcar_mj.analysis.modes import analytic_modes
 from qcar_mj.analysis.trajectory import Trajectory
-from qcar_mj.controllers.linear_model import linear_vehicle
 from qcar_mj.errors import InputError
 from qcar_mj.vehicle.params import VehicleParams
 
@@ -396,11 +396,11 @@ def identify_free_decay(
 
 
 def analytic_eigenvalues(params: VehicleParams) -> np.ndarray:
-    """The eigenvalues of the analytic linear model with Im λ >= 0 (1/s), by |λ|: those
-    of `qcar_mj.controllers.linear_model.linear_vehicle` (params).A, whose damper is the
+    """The eigenvalues of the analytic modes (`qcar_mj.analysis.modes.analytic_modes`,
+    one per mode, Im λ >= 0; 1/s), by |λ|: those of
+    `qcar_mj.controllers.linear_model.linear_vehicle` (params).A, whose damper is the
     mean slope (b_e + b_c)/2 and whose spring is k_s1 (k_n1 drops out at equilibrium)."""
-    poles = linear_vehicle(params).poles
-    poles = poles[poles.imag >= 0.0]
+    poles = np.array([mode.eigenvalue for mode in analytic_modes(params)], dtype=complex)
     return poles[np.argsort(np.abs(poles))]
 
 
