@@ -68,6 +68,7 @@ __all__ = [
     "output_units",
     "reference_corner",
     "road_pattern",
+    "selected_signals",
     "transmissibility",
 ]
 
@@ -100,6 +101,31 @@ def output_names(params: VehicleParams | QuarterCarParams) -> tuple[str, ...]:
         body = (*(f"{d}_acc" for d in p.dofs), "heave_acc_weighted")
     return (*body, *(f"suspension_deflection_{c}" for c in p.corner_names),
             *(f"dynamic_tyre_load_{c}" for c in p.corner_names))  # fmt: skip
+
+
+def selected_signals(
+    params: VehicleParams | QuarterCarParams,
+    inputs: Sequence[str] | None,
+    outputs: Sequence[str] | None,
+) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The inputs and outputs asked for, checked against the vehicle's (`input_names`,
+    `output_names`); None or empty for all of them.
+
+    Raises
+    ------
+    InputError
+        a name the vehicle does not have (named, with the ones it has).
+    """
+    all_inputs, all_outputs = input_names(params), output_names(params)
+    inputs = tuple(inputs) if inputs else all_inputs
+    outputs = tuple(outputs) if outputs else all_outputs
+    for name in inputs:
+        if name not in all_inputs:
+            raise InputError(f"input '{name}': this vehicle has {', '.join(all_inputs)}")
+    for name in outputs:
+        if name not in all_outputs:
+            raise InputError(f"output '{name}': this vehicle has {', '.join(all_outputs)}")
+    return inputs, outputs
 
 
 def output_units(output: str, input_name: str) -> str:
@@ -279,15 +305,7 @@ def transmissibility(
         raise InputError(f"frequencies must be > 0 Hz, got {freqs.tolist()}")
     if not (math.isfinite(delay_s) and delay_s >= 0.0):
         raise InputError(f"delay_s must be >= 0, got {delay_s!r}")
-    all_inputs, all_outputs = input_names(p), output_names(p)
-    inputs = tuple(inputs) if inputs is not None else all_inputs
-    outputs = tuple(outputs) if outputs is not None else all_outputs
-    for name in inputs:
-        if name not in all_inputs:
-            raise InputError(f"input '{name}': this vehicle has {', '.join(all_inputs)}")
-    for name in outputs:
-        if name not in all_outputs:
-            raise InputError(f"output '{name}': this vehicle has {', '.join(all_outputs)}")
+    inputs, outputs = selected_signals(p, inputs, outputs)
     n_c, n_d, n = model.n_corners, model.n_dofs, model.n_states
     K = np.zeros((n_c, n)) if gain is None else np.asarray(gain, dtype=float).reshape(n_c, n)
     m_u = np.array([c.m_u for c in p.corners])

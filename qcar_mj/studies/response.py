@@ -40,10 +40,9 @@ from qcar_mj.analysis.batch_harmonics import fit_harmonic, harmonic_signal_names
 from qcar_mj.analysis.frequency_response import (
     ROAD_INPUTS,
     closed_loop_poles,
-    input_names,
     linear_gain,
-    output_names,
     output_units,
+    selected_signals,
     transmissibility,
 )
 from qcar_mj.analysis.iso2631 import wk_frequency_response
@@ -289,15 +288,7 @@ def frequency_response(
     for s in sources:
         if s not in SOURCES:
             raise InputError(f"source '{s}': one of {', '.join(SOURCES)}")
-    all_inputs, all_outputs = input_names(params), output_names(params)
-    inputs = tuple(inputs) if inputs else all_inputs
-    outputs = tuple(outputs) if outputs else all_outputs
-    for name in inputs:
-        if name not in all_inputs:
-            raise InputError(f"input '{name}': this vehicle has {', '.join(all_inputs)}")
-    for name in outputs:
-        if name not in all_outputs:
-            raise InputError(f"output '{name}': this vehicle has {', '.join(all_outputs)}")
+    inputs, outputs = selected_signals(params, inputs, outputs)
     name = controller or scenario.controller
     built = build_controller(scenario, name)
     notes: list[str] = []
