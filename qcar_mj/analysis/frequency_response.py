@@ -50,9 +50,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from qcar_mj.analysis.iso2631 import wk_frequency_response
-from qcar_mj.controllers.laws import LAW_FEEDBACK, LAW_PASSIVE, LAW_SKYHOOK
+from qcar_mj.controllers.linear_form import linear_feedback
 from qcar_mj.controllers.linear_model import LinearVehicle, linear_vehicle
-from qcar_mj.controllers.registry import law_of
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.tracks import CENTRE_LINE_TOL_M
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
@@ -143,32 +142,27 @@ def output_units(output: str, input_name: str) -> str:
 
 
 def linear_gain(controller: object, params: VehicleParams | QuarterCarParams) -> np.ndarray:
-    """The state feedback K (C, n) of a built controller, u = K x (N; module docstring).
+    """The static state feedback K (C, n) of a built controller, u = K x (N; module
+    docstring): its linear form (`qcar_mj.controllers.linear_form.linear_feedback`, the
+    one place a controller's law is written as a matrix) when that has no states of its
+    own.
 
     Raises
     ------
     InputError
-        the controller has no linear form (its name, and which have one).
+        the controller has no linear form, or a dynamic one (``hinf-delay``): named,
+        with which have one.
     """
-    p = as_vehicle(params)
-    n_c, n_d = p.n_corners, len(p.dofs)
-    n = 2 * (n_d + n_c)
-    law = law_of(controller, n_c, n_d)
     name = getattr(controller, "name", type(controller).__name__)
-    if law is None or law.kind not in (LAW_PASSIVE, LAW_SKYHOOK, LAW_FEEDBACK):
+    try:
+        form = linear_feedback(controller, linear_vehicle(as_vehicle(params)))
+    except InputError:
+        form = None
+    if form is None or form.A_c.size:
         raise InputError(f"controller '{name}' has no linear form (u = K x): the analytic "
                          "rows need lqr, hinf, skyhook or passive; measure it on MuJoCo "
                          "only (sources mujoco)")  # fmt: skip
-    if law.kind == LAW_PASSIVE:
-        return np.zeros((n_c, n))
-    if law.kind == LAW_FEEDBACK:
-        return np.array(law.gain, dtype=float).reshape(n_c, n)
-    J = p.lever_arms()
-    K = np.zeros((n_c, n))
-    for c in range(n_c):  # u_c = -c_sky ż_s,c - c_gnd ż_u,c, ż_s = J v_q
-        K[c, n_d + n_c : 2 * n_d + n_c] = -law.corner[c, 0] * J[c]
-        K[c, 2 * n_d + n_c + c] = -law.corner[c, 1]
-    return K
+    return np.array(form.D_c, dtype=float)
 
 
 def closed_loop_poles(model: LinearVehicle, K: np.ndarray) -> np.ndarray:
