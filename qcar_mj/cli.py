@@ -24,12 +24,17 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from qcar_mj.controllers.registry import CONTROLLER_NAMES, entries
-from qcar_mj.errors import InputError, OutputError, ViewerError
+from qcar_mj.controllers.catalog import CONTROLLER_NAMES, LISTINGS
+from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError
 from qcar_mj.inputs.files import shown
 from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
-from qcar_mj.scenarios import load_scenario
-from qcar_mj.sim.simulate import SimulationError
+
+# Start-up (issue 17): this module imports only the standard library and qcar_mj's light
+# modules (`tests/test_startup.py` lists what it must not load). Each command imports what
+# it runs inside its function: the simulator, the scenarios and the studies pull in numba,
+# MuJoCo and SciPy (about 2 s of import measured on the project's 2-core machine, 1.8 s
+# of `python -X importtime -c "import qcar_mj.cli"` before this was done), and numpy alone
+# 0.1-0.6 s; `qcar-mj --help` and an error of use pay none of it.
 
 __all__ = [
     "EXIT_FAILED",
@@ -163,16 +168,17 @@ def _print_json(obj) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    _precheck_scenario(args.scenario)  # an error of use found before the heavy imports
     from qcar_mj.analysis.metrics import metric_unit
     from qcar_mj.experiment import build_controller, run_scenario
-    from qcar_mj.sim.simulate import SimulationError, SimulationInterrupted
+    from qcar_mj.sim.simulate import SimulationInterrupted
 
     save = _check_output(args.save, "--save", "trajectory file", ".npz")
     _check_output(args.rrd, "--rrd", "recording file", ".rrd")
-    scenario = load_scenario(args.scenario)
     if args.controller is not None and not args.controller.strip():
         raise InputError(f"--controller: an empty name ({', '.join(CONTROLLER_NAMES)}, or "
                          "FILE.py:ClassName)")  # fmt: skip
+    scenario = _load_scenario(args.scenario)
     try:
         controller = build_controller(scenario, args.controller)
     except InputError as exc:
@@ -242,9 +248,10 @@ def _cmd_decay(args: argparse.Namespace) -> int:
         compare_with_eigenvalues,
         identify_free_decay,
     )
+    _precheck_scenario(args.scenario)
     from qcar_mj.experiment import run_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = _load_scenario(args.scenario)
     if scenario.initial_state.at_rest:
         raise InputError(f"{args.scenario}: a free decay needs an [initial] displacement or "
                          "velocity (the scenario starts at rest)")  # fmt: skip
@@ -275,6 +282,20 @@ def _cmd_decay(args: argparse.Namespace) -> int:
               f"{row.analytic_damping_ratio:7.4f}   {row.frequency_relative_difference:+9.2e} "
               f"{row.damping_relative_difference:+9.2e}")  # fmt: skip
     return EXIT_OK
+
+
+def _precheck_scenario(name_or_path: str) -> None:
+    """The checks of a scenario file that need no model (`qcar_mj.scenario_file`)."""
+    from qcar_mj.scenario_file import precheck_scenario  # numpy: 0.1-0.6 s, not for --help
+
+    precheck_scenario(name_or_path)
+
+
+def _load_scenario(name_or_path: str):
+    """`qcar_mj.scenarios.load_scenario` (MuJoCo, numba: imported by the commands that run)."""
+    from qcar_mj.scenarios import load_scenario
+
+    return load_scenario(name_or_path)
 
 
 def _check_output(path: str | Path | None, option: str, what: str, suffix: str) -> Path | None:
@@ -573,9 +594,9 @@ def _cmd_modes(args: argparse.Namespace) -> int:
     delay_ms = args.delay_ms
     if not (math.isfinite(delay_ms) and delay_ms >= 0.0):
         raise InputError(f"--delay-ms must be a number of milliseconds >= 0, got {delay_ms}")
-    if args.controller is not None and not any(e.name == args.controller for e in entries()):
+    if args.controller is not None and args.controller not in CONTROLLER_NAMES:
         raise InputError(f"--controller: unknown controller '{args.controller}' (allowed: "
-                         f"{', '.join(e.name for e in entries())})")  # fmt: skip
+                         f"{', '.join(CONTROLLER_NAMES)})")  # fmt: skip
     try:
         result = modes(args.model, args.controller, delay_s=delay_ms * 1e-3)
     except InputError as exc:
@@ -669,9 +690,9 @@ def _exaggerate_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _controllers_epilog() -> str:
-    """The registry's controllers, one line each (`qcar_mj.controllers.registry`)."""
-    width = max(len(e.name) for e in entries())
-    lines = [f"  {e.name:<{width}}  {e.description}" for e in entries()]
+    """The bundled controllers, one line each (`qcar_mj.controllers.catalog`)."""
+    width = max(len(e.name) for e in LISTINGS)
+    lines = [f"  {e.name:<{width}}  {e.description}" for e in LISTINGS]
     return ("controllers (--controller NAME):\n" + "\n".join(lines)
             + f"\n  {'FILE.py:Class':<{width}}  a class of your own in a Python file (the "
             "Controller protocol: see the README)")

@@ -6,10 +6,13 @@ the command line turns it into exit status 2 and a one-line message, with no tra
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = [
     "CallbackConflictError",
     "InputError",
     "OutputError",
+    "SimulationError",
     "ViewerError",
 ]
 
@@ -30,3 +33,23 @@ class ViewerError(RuntimeError):
 class OutputError(RuntimeError):
     """An output file could not be written (disk full, folder gone, ...): the command
     line reports it in one line and exits 1, after keeping whatever else it could."""
+
+
+class SimulationError(RuntimeError):
+    """A run stopped early; ``trajectory`` holds it up to the last good instant.
+
+    Defined here rather than in `qcar_mj.sim.simulate` (which re-exports it) so that the
+    command line can catch it without importing the simulator.
+
+    Attributes
+    ----------
+    time_s
+        the simulated time it stopped at (s).
+    trajectory
+        the run up to then (a `qcar_mj.analysis.trajectory.Trajectory`).
+    """
+
+    def __init__(self, message: str, time_s: float, trajectory: Any) -> None:
+        super().__init__(message)
+        self.time_s = time_s
+        self.trajectory = trajectory

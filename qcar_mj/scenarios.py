@@ -64,7 +64,6 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -78,10 +77,10 @@ from qcar_mj.controllers.registry import (
 )
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile, NoDelay, delay_from_config
-from qcar_mj.inputs.files import bundled_or_path, read_toml
 from qcar_mj.inputs.road_config import tracks_from_config
 from qcar_mj.inputs.roads import FlatRoad, Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads
+from qcar_mj.scenario_file import bundled_dir, bundled_scenarios, check_tables, read_scenario_file
 from qcar_mj.sim.settings import InitialState, SimSettings
 from qcar_mj.vehicle.disturbance import Disturbance, NoDisturbance, disturbance_from_config
 from qcar_mj.vehicle.model import Vehicle, load_vehicle, resolve_model_path
@@ -98,8 +97,6 @@ __all__ = [
 ]
 
 PAPER_SCENARIOS = ("paper-1", "paper-2", "paper-3")
-_TABLES = {"name", "description", "vehicle", "road", "delay", "controller", "sim", "initial"}
-_CONTROLLER_KEYS = {"name", "delay_estimate", "nominal", "options"}
 _SIM_KEYS = {f.name for f in dataclasses.fields(SimSettings)} | {"metrics_window_s"}
 
 
@@ -290,15 +287,6 @@ def _profiles(what: str, value: DelayProfile | Sequence[DelayProfile] | None,
     return profiles
 
 
-def bundled_dir() -> Path:
-    """The folder of the bundled scenario files."""
-    return Path(str(resources.files("qcar_mj") / "data" / "scenarios"))
-
-
-def bundled_scenarios() -> tuple[str, ...]:
-    return tuple(sorted(p.stem for p in bundled_dir().glob("*.toml")))
-
-
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A bundled scenario by name (``"paper-1"``) or a TOML file by path.
 
@@ -308,8 +296,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         an unknown name, a file that cannot be read as UTF-8 TOML
         (`qcar_mj.inputs.files`), or any bad table, key or value (named).
     """
-    path = bundled_or_path(name_or_path, ".toml", bundled_dir(), "scenario", bundled_scenarios)
-    table, text = read_toml(path, "scenario file")
+    path, table, text = read_scenario_file(name_or_path)
     try:
         return parse_scenario(table, base_dir=path.parent, default_name=path.stem,
                               source_text=text, source_path=str(path))  # fmt: skip
@@ -332,12 +319,7 @@ def parse_scenario(
     controller given options (also those not run), the run's size against the
     ``[sim]`` limits at the model's timestep, and the metrics window against the run.
     """
-    if not table:
-        raise InputError(
-            "the scenario is empty: it needs at least one table, e.g. [road] or [sim] "
-            "(the bundled paper-1 is a complete example)"
-        )
-    check_keys("scenario", table, _TABLES)
+    check_tables(table)  # the checks that need no model (`qcar_mj.scenario_file`)
     name = text("scenario", "name", table.get("name", default_name), non_empty=True)
     description = text("scenario", "description", table.get("description", ""))
     base_dir = base_dir or Path.cwd()
@@ -359,17 +341,10 @@ def parse_scenario(
     corner_roads(tracks, model_params.corners)  # a trailing axle without a speed fails here
     delays = _delays("[delay]", subtable(table, "delay"), corners)
 
-    controller = dict(subtable(table, "controller"))
-    check_keys("[controller]", controller, _CONTROLLER_KEYS)
+    controller = dict(subtable(table, "controller"))  # its keys and name: check_tables
     controller_name = controller.get("name", "smc")
-    if isinstance(controller_name, str) and is_file_reference(controller_name):
+    if is_file_reference(controller_name):
         controller_name = _resolved_reference("[controller] name", controller_name, base_dir)
-    elif not isinstance(controller_name, str) or controller_name not in CONTROLLER_NAMES:
-        raise InputError(
-            f"[controller] name: unknown controller {controller_name!r} "
-            f"(allowed: {', '.join(CONTROLLER_NAMES)}, or a class of your own as "
-            "FILE.py:ClassName)"
-        )
     estimate = controller.get("delay_estimate", "true")
     if isinstance(estimate, str) and estimate == "true":
         delay_estimates = delays

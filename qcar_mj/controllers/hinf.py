@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import schur, solve_continuous_are
 
+from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.delay_margin import DelayMargin, delay_margin, is_hurwitz
 from qcar_mj.controllers.entry import (
     ControllerEntry,
@@ -464,8 +465,7 @@ def build(nominal: VehicleParams, delay_estimate: object,
 
 ENTRY = ControllerEntry(
     name="hinf",
-    description="H∞ state feedback on the linearised vehicle (for the paper's ref. [35]), "
-    "delay-free design",
+    description=described("hinf"),
     cls=HInfinityController,
     options=(
         Option("gain", "N/m, N s/m", "use this K instead of designing one (four numbers for "

@@ -68,6 +68,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from qcar_mj.controllers.base import CommandHistory, Measurement
+from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.delay_margin import (
     DelayMargin,
     DynamicStateFeedback,
@@ -455,8 +456,7 @@ def build(nominal: VehicleParams, delay_estimate: object,
 
 ENTRY = ControllerEntry(
     name="hinf-delay",
-    description="the H∞ design on the plant with a Padé model of an input delay h_max (a "
-    "dynamic law)",
+    description=described("hinf-delay"),
     cls=DelayAwareHInfinityController,
     options=(
         Option("h_max_s", "s", "the delay designed for (default: the delay estimate's peak)"),

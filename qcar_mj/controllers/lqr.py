@@ -27,6 +27,7 @@ import dataclasses
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
+from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.delay_margin import DelayMargin, delay_margin
 from qcar_mj.controllers.entry import ControllerEntry
 from qcar_mj.controllers.linear_model import (
@@ -162,8 +163,7 @@ class LQRController(StateFeedback):
 
 ENTRY = ControllerEntry(
     name="lqr",
-    description="LQR state feedback on the linearised vehicle (Bryson's rule), delay-free "
-    "design",
+    description=described("lqr"),
     cls=LQRController,
     options=limit_options(),
     build=lambda nominal, delay_estimate, options: LQRController(

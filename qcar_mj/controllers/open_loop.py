@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from qcar_mj.controllers.base import CommandHistory, Measurement
+from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.entry import ControllerEntry
 from qcar_mj.controllers.laws import LAW_PASSIVE, LawParams
 
@@ -39,7 +40,7 @@ class PassiveController:
 
 ENTRY = ControllerEntry(
     name="passive",
-    description="u = 0 at every corner: the passive suspension",
+    description=described("passive"),
     cls=PassiveController,
     options=(),
     build=lambda nominal, delay_estimate, options: PassiveController(),

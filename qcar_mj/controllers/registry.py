@@ -16,6 +16,7 @@ skyhook are designed without delay (their designs report their delay margins).
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import inspect
 import sys
@@ -23,8 +24,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from qcar_mj.controllers import hinf, hinf_delay, lqr, open_loop, skyhook, smc
 from qcar_mj.controllers.base import Controller
+from qcar_mj.controllers.catalog import (
+    CONTROLLER_NAMES,
+    FILE_SEPARATOR,
+    LISTINGS,
+    is_file_reference,
+)
 from qcar_mj.controllers.entry import ControllerEntry
 from qcar_mj.controllers.laws import LawParams
 from qcar_mj.errors import InputError
@@ -46,16 +52,16 @@ __all__ = [
 ]
 
 #: The controllers qcar_mj ships, in the order every list shows them.
-BUILTIN: tuple[ControllerEntry, ...] = (
-    open_loop.ENTRY, smc.ENTRY, hinf.ENTRY, hinf_delay.ENTRY, lqr.ENTRY, skyhook.ENTRY,
-)  # fmt: skip
+#: (`qcar_mj.controllers.catalog` lists them: their names, modules and descriptions.)
+BUILTIN: tuple[ControllerEntry, ...] = tuple(
+    importlib.import_module(item.module).ENTRY for item in LISTINGS
+)
 _ENTRIES: dict[str, ControllerEntry] = {e.name: e for e in BUILTIN}
-#: The names of the bundled controllers.
-CONTROLLER_NAMES: tuple[str, ...] = tuple(e.name for e in BUILTIN)
+if tuple(_ENTRIES) != CONTROLLER_NAMES:  # pragma: no cover - a module's ENTRY misnamed
+    raise RuntimeError(f"controller entries {tuple(_ENTRIES)} differ from the catalog's "
+                       f"{CONTROLLER_NAMES}")  # fmt: skip
 #: Allowed options by bundled controller name.
 OPTIONS: Mapping[str, tuple[str, ...]] = {e.name: e.option_names for e in BUILTIN}
-#: Between a file and a class in a controller reference: ``path/to/file.py:ClassName``.
-FILE_SEPARATOR = ":"
 #: What a controller class must have (`qcar_mj.controllers.base.Controller`).
 PROTOCOL = ("name", "internal_names", "reset", "__call__", "internals", "describe")
 
@@ -139,12 +145,6 @@ def law_of(controller: object, n_corners: int, n_dofs: int) -> LawParams | None:
         if type(controller) is candidate.cls and candidate.law is not None:
             return candidate.law(controller, n_corners, n_dofs)
     return None
-
-
-def is_file_reference(name: str) -> bool:
-    """``name`` is ``FILE.py:ClassName`` rather than a registered name."""
-    path, sep, cls = name.rpartition(FILE_SEPARATOR)
-    return bool(sep) and path.endswith(".py") and bool(cls)
 
 
 def controller_from_file(

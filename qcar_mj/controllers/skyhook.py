@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from qcar_mj.controllers.base import CommandHistory, Measurement
+from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.entry import ControllerEntry, Option, option_number
 from qcar_mj.controllers.laws import LAW_SKYHOOK, LawParams, vehicle_law
 from qcar_mj.errors import InputError
@@ -159,7 +160,7 @@ def build(nominal: VehicleParams, delay_estimate: object,
 
 ENTRY = ControllerEntry(
     name="skyhook",
-    description="active skyhook damping u = -c_sky ż_s - c_gnd ż_u per corner (Karnopp 1974)",
+    description=described("skyhook"),
     cls=SkyhookController,
     options=(
         Option("c_sky_N_s_per_m", "N s/m", "the skyhook gain, instead of the derived one"),

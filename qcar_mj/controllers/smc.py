@@ -66,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from qcar_mj.controllers.base import CommandHistory, Measurement
+from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.entry import ControllerEntry, Option, option_number, option_numbers
 from qcar_mj.controllers.laws import (
     LAW_SMC,
@@ -386,7 +387,7 @@ def build(nominal: VehicleParams, delay_estimate: DelayProfile | Sequence[DelayP
 
 ENTRY = ControllerEntry(
     name="smc",
-    description="the paper's sliding-mode / backstepping law, eq. (5), (9), (11), per corner",
+    description=described("smc"),
     cls=SlidingModeController,
     options=(
         Option("k1", "m/s", "gain k_1 (the paper's 1)"),

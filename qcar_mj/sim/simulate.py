@@ -35,7 +35,7 @@ from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.base import Controller, Measurement
 from qcar_mj.controllers.laws import LAW_PYTHON, LAW_SMC, N_SMC_INTERNALS
 from qcar_mj.controllers.registry import law_of
-from qcar_mj.errors import InputError
+from qcar_mj.errors import InputError, SimulationError
 from qcar_mj.inputs.delay import DelayProfile, NoDelay
 from qcar_mj.inputs.delay_kernel import delay_rows
 from qcar_mj.inputs.delay_queue import (
@@ -82,15 +82,6 @@ def divergence_message(group: int, corner_suffix: str, value: float, t_s: float,
     what = "controller output " if base == "u" else ""
     return quantity, (f"diverged at t = {t_s:.6g} s: {what}{quantity} = {value:.6g} {unit}, "
                       f"beyond its bound {bound:g} {unit}")  # fmt: skip
-
-
-class SimulationError(RuntimeError):
-    """A run stopped early; ``trajectory`` holds it up to the last good instant."""
-
-    def __init__(self, message: str, time_s: float, trajectory: Trajectory) -> None:
-        super().__init__(message)
-        self.time_s = time_s
-        self.trajectory = trajectory
 
 
 class DivergenceError(SimulationError):
