@@ -76,7 +76,7 @@ from qcar_mj.vehicle.cabi import registered
 from qcar_mj.vehicle.callbacks import installed
 from qcar_mj.vehicle.model import Vehicle
 from qcar_mj.vehicle.params import VehicleParams
-from qcar_mj.vehicle.plant import PASSIVE_CALLBACK, Plant
+from qcar_mj.vehicle.plant import Plant, passive_callback
 
 __all__ = [
     "EQUILIBRIUM_TOL_PER_S2",
@@ -268,7 +268,7 @@ def linearise(vehicle: Vehicle, *, centred: bool = True, eps: float = FD_EPS,
                          f"(|qacc| = {worst:.3g})")  # fmt: skip
     # B with the passive callback alone: the control callback would overwrite ctrl.
     with registered(data, passive=plant.passive):
-        with installed(data, passive=PASSIVE_CALLBACK):
+        with installed(data, passive=passive_callback()):
             _, B_d = _transition(model, data, eps, centred)
     h = timestep_s
     A = np.zeros((2 * nv, 2 * nv))

@@ -703,7 +703,7 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
                                     (forces.alpha, forces.beta, forces.start))  # fmt: skip
     code = INTEGRATOR_CODES[integrator]
     with cabi.registered(data, passive=context):
-        with callbacks.installed(data, passive=plant.PASSIVE_CALLBACK):
+        with callbacks.installed(data, passive=plant.passive_callback()):
             k = 0
             while k <= n_periods:
                 k = _run_periods(

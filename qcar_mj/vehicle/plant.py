@@ -52,6 +52,7 @@ The contexts the callbacks read are blocks of int64 words (`PX_*` for the passiv
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -97,15 +98,15 @@ from qcar_mj.vehicle.laws import (
 from qcar_mj.vehicle.params import CORNER_COEFFICIENTS, TYRE_UNILATERAL, VehicleParams
 
 __all__ = [
-    "CONTROL_CALLBACK",
     "MODE_TENDONS",
     "MODE_WRAPS",
-    "PASSIVE_CALLBACK",
     "BarHandle",
     "CornerHandle",
     "Plant",
     "PlantTables",
+    "control_callback",
     "control_context",
+    "passive_callback",
     "passive_context",
     "plant_forces",
     "plant_tables",
@@ -399,7 +400,6 @@ def _time(d, registry: np.ndarray) -> float:
     return numba.carray(d, (offset + 1,), np.float64)[offset]
 
 
-@numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
 def _passive_callback(m, d):  # pragma: no cover - called by MuJoCo
     registry = numba.carray(as_pointer(registry_address()), (REGISTRY_WORDS,), np.int64)
     context_address = slot_context(registry, address_of(d), 1)
@@ -437,8 +437,6 @@ def _passive_callback(m, d):  # pragma: no cover - called by MuJoCo
                  mode, applied, alpha, beta, start)  # fmt: skip
 
 
-#: The compiled passive callback, for `qcar_mj.vehicle.callbacks.installed`.
-PASSIVE_CALLBACK = callbacks.CompiledCallback(_passive_callback.address, "qcar_mj passive")
 
 # Control context layout (int64 words): corner c's actuator actuator[c] applies queue c's
 # command read through delay row c at the stage time.
@@ -448,7 +446,6 @@ PASSIVE_CALLBACK = callbacks.CompiledCallback(_passive_callback.address, "qcar_m
 CONTROL_CONTEXT_WORDS = 19
 
 
-@numba.cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
 def _control_callback(m, d):  # pragma: no cover - called by MuJoCo
     registry = numba.carray(as_pointer(registry_address()), (REGISTRY_WORDS,), np.int64)
     context_address = slot_context(registry, address_of(d), 2)
@@ -480,8 +477,43 @@ def _control_callback(m, d):  # pragma: no cover - called by MuJoCo
         ctrl[actuator[c]] = applied_at_stage(queues, c, t, start, c, delays)
 
 
-#: The compiled control callback (the delayed command of each corner at the stage time).
-CONTROL_CALLBACK = callbacks.CompiledCallback(_control_callback.address, "qcar_mj control")
+#: The C signature of MuJoCo's callbacks: void (const mjModel*, mjData*).
+_CALLBACK_SIGNATURE = types.void(types.voidptr, types.voidptr)
+
+
+@functools.cache
+def _compiled(function):
+    """``function`` as a numba ``cfunc`` (kept alive here: MuJoCo holds its address)."""
+    return numba.cfunc(_CALLBACK_SIGNATURE, nopython=True, cache=True)(function)
+
+
+@functools.cache
+def passive_callback() -> callbacks.CompiledCallback:
+    """The compiled passive callback, for `qcar_mj.vehicle.callbacks.installed`.
+
+    Compiled (or loaded from numba's cache) on first use, not at import: a numba
+    ``cfunc`` is built when it is declared, 0.1-0.3 s from the cache and about 7 s the
+    first time (measured with ``python -X importtime``), and a command that never steps
+    a car should not pay it. The same function every call.
+    """
+    return callbacks.CompiledCallback(_compiled(_passive_callback).address, "qcar_mj passive")
+
+
+@functools.cache
+def control_callback() -> callbacks.CompiledCallback:
+    """The compiled control callback (the delayed command of each corner at the stage
+    time), built on first use as `passive_callback`."""
+    return callbacks.CompiledCallback(_compiled(_control_callback).address, "qcar_mj control")
+
+
+def __getattr__(name: str) -> callbacks.CompiledCallback:
+    """``PASSIVE_CALLBACK`` and ``CONTROL_CALLBACK``: `passive_callback()` and
+    `control_callback()`, built when first asked for."""
+    if name == "PASSIVE_CALLBACK":
+        return passive_callback()
+    if name == "CONTROL_CALLBACK":
+        return control_callback()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def passive_context(
@@ -632,5 +664,6 @@ class Plant:
     def installed(self, data: mujoco.MjData) -> Iterator[None]:
         """Register ``data`` and install the compiled callbacks for it."""
         with registered(data, passive=self.passive, control=self.control):
-            with callbacks.installed(data, passive=PASSIVE_CALLBACK, control=CONTROL_CALLBACK):
+            with callbacks.installed(data, passive=passive_callback(),
+                                     control=control_callback()):
                 yield
