@@ -24,6 +24,7 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from qcar_mj import progress
 from qcar_mj.controllers.catalog import CONTROLLER_NAMES, LISTINGS
 from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError
 from qcar_mj.inputs.files import shown
@@ -88,13 +89,15 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             validation=validation_differences(run, reference),
         )  # fmt: skip
 
-    def progress(result) -> None:
+    def case_done(result) -> None:
+        cases_task.advance(detail=result.name)
         if not args.json and result.max_error_zs is None:  # a linearisation case
             mark = "ok  " if result.passed else "FAIL"
-            print(f"  {mark} {result.name:<33} A relative {result.max_relative_error:.2e}  "
-                  f"B {result.max_relative_error_B:.2e}  modes "
-                  f"{result.max_relative_difference_modes:.2e}  ({result.elapsed_s:.1f} s)",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            progress.line(f"  {mark} {result.name:<33} A relative "
+                          f"{result.max_relative_error:.2e}  B "
+                          f"{result.max_relative_error_B:.2e}  modes "
+                          f"{result.max_relative_difference_modes:.2e}  "
+                          f"({result.elapsed_s:.1f} s)")  # fmt: skip
         elif not args.json:
             mark = "ok  " if result.passed else "FAIL"
             chassis = "".join(
@@ -102,23 +105,23 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                 for dof, error in result.max_error_dofs.items()
                 if len(result.dofs) > 1
             )
-            print(
+            progress.line(
                 f"  {mark} {result.name:<33} z_s {result.max_error_zs:.2e} m  "
                 f"z_u {result.max_error_zu:.2e} m  {chassis}"
                 f"order {'—' if result.order is None else f'{result.order:.2f}'}  "
-                f"({result.elapsed_s:.1f} s)",
-                file=sys.stderr,
-                flush=True,
+                f"({result.elapsed_s:.1f} s)"
             )
 
     if not args.json:
-        print(f"validating MuJoCo against the SciPy references, by decoupling and its "
-              f"linearisation: {len(cases)} cases", file=sys.stderr)  # fmt: skip
+        progress.line(f"validating MuJoCo against the SciPy references, by decoupling and "
+                      f"its linearisation: {len(cases)} cases")  # fmt: skip
     failures: list[str] = []
+    cases_task = progress.task("validation cases", len(cases), "cases")
     try:
         results = run_validation(
-            cases, progress=progress, on_default_run=record if recording is not None else None
+            cases, progress=case_done, on_default_run=record if recording is not None else None
         )
+        cases_task.close()
         if recording is not None:
             from qcar_mj.recording.content import validation_markdown
 
@@ -129,12 +132,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     _close_recording(recording, None, failures)
     from qcar_mj.reference.frequency_cases import frequency_cases
 
-    frequency = frequency_cases()  # sine gains and spectral RMS (after the trajectory cases)
+    with progress.task("the frequency-domain cases (sine gains, spectral RMS)"):
+        frequency = frequency_cases()  # after the trajectory cases
     for case in frequency:
         if not args.json:
-            print(f"  {'ok  ' if case.passed else 'FAIL'} {case.name:<33} "
-                  f"{case.max_relative_error:.2e} (tolerance {case.tolerance:g})  "
-                  f"({case.elapsed_s:.1f} s)", file=sys.stderr, flush=True)  # fmt: skip
+            progress.line(f"  {'ok  ' if case.passed else 'FAIL'} {case.name:<33} "
+                          f"{case.max_relative_error:.2e} (tolerance {case.tolerance:g})  "
+                          f"({case.elapsed_s:.1f} s)")  # fmt: skip
     passed = all(r.passed for r in results) and all(c.passed for c in frequency)
     if args.json:
         print(json.dumps({
@@ -187,21 +191,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise InputError(f"--controller {args.controller}: {exc}") from None
     run_path = f"{scenario.name}/{controller.name}"
     if not args.json:
-        print(f"running {scenario.name} with {controller.name} "
-              f"({scenario.settings.duration_s:g} s simulated)", file=sys.stderr)  # fmt: skip
+        progress.line(f"running {scenario.name} with {controller.name} "
+                      f"({scenario.settings.duration_s:g} s simulated)")  # fmt: skip
     recording = _open_recording(args, f"qcar-mj run {run_path}", layout="single")
-    progress = _progress_printer() if not args.json and sys.stderr.isatty() else None
+    duration = scenario.settings.duration_s
+    simulating = progress.task(f"simulating {run_path}", duration, "s simulated")
+
+    def simulated(fraction: float) -> None:
+        simulating.set(fraction * duration)
+
     failures: list[str] = []
     try:
         if recording is None:
-            outcome = run_scenario(scenario, controller, progress=progress)
+            outcome = run_scenario(scenario, controller, progress=simulated)
         else:
             stream = recording.stream(run_path, label=controller.name,
                                       scenario_text=scenario.source_text,
                                       roads=scenario.corner_roads())  # fmt: skip
             with stream:
                 outcome = run_scenario(
-                    scenario, controller, on_block=stream.on_block, progress=progress
+                    scenario, controller, on_block=stream.on_block, progress=simulated
                 )
                 recording.record_metrics(run_path, outcome.metrics.as_dict())
                 stream.close(verdict=outcome.verdict)
@@ -216,6 +225,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except BaseException as exc:
         _close_recording(recording, f"{type(exc).__name__}: {exc}")
         raise
+    simulating.close()
     _close_recording(recording, None, failures)
     # the results are printed before they are saved: a failing disk does not lose them
     if args.json:
@@ -256,8 +266,7 @@ def _cmd_decay(args: argparse.Namespace) -> int:
         raise InputError(f"{args.scenario}: a free decay needs an [initial] displacement or "
                          "velocity (the scenario starts at rest)")  # fmt: skip
     if not args.json:
-        print(f"running {scenario.name} ({scenario.settings.duration_s:g} s simulated)",
-              file=sys.stderr)  # fmt: skip
+        progress.line(f"running {scenario.name} ({scenario.settings.duration_s:g} s simulated)")
     outcome = run_scenario(scenario)
     if outcome.diverged:
         print(f"qcar-mj: {scenario.name}: {outcome.verdict}", file=sys.stderr)
@@ -348,18 +357,6 @@ def _report(failures: list[str]) -> None:
         print(f"qcar-mj: {failure}", file=sys.stderr)
 
 
-def _progress_printer():
-    """A progress callback that rewrites one stderr line: percent done and elapsed time."""
-    started = time.perf_counter()
-
-    def show(fraction: float) -> None:
-        end = "\n" if fraction >= 1.0 else ""
-        print(f"\r  {100 * fraction:5.1f} %  {time.perf_counter() - started:6.1f} s",
-              end=end, file=sys.stderr, flush=True)  # fmt: skip
-
-    return show
-
-
 @dataclasses.dataclass(frozen=True)
 class _Position:
     """A corner's name and position (m), as `qcar_mj.inputs.tracks.corner_roads` takes."""
@@ -430,32 +427,31 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         streams[(scenario.name, controller)] = stream
         return stream.on_block
 
-    def progress(scenario: str, controller: str, outcome) -> None:
+    def run_done(scenario: str, controller: str, outcome) -> None:
         if (scenario, controller) not in streams:  # a variant run, not recorded
             elapsed = time.perf_counter() - started
-            print(f"  {scenario:<20} {controller:<24} {outcome.status[:50]}  ({elapsed:.1f} s)",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            progress.line(f"  {scenario:<20} {controller:<24} {outcome.status[:50]}  "
+                          f"({elapsed:.1f} s)")  # fmt: skip
             return
         recording.mark_stability(f"{scenario}/{controller}", outcome.kept_stability)
         recording.record_metrics(f"{scenario}/{controller}", outcome.metrics.as_dict())
         streams.pop((scenario, controller)).close(verdict=outcome.verdict)
-        print(f"  {scenario:<20} {controller:<8} {outcome.status[:70]}  "
-              f"({time.perf_counter() - started:.1f} s)", file=sys.stderr, flush=True)  # fmt: skip
+        progress.line(f"  {scenario:<20} {controller:<8} {outcome.status[:70]}  "
+                      f"({time.perf_counter() - started:.1f} s)")  # fmt: skip
 
     controllers = [*CONTROLLERS, *(n for n in available_hinf_variants(HINF_VARIANTS)[0]
                                    if n not in CONTROLLERS)]  # fmt: skip
-    print(f"reproducing Tables 1-2: 6 scenarios x {len(controllers)} controllers "
-          f"({', '.join(controllers)}), then the variants and the range sweeps",
-          file=sys.stderr)  # fmt: skip
+    progress.line(f"reproducing Tables 1-2: 6 scenarios x {len(controllers)} controllers "
+                  f"({', '.join(controllers)}), then the variants and the range sweeps")
     try:
         if args.quick:
             from qcar_mj.studies.ranges import QUICK  # a study, as above
 
-            reproduction = reproduce(progress=progress, on_run=on_run, window_s=2.0,
+            reproduction = reproduce(progress=run_done, on_run=on_run, window_s=2.0,
                                      short_window_s=1.0, ranges_dir=str(out_dir / "sweeps"),
                                      range_settings=QUICK)  # fmt: skip
         else:
-            reproduction = reproduce(progress=progress, on_run=on_run,
+            reproduction = reproduce(progress=run_done, on_run=on_run,
                                      ranges_dir=str(out_dir / "sweeps"))  # fmt: skip
     except BaseException as exc:
         reason = str(exc) if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
@@ -463,16 +459,18 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             stream.fail(reason or "interrupted")
         _close_recording(recording, reason or "interrupted")
         raise
-    recording.record_document("tables", tables_markdown(reproduction))
-    recording.record_document("claims", claims_markdown(reproduction.claims))
-    recording.record_document("lyapunov", audit_markdown(reproduction.audits))
-    failures: list[str] = []
-    _close_recording(recording, None, failures)
+    with progress.task("closing the recording"):
+        recording.record_document("tables", tables_markdown(reproduction))
+        recording.record_document("claims", claims_markdown(reproduction.claims))
+        recording.record_document("lyapunov", audit_markdown(reproduction.audits))
+        failures: list[str] = []
+        _close_recording(recording, None, failures)
     report = out_dir / "report.md"
     elapsed = time.perf_counter() - started
     # printed first: a report that cannot be written does not lose the tables
     if args.json:
-        result = as_json(reproduction)
+        with progress.task("the tables, claims and margins as JSON"):
+            result = as_json(reproduction)
         result.update(report=str(report), rrd=str(rrd_path), elapsed_s=elapsed)
         _print_json(result)
     else:
@@ -481,7 +479,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(format_claims(reproduction.claims))
         print(f"\nreport: {report}\nrecording: {rrd_path}\n({elapsed:.1f} s)")
     try:
-        write_report(reproduction, out_dir, rrd_path=rrd_path)
+        with progress.task(f"writing {report} and its figures"):
+            write_report(reproduction, out_dir, rrd_path=rrd_path)
     except OutputError as exc:
         failures.append(str(exc))
     _report(failures)
@@ -500,11 +499,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out_dir = _creatable_folder(args.out or f"qcar_mj_sweep_{spec.name}", "--out")
     plan = plan_sweep(spec)
     if not args.json:
-        print(f"sweep {spec.name}: {len(plan.runs)} runs ({', '.join(plan.controllers)}) "
-              f"into {out_dir}", file=sys.stderr)  # fmt: skip
+        progress.line(f"sweep {spec.name}: {len(plan.runs)} runs ({', '.join(plan.controllers)}) "
+                      f"into {out_dir}")  # fmt: skip
     result = run_sweep(
         plan, out_dir, workers=args.workers, executor=args.executor,
-        batch_size=args.batch_size, progress=not args.json and sys.stderr.isatty(),
+        batch_size=args.batch_size,  # its progress: the command's reporter
     )  # fmt: skip
     if args.json:
         _print_json(result.as_json())
@@ -622,26 +621,22 @@ def _numbers(text: str | None, option: str) -> list[float] | None:
 
 def _cmd_response(args: argparse.Namespace) -> int:
     """``qcar-mj response``: analytic and measured transmissibility (and spectral ride)."""
-    from tqdm import tqdm
-
     from qcar_mj.studies.response import frequency_response, ride, write_response
 
     out_dir = _creatable_folder(args.out, "--out") if args.out else None
     speed = None if args.speed_kmh is None else args.speed_kmh / 3.6
     sources = [s.strip() for s in args.sources.split(",") if s.strip()]
     bar = None
-    show = not args.json and sys.stderr.isatty()
 
-    def progress(done: int, total: int) -> None:
+    def sine_runs(done: int, total: int) -> None:
         nonlocal bar
-        if not show:
-            return
         if bar is None:
-            bar = tqdm(total=total, unit="run", desc="sine runs", file=sys.stderr)
-        bar.update(done - bar.n)
+            bar = progress.task("sine runs on MuJoCo", total, "runs")
+        bar.set(done)
 
     if args.iso_class is not None:
-        spectral = ride(args.target, args.iso_class, speed, controller=args.controller)
+        with progress.task(f"spectral ride on an ISO 8608 class {args.iso_class} road"):
+            spectral = ride(args.target, args.iso_class, speed, controller=args.controller)
         if args.json:
             _print_json(spectral.as_json())
         else:
@@ -652,7 +647,7 @@ def _cmd_response(args: argparse.Namespace) -> int:
         amplitudes_m=_numbers(args.amplitudes, "--amplitudes"),
         inputs=args.inputs.split(",") if args.inputs else None,
         outputs=args.outputs.split(",") if args.outputs else None, sources=sources,
-        speed_m_per_s=speed, delay_s=args.delay_s, progress=progress,
+        speed_m_per_s=speed, delay_s=args.delay_s, progress=sine_runs,
     )  # fmt: skip
     if bar is not None:
         bar.close()
@@ -814,6 +809,10 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("model", help="a bundled model name or an MJCF path")
     show.add_argument("--json", action="store_true", help="print one JSON object")
     show.set_defaults(func=_cmd_model_show)
+    for command in [*sub.choices.values(), *model_sub.choices.values()]:
+        if command is not model:
+            command.add_argument("-q", "--quiet", action="store_true", help="no progress "
+                                 "lines on stderr (results, warnings and errors still)")
     return parser
 
 
@@ -861,10 +860,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error already printed in one line
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
-    with _sigterm_as_interrupt():
+    # every command reports what it does on stderr at least every 5 s (`qcar_mj.progress`)
+    quiet = getattr(args, "quiet", False)
+    command = " ".join(a for a in (args.command, getattr(args, "model_command", None)) if a)
+    with _sigterm_as_interrupt(), progress.reporting(quiet=quiet) as reporter:
         try:
             _check_exaggerate(getattr(args, "exaggerate", None))  # before any work starts
-            return args.func(args)
+            with reporter.task(f"qcar-mj {command}", announce=False):
+                return args.func(args)
         except InputError as exc:
             print(f"qcar-mj: error: {exc}", file=sys.stderr)
             return EXIT_USAGE

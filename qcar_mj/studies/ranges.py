@@ -38,6 +38,7 @@ from qcar_mj.controllers.hinf_margins import (
     ISSUE_PLANT_M_S_KG,
     ISSUE_SUBOPTIMALITIES,
 )
+from qcar_mj.progress import Task, task
 from qcar_mj.scenarios import load_scenario
 from qcar_mj.studies.sweeps import parse_sweep, plan_sweep, read_rows, run_sweep
 
@@ -185,6 +186,15 @@ def run_ranges(
 ) -> RangeRuns:
     """Run every range sweep into ``out_dir`` (module docstring)."""
     out = Path(out_dir)
+    count = len(scenarios) * (3 if settings.parameter_set_b else 2) + 1 + len(
+        NOISE_FLOOR_VARIATIONS)
+    with task("the range sweeps", count, "sweeps") as sweeps:
+        return _run_ranges(out, scenarios, controllers, settings, sweeps)
+
+
+def _run_ranges(out: Path, scenarios: Sequence[str], controllers: Sequence[str],
+                settings: RangeSettings, sweeps: Task) -> RangeRuns:  # fmt: skip
+    """`run_ranges`' sweeps, ``sweeps`` (a `qcar_mj.progress.Task`) advanced after each."""
     hinf, uncertain, set_b = {}, {}, {}
     for scenario in scenarios:
         hinf[scenario] = run_rows(
@@ -196,6 +206,7 @@ def run_ranges(
                 {"key": "vehicle.m_s", "values": list(settings.plant_m_s)},
             ],
         )  # fmt: skip
+        sweeps.advance(detail=f"hinf-designs-{scenario}")
         base = _vehicle_base(scenario)
         scales = settings.uncertain_scales
         uncertain[scenario] = run_rows(
@@ -209,22 +220,26 @@ def run_ranges(
                  "values": [[s * base["b_e"], s * base["b_c"]] for s in scales]},
             ],
         )  # fmt: skip
+        sweeps.advance(detail=f"uncertainty-{scenario}")
         if settings.parameter_set_b:
             fixed = {f"vehicle.{k}": v for k, v in PARAMETER_SET_B.items()}
             fixed.update({f"controller.nominal.{k}": v for k, v in PARAMETER_SET_B.items()})
             set_b[scenario] = run_rows(f"parameter-set-b-{scenario}", scenario, controllers,
                                        out, fixed=fixed, settings=settings)  # fmt: skip
+            sweeps.advance(detail=f"parameter-set-b-{scenario}")
     first = scenarios[0]
     delays = run_rows(
         f"constant-delay-{first}", first, ["smc"], out, settings=settings,
         fixed={"delay.type": "constant"},
         grid=[{"key": "delay.delay_s", "values": list(settings.constant_delays_s)}],
     )  # fmt: skip
+    sweeps.advance(detail=f"constant-delay-{first}")
     noise = []
     for i, (label, changes) in enumerate(NOISE_FLOOR_VARIATIONS):
         rows = run_rows(f"noise-floor-{first}-{i + 1}", first, ["smc"], out, fixed=changes,
                         settings=settings)  # fmt: skip
         noise.append((label, rows[0]))
+        sweeps.advance(detail=f"noise-floor-{first}-{i + 1}")
     return RangeRuns(hinf, uncertain, delays, noise, set_b, settings)
 
 

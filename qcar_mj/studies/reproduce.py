@@ -29,6 +29,7 @@ from qcar_mj.analysis.verdict import KEPT_STABILITY, growth_ratio, judge
 from qcar_mj.controllers.hinf_margins import hinf_margin_table
 from qcar_mj.controllers.registry import CONTROLLER_NAMES
 from qcar_mj.experiment import run_scenario
+from qcar_mj.progress import task
 from qcar_mj.scenarios import PAPER_SCENARIOS, Scenario, load_scenario
 from qcar_mj.studies import ranges as rng
 from qcar_mj.studies.ranges import SWEEP_METRICS, RangeRuns, RangeSettings
@@ -451,14 +452,16 @@ def reproduce(
     controllers = tuple(controllers) + tuple(n for n in hinf_names if n not in controllers)
     names = list(scenarios) + ([s + UNCERTAIN_SUFFIX for s in scenarios] if uncertain else [])
     outcomes: dict[tuple[str, str], RunResult] = {}
-    for name in names:
-        scenario = with_duration(load_scenario(name), window_s)
-        for controller in controllers:
-            on_block = on_run(scenario, controller) if on_run is not None else None
-            outcome = run_scenario(scenario, controller, on_block=on_block)
-            outcomes[(name, controller)] = outcome
-            if progress is not None:
-                progress(name, controller, outcome)
+    with task("Tables 1-2: exact runs", len(names) * len(controllers), "runs") as exact:
+        for name in names:
+            scenario = with_duration(load_scenario(name), window_s)
+            for controller in controllers:
+                on_block = on_run(scenario, controller) if on_run is not None else None
+                outcome = run_scenario(scenario, controller, on_block=on_block)
+                outcomes[(name, controller)] = outcome
+                exact.advance(detail=f"{name} {controller}")
+                if progress is not None:
+                    progress(name, controller, outcome)
     audits = audit_smc_runs(outcomes)
     claims = check_claims(outcomes, scenarios, audits, hinf_names)
 
@@ -475,17 +478,21 @@ def reproduce(
         options = {"z4_zu_sign -1": {"z4_zu_sign": -1}}
         options.update({f"boundary layer {phi:g}": {"boundary_layer": phi}
                         for phi in BOUNDARY_LAYERS})  # fmt: skip
+        variants_task = task("the SMC's variants: runs and Lyapunov audits",
+                             len(options) * len(scenarios), "runs")  # fmt: skip
         for label, opts in options.items():
             runs = {}
             for name in scenarios:
                 scenario = with_duration(load_scenario(name), window_s, smc=opts)
                 runs[name] = run_scenario(scenario, "smc")
+                variants_task.advance(detail=f"{name} smc ({label})")
                 if progress is not None:
                     progress(name, f"smc ({label})", runs[name])
             smc_variants[label] = runs
             variant_audits[label] = {
                 s: audit(o.trajectory, o.plant_params, o.controller_object) for s, o in runs.items()
             }
+        variants_task.close()
         flipped = dict(outcomes)
         flipped.update({(s, "smc"): o for s, o in smc_variants["z4_zu_sign -1"].items()})
         z4_claims = check_claims(flipped, scenarios, variant_audits["z4_zu_sign -1"], hinf_names)
@@ -506,7 +513,8 @@ def reproduce(
         # the linear-tyre runs of this scenario are the outcomes already made
         linear = {c: outcomes[(scenarios[-1], c)] for c in controllers
                   if outcomes[(scenarios[-1], c)].plant_params.tyre == TYRE_LINEAR}  # fmt: skip
-        tyre_comparisons = compare_tyres(scenario, controllers, linear)
+        with task("scenario 3 under the unilateral tyre", len(controllers), "controllers"):
+            tyre_comparisons = compare_tyres(scenario, controllers, linear)
         if progress is not None:
             for c in tyre_comparisons:
                 progress(scenarios[-1], f"{c.controller} (unilateral tyre)", c.unilateral)
@@ -527,9 +535,10 @@ def hinf_variant_table(runs: RangeRuns, scenarios: Sequence[str]) -> list[dict]:
     variants = list(rng.hinf_variants(runs))
     # each design's margin on each variant's plant (its m_s; the plant's b_f), one design
     # per (γ/γ_opt, b_f)
-    margins = {(c.suboptimality, c.design_b_f_N_s_per_m, c.plant_m_s_kg): c.delay_margin_s
-               for c in hinf_margin_table(*(sorted({v[i] for v in variants})
-                                           for i in range(3)))}  # fmt: skip
+    with task("the H∞ designs' delay margins (the margin table)"):
+        margins = {(c.suboptimality, c.design_b_f_N_s_per_m, c.plant_m_s_kg): c.delay_margin_s
+                   for c in hinf_margin_table(*(sorted({v[i] for v in variants})
+                                               for i in range(3)))}  # fmt: skip
     for variant in variants:
         ratio, b_f, m_s = variant
         margin = margins[(float(ratio), float(b_f), float(m_s))]

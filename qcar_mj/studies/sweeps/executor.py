@@ -19,7 +19,6 @@ import math
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -27,9 +26,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from tqdm import tqdm
-
 from qcar_mj.errors import InputError
+from qcar_mj.progress import active, reporting, task
 from qcar_mj.sim.batch import BatchRun, run_batch
 from qcar_mj.studies.sweeps.plan import PlannedRun, SweepPlan
 from qcar_mj.studies.sweeps.report import REPORT, write_sweep_report
@@ -377,7 +375,9 @@ def run_sweep(
     batch_size
         runs per batch (default the sweep's).
     progress
-        show a progress bar (tqdm) on stderr.
+        show the progress on stderr (`qcar_mj.progress`) even when no command's
+        reporter is active; under one (``qcar-mj sweep``, the range sweeps of
+        ``qcar-mj reproduce``) it is always shown, as its reporter says.
     report
         write ``sweep.md`` and its figures.
 
@@ -398,9 +398,10 @@ def run_sweep(
         row["run"] = by_id[run_id].index  # the plan's order, should the file have moved
         rows[run_id] = row
     todo = [run for run in plan.runs if run.run_id not in rows]
-    bar = None
-    if progress and todo:
-        bar = tqdm(total=len(todo), unit="run", desc=plan.spec.name, file=sys.stderr)
+    own_reporter = reporting() if progress and active() is None else None
+    if own_reporter is not None:
+        own_reporter.__enter__()
+    bar = task(f"sweep {plan.spec.name}", total=len(todo), unit="runs") if todo else None
     interrupted = False
     pool = None
     worker_cpu = [0.0]
@@ -416,6 +417,8 @@ def run_sweep(
         finally:
             if bar is not None:
                 bar.close()
+            if own_reporter is not None:
+                own_reporter.__exit__(None, None, None)
             if pool is not None:
                 pool.stop(kill=True)
         write_table(plan, list(rows.values()), out)
@@ -482,7 +485,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             run = plan.runs[index]
             rows[run.run_id] = result_row(plan, run, None, error)
         if bar is not None:
-            bar.update(len(job.indices))
+            bar.advance(len(job.indices))
 
     while queue or suspects or pending:
         if suspects:
@@ -515,7 +518,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
                 rows[run.run_id] = result_row(plan, run, result)
                 worker_cpu[0] += result["worker_cpu_s"]
             if bar is not None:
-                bar.update(len(job.indices))
+                bar.advance(len(job.indices))
             write_table(plan, list(rows.values()), out)
         if not broken:
             continue
