@@ -3,11 +3,13 @@
 A command opens a `Reporter` for its duration (`reporting`); the work inside announces
 what it is doing with `task` (what, how many units in all) and `Task.advance`. On a
 terminal each task is a tqdm bar on stderr; otherwise (a pipe, a log file) a plain line
-``qcar-mj: <what>: <done>/<total> <unit> (<percent>), <elapsed> s, ETA <eta> s`` at most
-once every `INTERVAL_S`. A background thread (the heartbeat) keeps either alive through
-a long single step: when nothing was written for `INTERVAL_S` it writes ``qcar-mj: still
-<what>: ...`` (a plain line) or redraws the bar (its elapsed time moves). So a command
-that works longer than 5 s writes a line at least every 5 s.
+``qcar-mj: <what>: <done>/<total> <unit> (<percent>), <elapsed> s, ETA <eta> s``, at
+most one every `INTERVAL_S` / 2 (and the last). A background thread (the heartbeat)
+keeps either alive through a long single step: when nothing was written for
+`INTERVAL_S` it writes ``qcar-mj: still <what>: ...`` (a plain line) or redraws the bar
+(its elapsed time moves). So a command that works longer than 5 s writes a line at
+least every 5 s, except while one C call holds the GIL that long (matplotlib drawing
+one figure, numba compiling one function): the heartbeat cannot run then.
 
 Outside `reporting` (the Python API, the tests) `task` returns a task that does nothing,
 so library code calls it unconditionally. ``--quiet`` opens a reporter that writes
@@ -26,9 +28,13 @@ from typing import IO, Any
 
 __all__ = ["INTERVAL_S", "Reporter", "Task", "active", "line", "reporting", "task"]
 
-#: Longest time (s) between two progress lines, and the shortest between two plain lines
-#: of one task: under issue 17's 5 s, with room for the heartbeat's tick.
+#: Longest time (s) between two progress lines: under issue 17's 5 s, with room for the
+#: heartbeat's tick and for the start-up before the reporter exists.
 INTERVAL_S = 4.0
+#: Shortest time between two plain lines of updates, as a share of the interval: an
+#: update after a step that held the GIL (matplotlib drawing, numba compiling: the
+#: heartbeat cannot speak then) is written if half the interval has passed.
+_UPDATE_SHARE = 0.5
 #: How often (s) the heartbeat looks at the clock.
 _TICK_S = 0.25
 
@@ -192,7 +198,7 @@ class Reporter:
                 self._last = time.perf_counter()
             else:
                 finished = bool(changed.total) and changed.done >= changed.total
-                if time.perf_counter() - self._last >= self.interval_s or (
+                if time.perf_counter() - self._last >= _UPDATE_SHARE * self.interval_s or (
                         finished and not changed.finished_shown):  # fmt: skip
                     self._write(changed.status())
                     changed.finished_shown = finished

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.outputs import atomic_output
+from qcar_mj.progress import task
 
 __all__ = [
     "PANELS",
@@ -57,6 +58,8 @@ def draw_scenario_figures(
     out_dir.mkdir(parents=True, exist_ok=True)
     numbers = PAPER_FIGURES.get(scenario, (None,) * len(PANELS))
     written = []
+    # a line per figure: matplotlib holds the GIL while it draws (no heartbeat then)
+    drawing = task(f"the figures of {scenario}", len(PANELS), "figures")
     for number, (stem, title, ylabel, signal) in zip(numbers, PANELS, strict=True):
         fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=110)
         for controller, trajectory in runs.items():
@@ -77,4 +80,6 @@ def draw_scenario_figures(
         finally:
             plt.close(fig)
         written.append(path)
+        drawing.advance()
+    drawing.close()
     return written

@@ -446,7 +446,9 @@ def _finish(plan, rows, kept, stale, interrupted, out, started, cpu_s, workers, 
     )  # fmt: skip
     if report:
         try:
-            write_sweep_report(plan, result_rows, out, result)
+            # matplotlib holds the GIL while it draws: a line before, not a heartbeat during
+            with task(f"writing {out / REPORT} and its figures"):
+                write_sweep_report(plan, result_rows, out, result)
         except KeyboardInterrupt:  # the rows are written; the report is what stopped
             result = dataclasses.replace(result, interrupted=True)
     return result
