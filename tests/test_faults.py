@@ -252,7 +252,7 @@ def test_an_interrupt_before_the_run_says_so(tmp_path, monkeypatch, capsys):
     def interrupted(_):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "load_scenario", interrupted)
+    monkeypatch.setattr(cli, "_load_scenario", interrupted)
     assert main(["run", "paper-1"]) == EXIT_INTERRUPTED
     assert _stderr_lines(capsys) == ["qcar-mj: interrupted"]
 
