@@ -513,8 +513,7 @@ def reproduce(
         # the linear-tyre runs of this scenario are the outcomes already made
         linear = {c: outcomes[(scenarios[-1], c)] for c in controllers
                   if outcomes[(scenarios[-1], c)].plant_params.tyre == TYRE_LINEAR}  # fmt: skip
-        with task("scenario 3 under the unilateral tyre", len(controllers), "controllers"):
-            tyre_comparisons = compare_tyres(scenario, controllers, linear)
+        tyre_comparisons = compare_tyres(scenario, controllers, linear)  # with its progress
         if progress is not None:
             for c in tyre_comparisons:
                 progress(scenarios[-1], f"{c.controller} (unilateral tyre)", c.unilateral)

@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 
 from qcar_mj.analysis.result import RunResult
 from qcar_mj.experiment import run_scenario
+from qcar_mj.progress import task
 from qcar_mj.scenarios import Scenario
 from qcar_mj.vehicle.params import TYRE_LINEAR, TYRE_MODELS, TYRE_UNILATERAL
 
@@ -139,13 +140,16 @@ def compare_tyres(
     callbacks (no compiled form): about 5× the time of a compiled run.
     """
     out = []
-    for name in controllers:
-        if linear is not None and name in linear:
-            linear_run, loads = _summary(linear[name], TYRE_LINEAR)
-        else:
-            linear_run, loads = _tyre_run(scenario, name, TYRE_LINEAR)
-        unilateral, _ = _tyre_run(scenario, name, TYRE_UNILATERAL)
-        out.append(TyreComparison(scenario.name, name, loads, linear_run, unilateral))
+    with task(f"{scenario.name} under the unilateral tyre", len(controllers),
+              "controllers") as runs:  # fmt: skip
+        for name in controllers:
+            if linear is not None and name in linear:
+                linear_run, loads = _summary(linear[name], TYRE_LINEAR)
+            else:
+                linear_run, loads = _tyre_run(scenario, name, TYRE_LINEAR)
+            unilateral, _ = _tyre_run(scenario, name, TYRE_UNILATERAL)
+            out.append(TyreComparison(scenario.name, name, loads, linear_run, unilateral))
+            runs.advance(detail=name)
     return tuple(out)
 
 
