@@ -158,7 +158,9 @@ class Reporter:
                 from tqdm import tqdm  # 0.05 s of import: only when a bar is drawn
 
                 first = not any(t.bar is not None for t in self._tasks)
-                new.bar = tqdm(total=total, desc=what, unit=unit or "it", file=self.stream,
+                whole = total is not None and float(total).is_integer()
+                new.bar = tqdm(total=int(total) if whole else total, desc=what,
+                               unit=unit or "it", file=self.stream,
                                leave=first, dynamic_ncols=True)  # fmt: skip
             else:
                 self._write(new.status())
