@@ -27,7 +27,7 @@ from pathlib import Path
 from qcar_mj import progress
 from qcar_mj.controllers.catalog import CONTROLLER_NAMES, LISTINGS
 from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError
-from qcar_mj.inputs.files import shown
+from qcar_mj.inputs.files import read_toml, shown
 from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
 
 # Start-up (issue 17): this module imports only the standard library and qcar_mj's light
@@ -253,12 +253,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_decay(args: argparse.Namespace) -> int:
     """``qcar-mj decay``: run a free-decay scenario, identify its modes, and pair them
     with the analytic linear model's eigenvalues."""
+    _precheck_scenario(args.scenario)  # an error of use found before the heavy imports
     from qcar_mj.analysis.free_decay import (
         analytic_eigenvalues,
         compare_with_eigenvalues,
         identify_free_decay,
     )
-    _precheck_scenario(args.scenario)
     from qcar_mj.experiment import run_scenario
 
     scenario = _load_scenario(args.scenario)
@@ -489,12 +489,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """``qcar-mj sweep``: plan (every combination resolved and checked), then run."""
-    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep  # as in reproduce
-
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1, got {args.workers}")
     if args.batch_size is not None and args.batch_size < 1:
         raise InputError(f"--batch-size must be >= 1, got {args.batch_size}")
+    if str(args.sweep).endswith(".toml"):  # its TOML read before the studies' 2-3 s of import
+        read_toml(Path(args.sweep), "sweep file")
+    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep  # as in reproduce
     spec = load_sweep(args.sweep)
     out_dir = _creatable_folder(args.out or f"qcar_mj_sweep_{spec.name}", "--out")
     plan = plan_sweep(spec)

@@ -60,3 +60,12 @@ def test_a_bad_scenario_is_rejected_before_the_heavy_imports(tmp_path, text):
 def test_the_guard_sees_a_heavy_import():
     """The check has teeth: a module that pulls numba in is caught."""
     assert "numba" in _heavy(_loaded_after("import qcar_mj.cli, qcar_mj.controllers.laws"))
+
+
+@pytest.mark.parametrize("command", ["sweep", "decay"])
+def test_a_file_that_is_not_toml_is_rejected_before_the_heavy_imports(tmp_path, command):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("bogus = = 1\n", encoding="utf-8")
+    code = (f"import qcar_mj.cli\nstatus = qcar_mj.cli.main([{command!r}, {str(bad)!r}])\n"
+            "assert status == 2")  # fmt: skip
+    assert _heavy(_loaded_after(code)) == []
