@@ -12,7 +12,9 @@ controller in Python is measured side by side. ``--profile`` prints a cProfile s
 of one run (paper-2, SMC) both ways. The machine has 2 cores and is shared: figures vary
 by 10-20 % from run to run.
 
-    python scripts/bench_simulate.py [--repeats 5] [--profile]
+``--cases A,B`` runs only the cases whose label contains A or B (e.g. ``ISO,CSV``).
+
+    python scripts/bench_simulate.py [--repeats 5] [--profile] [--cases TEXT]
 """
 
 from __future__ import annotations
@@ -25,10 +27,12 @@ import statistics
 import time
 
 import mujoco
+import numpy as np
 
 from qcar_mj.controllers.registry import make_controller
 from qcar_mj.inputs.delay import NoDelay, SinusoidalDelay
 from qcar_mj.inputs.iso8608 import IsoRoad
+from qcar_mj.inputs.measured import MeasuredRoad
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad
 from qcar_mj.inputs.tracks import Tracks
 from qcar_mj.sim.settings import SimSettings
@@ -39,6 +43,19 @@ DURATION_S = 10.0
 FIGURE6_DELAY = SinusoidalDelay(mean_s=0.015, amplitude_s=0.010, frequency_hz=0.5)
 ONE_SIDED = Tracks(BumpRoad(), FlatRoad())
 BARE_STEPS = 10_000
+#: The measured-road case's table: our choice, 4001 points every 5 cm over 200 m (the
+#: distance driven in 10 s at 20 m/s), the heights of the ISO 8608 C road of the ISO case
+#: at those distances, driven at 20 m/s (a clamped cubic spline, 4000 pieces).
+CSV_SPEED_M_PER_S = 20.0
+CSV_POINTS = 4001
+CSV_SPACING_M = 0.05
+
+
+def measured_road() -> MeasuredRoad:
+    """The CSV-road case's profile (`CSV_POINTS` points of an ISO C road, see above)."""
+    x = CSV_SPACING_M * np.arange(CSV_POINTS)
+    heights, _ = IsoRoad("C", 1.0, seed=1).profile(x)  # at 1 m/s, t = x
+    return MeasuredRoad(x, heights, CSV_SPEED_M_PER_S)
 
 
 def bare_step_us(model_name: str) -> float:
@@ -89,6 +106,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--profile", action="store_true")
+    parser.add_argument("--cases", default="",
+                        help="only the cases whose label contains one of these (A,B)")
     args = parser.parse_args()
     settings = SimSettings(duration_s=DURATION_S, control_rate_hz=1000.0, timestep_s=1e-3)
     unsplit = SimSettings(duration_s=DURATION_S, control_rate_hz=1000.0, timestep_s=1e-3,
@@ -104,6 +123,8 @@ def main() -> None:
          settings),
         ("quarter car, lqr, ISO 8608 C, h(t)", "quarter_car", "lqr", IsoRoad("C", 20.0, seed=1),
          FIGURE6_DELAY, settings),
+        ("quarter car, lqr, measured (CSV) road, h(t)", "quarter_car", "lqr", measured_road(),
+         FIGURE6_DELAY, settings),
         ("half car, smc, bump", "half_car", "smc", BumpRoad(), NoDelay(), settings),
         ("full car, passive, one-sided bump", "full_car", "passive", ONE_SIDED, NoDelay(),
          settings),
@@ -111,6 +132,8 @@ def main() -> None:
         ("full car, smc, one-sided bump, h(t) of Fig. 6", "full_car", "smc", ONE_SIDED,
          FIGURE6_DELAY, settings),
     ]  # fmt: skip
+    wanted = args.cases.split(",")
+    cases = [case for case in cases if any(part in case[0] for part in wanted)]
     bare = {m: statistics.median(bare_step_us(m) for _ in range(args.repeats))
             for m in ("quarter_car", "half_car", "full_car")}  # fmt: skip
     print(f"{DURATION_S:g} s simulated, 1 kHz control, RK4 1 ms; median of {args.repeats}. Bare "

@@ -1,13 +1,33 @@
 """ISO 8608 random roads by harmonic superposition, the standard's displacement PSD, and
 the road's FFT table.
 
-`IsoRoad` evaluates the exact sum of its sinusoids in numpy (``__call__``, ``profile``).
-A single run uses that sum: the compiled paths call it as a road written in Python
-(`qcar_mj.inputs.python_functions`), because numpy's order of addition (BLAS) cannot be
-repeated bit for bit in compiled code. The batch engine evaluates instead the road's
-table (`iso_table`: the sum on a 5 mm distance grid by an inverse FFT, exact to rounding,
-with its exact slope, and cubic Hermite interpolation between the nodes: below 1e-9 m
-from the sum on the default band), a compiled row of `qcar_mj.inputs.road_kernel`.
+`IsoRoad` evaluates the exact sum of its sinusoids in numpy (``__call__``, ``profile``):
+that sum is the road's definition and the reference the table is checked against. Every
+run, single or batch, evaluates instead the road's table (`iso_table`: the sum on a fine
+distance grid by an inverse FFT, exact to rounding, with its exact slope, and cubic
+Hermite interpolation between the nodes), a compiled row of
+`qcar_mj.inputs.road_kernel` (``KIND_ISO_TABLE``) read by the same `evaluate` in the
+MuJoCo callbacks, the single-run driver and the batch engine.
+
+The table's error bound. On a node interval of width h the cubic Hermite interpolant p
+of z (values and slopes exact at both nodes) has
+
+    |z - p| <= h⁴ / 384 · max|z⁗|,    |z' - p'| <= h³ / 24 · max|z⁗|.
+
+The first is the Hermite remainder z⁗(ξ)/4! (x - a)²(x - b)² at its largest, s = 1/2.
+The second: e = z - p vanishes at a and b, so (Rolle) e' vanishes at a, b and some c
+between them; e' is then the remainder of interpolating e' at three points,
+e⁗(η)/3! (x - a)(x - c)(x - b) with e⁗ = z⁗, and |(x - a)(x - c)(x - b)| <= h · h²/4.
+(Birkhoff and Priver, J. Math. Phys. 46, 1967, give the optimal constant √3/216 for the
+slope; we use the cruder one we derived.) For the sum of sinusoids
+z(x) = Σ A_i cos(2π n_i x + φ_i), |z⁗| <= M4 = Σ A_i (2π n_i)⁴ (`iso_fourth_derivative_bound`).
+The grid spacing is chosen from the first bound for `ISO_TABLE_TOLERANCE_M`
+(`iso_table_spacing_m`), so the interpolation error is below that everywhere in the
+table's span; rounding (the FFT, the carrier, the interpolation's arithmetic: about
+1e-14 m, measured in the tests) uses the rest of the 1e-10 m budget. In time, at speed V,
+ż_r is V p'(V t), the exact derivative of the interpolated height, within
+V h³ / 24 · M4 of the sum's; a fade-in W(t) multiplies both (|W| <= 1, |W'| <= 1.875 / T_f).
+Outside the table's span `evaluate` returns NaN (never an extrapolation).
 """
 
 from __future__ import annotations
@@ -30,11 +50,17 @@ __all__ = [
     "ISO8608_CLASS_G_D_N0_M3",
     "ISO8608_N0_CYCLES_PER_M",
     "ISO8608_WAVINESS",
+    "ISO_TABLE_MARGIN_NODES",
+    "ISO_TABLE_MAX_NODES",
     "ISO_TABLE_MAX_SPACING_M",
+    "ISO_TABLE_TOLERANCE_M",
     "IsoRoad",
     "iso8608_band_rms_m",
     "iso8608_displacement_psd_m3",
+    "iso_fourth_derivative_bound",
     "iso_table",
+    "iso_table_error_bound",
+    "iso_table_spacing_m",
 ]
 
 #: ISO 8608 reference spatial frequency n0 (cycles/m).
@@ -272,25 +298,62 @@ class IsoRoad(Road):
             z, zd = w * z, dw_ds / self.fade_in_s * z + w * zd
         return z.reshape(t.shape), zd.reshape(t.shape)
 
-    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow | None:
-        """None for the exact sum (numpy: evaluated in Python, `iso_table` module note);
-        the FFT table of `iso_table` over the distance driven in ``time_range_s`` (s)
-        otherwise."""
-        if exact:
-            return None
+    def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow | None:
+        """The FFT table of `iso_table` over the distance driven in ``time_range_s`` (s)
+        (module docstring: within `ISO_TABLE_TOLERANCE_M` of the sum); None (the exact
+        sum, evaluated in Python) for a road whose table would exceed `ISO_TABLE_MAX_NODES`
+        nodes (a band far above the default's or a very long run)."""
         t_lo, t_hi = time_range_s
         v = self.speed_m_per_s
-        x0, dx, nodes = iso_table(self, min(0.0, v * t_lo), max(0.0, v * t_hi))
-        return RoadRow(KIND_ISO_TABLE, (v, self.fade_in_s, x0, dx), nodes, nodes.shape[1])
+        x_lo, x_hi = min(0.0, v * t_lo), max(0.0, v * t_hi)
+        size, dx = _iso_grid(self)
+        if size > ISO_TABLE_MAX_NODES or (x_hi - x_lo) / dx > ISO_TABLE_MAX_NODES:
+            return None
+        first, dx, nodes = iso_table(self, x_lo, x_hi)
+        return RoadRow(KIND_ISO_TABLE, (v, self.fade_in_s, float(first), dx), nodes,
+                       nodes.shape[1])  # fmt: skip
 
 
 # ------------------------------------------------------------------ the FFT table
 
-#: The ISO table's largest node spacing (m): our choice, a 5 mm grid; with cubic Hermite
-#: interpolation the error stays below 1e-9 m on the default band (tests measure it).
+#: The ISO table's largest node spacing (m): our choice, a 5 mm grid (the spacing of a
+#: road whose error bound allows a coarser one).
 ISO_TABLE_MAX_SPACING_M = 0.005
+#: The interpolation error (m) the ISO table's spacing is chosen for (module docstring):
+#: our choice, half of the 1e-10 m the table must keep to, the rest left to rounding.
+ISO_TABLE_TOLERANCE_M = 5e-11
 #: Extra nodes kept beyond each end of the distance range an ISO table must cover.
 ISO_TABLE_MARGIN_NODES = 4
+#: The most nodes of an ISO table's FFT or span (2²³: 128 MiB of complex FFT, 128 MiB of
+#: nodes): our choice; a road beyond it is evaluated by its exact sum in Python.
+ISO_TABLE_MAX_NODES = 1 << 23
+
+
+def iso_fourth_derivative_bound(road: IsoRoad) -> float:
+    """M4 = Σ A_i (2π n_i)⁴ (m / m⁴): a bound of |d⁴z/dx⁴| of the road's sum everywhere."""
+    n = road.spatial_frequencies_cycles_per_m
+    return float(np.sum(road.amplitudes_m * (2.0 * math.pi * n) ** 4))
+
+
+def iso_table_error_bound(road: IsoRoad, spacing_m: float) -> tuple[float, float]:
+    """Bounds of the ISO table's interpolation error at node spacing ``spacing_m`` (m).
+
+    Returns
+    -------
+    tuple[float, float]
+        (height bound in m, slope bound dz/dx in m/m): h⁴/384 · M4 and h³/24 · M4
+        (module docstring). Multiply the second by the speed for ż_r (m/s). Rounding
+        is not included.
+    """
+    m4 = iso_fourth_derivative_bound(road)
+    return spacing_m**4 / 384.0 * m4, spacing_m**3 / 24.0 * m4
+
+
+def iso_table_spacing_m(road: IsoRoad) -> float:
+    """The largest node spacing (m) whose height bound is `ISO_TABLE_TOLERANCE_M`, at
+    most `ISO_TABLE_MAX_SPACING_M` (the table uses the next finer grid of its FFT)."""
+    m4 = iso_fourth_derivative_bound(road)
+    return min(ISO_TABLE_MAX_SPACING_M, (384.0 * ISO_TABLE_TOLERANCE_M / m4) ** 0.25)
 
 
 def _iso_coefficients(road: IsoRoad) -> tuple[np.ndarray, float, float]:
@@ -300,27 +363,37 @@ def _iso_coefficients(road: IsoRoad) -> tuple[np.ndarray, float, float]:
     return road.amplitudes_m * np.exp(1j * road.phases_rad), dn, float(n[0])
 
 
-def iso_table(road: IsoRoad, x_min_m: float, x_max_m: float) -> tuple[float, float, np.ndarray]:
+def _iso_grid(road: IsoRoad) -> tuple[int, float]:
+    """(M, P / M): the FFT size, a power of two, at least the number of components and
+    fine enough for `iso_table_spacing_m`; and the node spacing (m)."""
+    dn = (road.n_max_cycles_per_m - road.n_min_cycles_per_m) / road.n_components
+    period_m = 1.0 / dn
+    spacing = iso_table_spacing_m(road)
+    size = 1
+    while size < road.n_components or period_m / size > spacing:
+        size *= 2
+    return size, period_m / size
+
+
+def iso_table(road: IsoRoad, x_min_m: float, x_max_m: float) -> tuple[int, float, np.ndarray]:
     """Heights and slopes of an ISO 8608 road on a uniform distance grid covering a range.
 
     With n_j = n_0 + j Δn, z(x) = Re[e^{i 2π n_0 x} S(x)], S(x) = Σ c_j e^{i 2π j Δn x}
-    periodic in x with period P = 1/Δn. On the grid x_m = m P / M (M a power of two, at
-    least the number of components and fine enough for `ISO_TABLE_MAX_SPACING_M`),
+    periodic in x with period P = 1/Δn. On the grid x_m = m P / M (`_iso_grid`),
     S(x_m) = M ifft(c)_m and S'(x_m) = M ifft(i 2π j Δn c_j)_m exactly (to rounding), and
-    z, dz/dx follow at every node m of the range (S taken at m mod M).
+    z, dz/dx follow at every node m of the range (S taken at m mod M). A node's values
+    depend on m only, not on the range asked for, so two tables of one road agree bit for
+    bit where they overlap.
 
     Returns
     -------
-    tuple[float, float, np.ndarray]
-        (x0_m, dx_m, nodes): the first node's distance (m), the spacing (m) and an array
-        (2, n) of heights z (m) and slopes dz/dx (m/m) at the nodes.
+    tuple[int, float, np.ndarray]
+        (first, dx_m, nodes): the first node's index m (its distance is first · dx_m), the
+        spacing (m) and an array (2, n) of heights z (m) and slopes dz/dx (m/m) at nodes
+        first … first + n - 1.
     """
     c, dn, n0 = _iso_coefficients(road)
-    period_m = 1.0 / dn
-    size = 1
-    while size < road.n_components or period_m / size > ISO_TABLE_MAX_SPACING_M:
-        size *= 2
-    dx = period_m / size
+    size, dx = _iso_grid(road)
     padded = np.zeros(size, dtype=complex)
     padded[: c.size] = c
     s = np.fft.ifft(padded) * size
@@ -331,11 +404,10 @@ def iso_table(road: IsoRoad, x_min_m: float, x_max_m: float) -> tuple[float, flo
     first = math.floor(x_min_m / dx) - ISO_TABLE_MARGIN_NODES
     last = math.ceil(x_max_m / dx) + ISO_TABLE_MARGIN_NODES
     m = np.arange(first, last + 1)
-    x = m * dx
     # e^{i 2π n0 x} with the phase reduced exactly in cycles before the 2π.
     cycles = np.mod(n0 * dx * m.astype(float), 1.0)
     carrier = np.exp(2j * math.pi * cycles)
     index = np.mod(m, size)
     height = (carrier * s[index]).real
     slope = (carrier * (2j * math.pi * n0 * s[index] + s_slope[index])).real
-    return float(x[0]), dx, np.vstack([height, slope])
+    return first, dx, np.vstack([height, slope])

@@ -179,7 +179,7 @@ class MeasuredRoad(Road):
             self._knots_m[-1] / self.speed_m_per_s,
         )
 
-    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+    def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:
         knots = np.asarray(self._knots_m, dtype=float)
         data = np.concatenate([knots, self._coeff_array.reshape(-1)])
         first, last = self._end_heights_m

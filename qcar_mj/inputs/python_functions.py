@@ -3,14 +3,15 @@
 Every law of qcar_mj is compiled once (numba) and called by the MuJoCo callbacks, the
 single-run driver and the batch engine alike. Three things a user writes in Python
 cannot be compiled: a road of their own (a `qcar_mj.inputs.roads.Road` subclass with its
-own ``__call__``; the ISO 8608 road's exact sum of sinusoids is one too, as it is numpy
-code), a delay profile of their own (`qcar_mj.inputs.delay.CallableDelay` or a
-`DelayProfile` subclass) and a controller of their own (or one whose law is Python, such
-as ``hinf-delay``). Such a function is wrapped here in a C function pointer (ctypes) and
-its address stored in the road, delay or law table; the compiled code calls it through
-`call_python` where it would evaluate a compiled row. Nothing else changes: the same
-compiled driver, stepper, queue and force laws run around it, so a Python road gives the
-numbers it would give if it were compiled with the same arithmetic.
+own ``__call__``; an ISO 8608 road too large for its table, `qcar_mj.inputs.iso8608`, is
+evaluated by its exact sum this way), a delay profile of their own
+(`qcar_mj.inputs.delay.CallableDelay` or a `DelayProfile` subclass) and a controller of
+their own (or one whose law is Python, such as ``hinf-delay``). Such a function is
+wrapped here in a C function pointer (ctypes) and its address stored in the road, delay
+or law table; the compiled code calls it through `call_python` where it would evaluate a
+compiled row. Nothing else changes: the same compiled driver, stepper, queue and force
+laws run around it, so a Python road gives the numbers it would give if it were compiled
+with the same arithmetic.
 
 Reasons and costs. A ctypes call costs about a microsecond plus the function's own
 Python; the compiled code holds the GIL while it runs such a run (the batch engine, which

@@ -17,8 +17,9 @@ kind               parameters (floats[1:])                                     h
 ``KIND_CSV``       V (m/s), first height (m), last height (m)                  knots, then the
                                                                                spline's c3, c2,
                                                                                c1, c0 per piece
-``KIND_ISO_TABLE`` V (m/s), fade-in (s), first node x0 (m), spacing (m)        heights, then
+``KIND_ISO_TABLE`` V (m/s), fade-in (s), first node's index m0, spacing Δx (m) heights, then
                                                                                slopes at nodes
+                                                                               m0 … m0 + n - 1
 ``KIND_PYTHON``    — (ints[3]: the address of a `PythonFunction`)              —
 =================  ==========================================================  ========
 
@@ -26,6 +27,11 @@ The arithmetic of each kind is the road's definition (the formulas in the road c
 docstrings); ``KIND_PYTHON`` calls a road written in Python through its C function
 pointer (`qcar_mj.inputs.python_functions`, the one documented way Python enters the
 compiled paths).
+
+An ISO table's node m lies at distance m Δx and the interval of a distance x is found
+from x / Δx alone (not from the table's first node), so two tables of one road covering
+different spans give the same values bit for bit where both are defined; outside its
+span a table gives NaN (`qcar_mj.inputs.iso8608` for the error bound).
 """
 
 from __future__ import annotations
@@ -59,6 +65,7 @@ __all__ = [
     "evaluate_all",
     "evaluate_times",
     "road_rows",
+    "run_span_s",
     "smootherstep",
     "smootherstep_times",
 ]
@@ -110,7 +117,7 @@ class RoadRow:
 class TabulatedRoad(Protocol):
     """What `road_rows` asks of a road: its row (`qcar_mj.inputs.roads.Road.table_row`)."""
 
-    def table_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow: ...
+    def table_row(self, time_range_s: tuple[float, float]) -> RoadRow: ...
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -148,7 +155,6 @@ def road_rows(
     roads: Sequence[TabulatedRoad],
     time_range_s: tuple[float, float] = (0.0, 0.0),
     *,
-    exact: bool = True,
     errors: PythonErrors | None = None,
 ) -> Roads:
     """The rows of ``roads`` (one per road, in order; module docstring).
@@ -159,10 +165,7 @@ def road_rows(
         the roads, e.g. the distinct roads under a vehicle's corners.
     time_range_s
         (first, last) time (s) at which any road is evaluated: a table of an
-        ISO 8608 road covers the distance driven in it.
-    exact
-        True evaluates an ISO 8608 road by its exact sum (a Python row); False by
-        its FFT table (`qcar_mj.inputs.iso8608.iso_table`), as the batch engine does.
+        ISO 8608 road covers the distance driven in it (`run_span_s`).
     errors
         where exceptions of Python roads are recorded (a new one by default).
     """
@@ -173,7 +176,7 @@ def road_rows(
     size = 0
     functions = []
     for i, road in enumerate(roads):
-        row = road.table_row(time_range_s, exact)
+        row = road.table_row(time_range_s)
         ints[i, 0] = row.kind
         floats[i, 0] = row.lag_s
         floats[i, 1 : 1 + len(row.params)] = row.params
@@ -189,6 +192,12 @@ def road_rows(
     data = np.concatenate(heap) if heap else np.zeros(1)
     table = RoadTable(ints, floats, np.ascontiguousarray(data))
     return Roads(table, tuple(functions), errors)
+
+
+def run_span_s(duration_s: float, control_period_s: float) -> tuple[float, float]:
+    """The times (s) a run's roads are tabulated for: [-T_c, duration + T_c], one control
+    period T_c (s) beyond each end of the run (single runs and batches alike)."""
+    return -control_period_s, duration_s + control_period_s
 
 
 @numba.njit(cache=True, inline="always")
@@ -254,16 +263,15 @@ def evaluate(t_s: float, r: int, table: RoadTable) -> tuple[float, float]:
         dz_dx = (3.0 * c3 * dx + 2.0 * c2) * dx + c1
         return z, speed * dz_dx
     # KIND_ISO_TABLE: cubic Hermite interpolation of heights and slopes at the nodes
-    speed, fade, x0, spacing = p[1], p[2], p[3], p[4]
+    speed, fade, first, spacing = p[1], p[2], p[3], p[4]
     if fade > 0.0 and t <= 0.0:
         return 0.0, 0.0
-    u = (speed * t - x0) / spacing
-    i = math.floor(u)
-    if i < 0:
-        i = 0
-    elif i > count - 2:
-        i = count - 2
-    s = u - i
+    g = speed * t / spacing
+    k = math.floor(g)
+    s = g - k
+    i = int(k - first)
+    if i < 0 or i > count - 2:
+        return math.nan, math.nan
     z0, z1 = heap[offset + i], heap[offset + i + 1]
     m0, m1 = heap[offset + count + i] * spacing, heap[offset + count + i + 1] * spacing
     s2 = s * s

@@ -6,11 +6,13 @@ Every road is a frozen dataclass derived from :class:`Road` and offers
     the value at one time (Python floats in, Python floats out);
 ``road.profile(t_s) -> (z_r_m, z_r_dot_m_per_s)``
     the same over an array of times (outputs have the shape of ``t_s``);
-``road.table_row(time_range_s, exact)``
+``road.table_row(time_range_s)``
     the road as a row of the compiled road table (`qcar_mj.inputs.road_kernel`), which
     every simulation path evaluates (the callbacks at every Runge–Kutta stage, the
     drivers, the batch engine). ``road(t)`` and ``road.profile(t)`` evaluate that same
-    row, so there is one implementation of each road's formula;
+    row, so there is one implementation of each road's formula (except the ISO 8608
+    road's: its ``road(t)`` is the exact sum of sinusoids, its row a table within 1e-10 m
+    of it over ``time_range_s``, `qcar_mj.inputs.iso8608`);
 ``road.breakpoints_s``
     the times (s) at which the piecewise definition of the road changes, so that z_r or
     one of its low derivatives is not smooth there (bump start and end, table ends, ...);
@@ -114,24 +116,23 @@ class Road(abc.ABC):
 
     type_name: ClassVar[str]
 
-    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow | None:
+    def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow | None:
         """The road as a compiled row (`qcar_mj.inputs.road_kernel`), or None for a road
-        written in Python. ``time_range_s`` (s) bounds the times a table must cover;
-        ``exact`` asks for the exact form where a tabulated one exists."""
+        written in Python. ``time_range_s`` (s) bounds the times a table (an ISO 8608
+        road's) must cover."""
         return None
 
-    def table_row(self, time_range_s: tuple[float, float] = (0.0, 0.0),
-                  exact: bool = True) -> RoadRow:  # fmt: skip
+    def table_row(self, time_range_s: tuple[float, float] = (0.0, 0.0)) -> RoadRow:
         """The road's row of a compiled road table: its compiled row, or a Python row
         that calls ``__call__``."""
-        row = self.compiled_row(time_range_s, exact)
+        row = self.compiled_row(time_range_s)
         return row if row is not None else RoadRow(KIND_PYTHON, python=self.__call__)
 
     def _own_table(self) -> RoadTable:
         """This road alone as a compiled table (made once, kept with the road)."""
         table = self.__dict__.get("_road_table")
         if table is None:
-            if self.compiled_row((0.0, 0.0), True) is None:
+            if self.compiled_row((0.0, 0.0)) is None:
                 raise NotImplementedError(
                     f"{type(self).__name__}: a road written in Python defines __call__"
                 )
@@ -148,7 +149,7 @@ class Road(abc.ABC):
         t = as_times(t_s)
         flat = np.ascontiguousarray(t.reshape(-1))
         z, zd = np.empty_like(flat), np.empty_like(flat)
-        if self.compiled_row((0.0, 0.0), True) is None:  # a Python road: its own calls
+        if self.compiled_row((0.0, 0.0)) is None:  # a Python road: its own calls
             for i, ti in enumerate(flat.tolist()):
                 z[i], zd[i] = self(ti)
         else:
@@ -182,7 +183,7 @@ class FlatRoad(Road):
 
     type_name: ClassVar[str] = "flat"
 
-    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+    def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:
         return RoadRow(KIND_FLAT)
 
 @dataclasses.dataclass(frozen=True)
@@ -229,7 +230,7 @@ class BumpRoad(Road):
     def breakpoints_s(self) -> tuple[float, ...]:
         return (self.start_s, self._end_s)
 
-    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+    def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:
         return RoadRow(KIND_BUMP, (self.start_s, self._end_s, self._omega_rad_per_s,
                                    0.5 * self.height_m))  # fmt: skip
 
@@ -260,7 +261,7 @@ class SineRoad(Road):
         set_derived(self, "phase_rad", finite(owner, "phase_rad", self.phase_rad))
         set_derived(self, "_omega_rad_per_s", TWO_PI * self.frequency_hz)
 
-    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+    def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:
         return RoadRow(KIND_SINE, (self.amplitude_m, self._omega_rad_per_s, self.phase_rad,
                                    self.amplitude_m * self._omega_rad_per_s))  # fmt: skip
 
@@ -302,5 +303,5 @@ class SmoothStepRoad(Road):
             return (self.start_s,)
         return (self.start_s, self._end_s)
 
-    def compiled_row(self, time_range_s: tuple[float, float], exact: bool) -> RoadRow:
+    def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:
         return RoadRow(KIND_STEP, (self.height_m, self.start_s, self._end_s, self.rise_time_s))

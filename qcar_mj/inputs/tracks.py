@@ -61,14 +61,13 @@ class ShiftedRoad(Road):
         if not (isinstance(self.lag_s, int | float) and math.isfinite(self.lag_s)):
             raise InputError(f"ShiftedRoad: lag_s must be a finite number, got {self.lag_s!r}")
 
-    def table_row(self, time_range_s: tuple[float, float] = (0.0, 0.0),
-                  exact: bool = True) -> RoadRow:  # fmt: skip
+    def table_row(self, time_range_s: tuple[float, float] = (0.0, 0.0)) -> RoadRow:
         """The base road's row with the lag (s); a road shifted twice is a Python row (its
         lags subtracted one after the other, as ``__call__`` does)."""
         if isinstance(self.road, ShiftedRoad):
             return RoadRow(KIND_PYTHON, python=self.__call__)
         t_lo, t_hi = time_range_s
-        row = self.road.table_row((t_lo - self.lag_s, t_hi - self.lag_s), exact)
+        row = self.road.table_row((t_lo - self.lag_s, t_hi - self.lag_s))
         return dataclasses.replace(row, lag_s=self.lag_s)
 
     def __call__(self, t_s: float) -> tuple[float, float]:

@@ -101,7 +101,7 @@ from qcar_mj.inputs.delay_ring import (
     ring_push,
     start_index,
 )
-from qcar_mj.inputs.road_kernel import KIND_PYTHON, RoadTable, evaluate_all, road_rows
+from qcar_mj.inputs.road_kernel import KIND_PYTHON, RoadTable, evaluate_all, road_rows, run_span_s
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads
 from qcar_mj.sim.periods import first_beyond, measure
@@ -499,7 +499,7 @@ def check_batchable(controller: Controller, roads: Sequence[Road],
         raise InputError(f"controller '{controller.name}' cannot run in a batch: it has no "
                          f"compiled law ({why}); run it alone with qcar-mj run")  # fmt: skip
     for road in roads:
-        if road.table_row((0.0, 0.0), False).kind == KIND_PYTHON:
+        if road.table_row((0.0, 0.0)).kind == KIND_PYTHON:
             name = getattr(road, "type_name", type(road).__name__)
             raise InputError(f"road type '{name}' is written in Python: the batch engine "
                              "evaluates compiled roads only (flat, bump, sine, step, csv, "
@@ -665,8 +665,10 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
         raise InputError("a batch's runs must share the controller")
 
     end_s = settings.duration_s
-    lag_max = max((getattr(road, "lag_s", 0.0) for road in roads), default=0.0)
-    road_table = road_rows(roads, (-lag_max - period, end_s + period), exact=False).table
+    road_table = road_rows(roads, run_span_s(end_s, period)).table
+    if np.any(road_table.ints[:, 0] == KIND_PYTHON):  # an ISO table too large to build
+        raise InputError("an ISO 8608 road's table would exceed its size limit "
+                         "(qcar_mj.inputs.iso8608.ISO_TABLE_MAX_NODES): run it alone")
     tables = plant.plant_tables(corner_handles, bar_handles, n_rep)
     delays = delay_rows(profiles).table
 

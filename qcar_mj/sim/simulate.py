@@ -45,7 +45,7 @@ from qcar_mj.inputs.delay_queue import (
     new_queue_state,
 )
 from qcar_mj.inputs.python_functions import PYTHON_CONTROLLER, PythonErrors
-from qcar_mj.inputs.road_kernel import road_rows
+from qcar_mj.inputs.road_kernel import road_rows, run_span_s
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads, unique_roads
 from qcar_mj.sim import periods as loop
@@ -190,7 +190,7 @@ def simulate(
     errors = PythonErrors()  # what Python roads, delays or a Python controller raise
 
     distinct, road_index = unique_roads(roads.roads)
-    road_table = road_rows(distinct, (0.0, settings.duration_s), errors=errors)
+    road_table = road_rows(distinct, run_span_s(settings.duration_s, period), errors=errors)
     law = law_of(controller, n_corners, n_dofs)
     estimates = (law.estimates if law is not None and law.estimates else None) or delays
     delay_table = delay_rows([*delays, *estimates], errors)
