@@ -12,9 +12,9 @@ controller in Python is measured side by side. ``--profile`` prints a cProfile s
 of one run (paper-2, SMC) both ways. The machine has 2 cores and is shared: figures vary
 by 10-20 % from run to run.
 
-``--cases A,B`` runs only the cases whose label contains A or B (e.g. ``ISO,CSV``).
+``--cases TEXT`` (repeatable) runs only the cases whose label contains one of the texts.
 
-    python scripts/bench_simulate.py [--repeats 5] [--profile] [--cases TEXT]
+    python scripts/bench_simulate.py [--repeats 5] [--profile] [--cases TEXT ...]
 """
 
 from __future__ import annotations
@@ -106,8 +106,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--profile", action="store_true")
-    parser.add_argument("--cases", default="",
-                        help="only the cases whose label contains one of these (A,B)")
+    parser.add_argument("--cases", action="append", default=None,
+                        help="only the cases whose label contains this (repeatable)")
     args = parser.parse_args()
     settings = SimSettings(duration_s=DURATION_S, control_rate_hz=1000.0, timestep_s=1e-3)
     unsplit = SimSettings(duration_s=DURATION_S, control_rate_hz=1000.0, timestep_s=1e-3,
@@ -132,8 +132,8 @@ def main() -> None:
         ("full car, smc, one-sided bump, h(t) of Fig. 6", "full_car", "smc", ONE_SIDED,
          FIGURE6_DELAY, settings),
     ]  # fmt: skip
-    wanted = args.cases.split(",")
-    cases = [case for case in cases if any(part in case[0] for part in wanted)]
+    if args.cases:
+        cases = [case for case in cases if any(part in case[0] for part in args.cases)]
     bare = {m: statistics.median(bare_step_us(m) for _ in range(args.repeats))
             for m in ("quarter_car", "half_car", "full_car")}  # fmt: skip
     print(f"{DURATION_S:g} s simulated, 1 kHz control, RK4 1 ms; median of {args.repeats}. Bare "
