@@ -363,15 +363,32 @@ def _iso_coefficients(road: IsoRoad) -> tuple[np.ndarray, float, float]:
     return road.amplitudes_m * np.exp(1j * road.phases_rad), dn, float(n[0])
 
 
+def _smooth_size(n: int) -> int:
+    """The smallest 2^a 3^b 5^c >= n (an FFT length numpy's pocketfft does fast)."""
+    best = 1 << max(0, (n - 1).bit_length())
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            size = p35
+            while size < n:
+                size *= 2
+            best = min(best, size)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
 def _iso_grid(road: IsoRoad) -> tuple[int, float]:
-    """(M, P / M): the FFT size, a power of two, at least the number of components and
-    fine enough for `iso_table_spacing_m`; and the node spacing (m)."""
+    """(M, P / M): the FFT size, the smallest 2^a 3^b 5^c at least the number of
+    components and fine enough for `iso_table_spacing_m` (our choice of FFT lengths); and
+    the node spacing (m)."""
     dn = (road.n_max_cycles_per_m - road.n_min_cycles_per_m) / road.n_components
     period_m = 1.0 / dn
     spacing = iso_table_spacing_m(road)
-    size = 1
-    while size < road.n_components or period_m / size > spacing:
-        size *= 2
+    size = _smooth_size(max(road.n_components, math.ceil(period_m / spacing)))
+    while period_m / size > spacing:  # ceil's rounding
+        size = _smooth_size(size + 1)
     return size, period_m / size
 
 
@@ -379,9 +396,10 @@ def iso_table(road: IsoRoad, x_min_m: float, x_max_m: float) -> tuple[int, float
     """Heights and slopes of an ISO 8608 road on a uniform distance grid covering a range.
 
     With n_j = n_0 + j Δn, z(x) = Re[e^{i 2π n_0 x} S(x)], S(x) = Σ c_j e^{i 2π j Δn x}
-    periodic in x with period P = 1/Δn. On the grid x_m = m P / M (`_iso_grid`),
-    S(x_m) = M ifft(c)_m and S'(x_m) = M ifft(i 2π j Δn c_j)_m exactly (to rounding), and
-    z, dz/dx follow at every node m of the range (S taken at m mod M). A node's values
+    periodic in x with period P = 1/Δn, and z'(x) = Re[e^{i 2π n_0 x} T(x)] with
+    T(x) = Σ i 2π n_j c_j e^{i 2π j Δn x}. On the grid x_m = m P / M (`_iso_grid`),
+    S(x_m) = M ifft(c)_m and T(x_m) = M ifft(i 2π n_j c_j)_m exactly (to rounding), and
+    z, dz/dx follow at every node m of the range (S, T taken at m mod M). A node's values
     depend on m only, not on the range asked for, so two tables of one road agree bit for
     bit where they overlap.
 
@@ -392,22 +410,22 @@ def iso_table(road: IsoRoad, x_min_m: float, x_max_m: float) -> tuple[int, float
         spacing (m) and an array (2, n) of heights z (m) and slopes dz/dx (m/m) at nodes
         first … first + n - 1.
     """
-    c, dn, n0 = _iso_coefficients(road)
+    c, _, n0 = _iso_coefficients(road)
     size, dx = _iso_grid(road)
     padded = np.zeros(size, dtype=complex)
     padded[: c.size] = c
     s = np.fft.ifft(padded) * size
-    j = np.arange(c.size)
-    padded_slope = np.zeros(size, dtype=complex)
-    padded_slope[: c.size] = 2j * math.pi * j * dn * c
-    s_slope = np.fft.ifft(padded_slope) * size
+    padded[: c.size] = 2j * math.pi * road.spatial_frequencies_cycles_per_m * c
+    t = np.fft.ifft(padded) * size
     first = math.floor(x_min_m / dx) - ISO_TABLE_MARGIN_NODES
     last = math.ceil(x_max_m / dx) + ISO_TABLE_MARGIN_NODES
     m = np.arange(first, last + 1)
     # e^{i 2π n0 x} with the phase reduced exactly in cycles before the 2π.
-    cycles = np.mod(n0 * dx * m.astype(float), 1.0)
-    carrier = np.exp(2j * math.pi * cycles)
+    angle = 2.0 * math.pi * np.mod(n0 * dx * m.astype(float), 1.0)
+    cos, sin = np.cos(angle), np.sin(angle)
     index = np.mod(m, size)
-    height = (carrier * s[index]).real
-    slope = (carrier * (2j * math.pi * n0 * s[index] + s_slope[index])).real
-    return first, dx, np.vstack([height, slope])
+    s, t = s[index], t[index]
+    nodes = np.empty((2, m.size))
+    nodes[0] = cos * s.real - sin * s.imag
+    nodes[1] = cos * t.real - sin * t.imag
+    return first, dx, nodes
