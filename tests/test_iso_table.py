@@ -37,6 +37,7 @@ from qcar_mj.sim.batch import BatchRun, run_batch
 from qcar_mj.sim.settings import SimSettings
 from qcar_mj.sim.simulate import simulate
 from qcar_mj.vehicle.model import load_vehicle
+from qcar_mj.vehicle.plant import Plant
 
 #: The error the ISO table must keep to (m), the issue's requirement.
 REQUIRED_M = 1e-10
@@ -222,3 +223,10 @@ def test_full_car_on_iso_tracks_uses_tables_for_every_corner(monkeypatch):
     (table,) = built
     assert not table.has_python
     assert set(table.table.ints[:, 0].tolist()) == {KIND_ISO_TABLE}
+
+
+def test_a_plant_outside_a_run_tabulates_an_iso_road_over_its_span():
+    road = ROADS["C, 72 km/h"]
+    plant = Plant.for_vehicle(load_vehicle("quarter_car"), road, span_s=(0.0, 2.0))
+    z, _ = _eval(plant.roads, np.array([1.5, 3.0]))
+    assert abs(z[0] - road(1.5)[0]) <= REQUIRED_M and np.isnan(z[1])

@@ -605,11 +605,13 @@ class Plant:
 
     @classmethod
     def for_vehicle(cls, vehicle, road=None, delay=None, disturbance: Disturbance | None = None,
-                    commands_N: Sequence[float] | None = None, capacity: int = 16) -> Plant:
+                    commands_N: Sequence[float] | None = None, capacity: int = 16,
+                    span_s: tuple[float, float] = (0.0, 0.0)) -> Plant:  # fmt: skip
         """A plant for ``vehicle`` alone, outside a run (e.g. to linearise the model or
         evaluate its forces): one road for every corner (flat by default), one delay
         profile for every corner (none by default), and, if given, one command per corner
-        (N) pushed into the queues at t = 0 (s)."""
+        (N) pushed into the queues at t = 0 (s). ``span_s`` (s) is where an ISO 8608
+        road's table is defined (NaN outside it; `qcar_mj.inputs.road_kernel.road_rows`)."""
         from qcar_mj.inputs.delay import NoDelay
         from qcar_mj.inputs.delay_kernel import delay_rows
         from qcar_mj.inputs.delay_queue import new_queue_state, queue_push
@@ -622,7 +624,7 @@ class Plant:
         if commands_N is not None:
             for q, u in enumerate(commands_N):
                 queue_push(queues, q, 0.0, float(u))
-        roads = road_rows([road if road is not None else FlatRoad()])
+        roads = road_rows([road if road is not None else FlatRoad()], span_s)
         plant = cls(vehicle, roads.table, [0] * n, delay_rows([delay] * n).table, queues,
                     disturbance if disturbance is not None else NoDisturbance())  # fmt: skip
         plant._keep = roads  # a road written in Python stays alive with the plant
