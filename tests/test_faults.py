@@ -126,8 +126,9 @@ def test_a_full_disk_under_the_report_keeps_the_tables(tmp_path, full_folder, mo
 
 
 def _reproduce_short(out: Path, monkeypatch) -> int:
-    """``qcar-mj reproduce`` of the paper's scenarios for 0.5 s with smc and hinf (the
-    study takes 30 s)."""
+    """``qcar-mj reproduce`` of the paper's scenarios for 0.5 s with smc and hinf and
+    no range sweeps, variants or tyre runs (what is tested is where the
+    outputs go, not the study: the whole study takes minutes)."""
     import dataclasses
 
     from qcar_mj.scenarios import PAPER_SCENARIOS
@@ -142,7 +143,8 @@ def _reproduce_short(out: Path, monkeypatch) -> int:
 
     monkeypatch.setattr(reproduce_module, "load_scenario", short)
     monkeypatch.setattr(reproduce_module, "reproduce", lambda **kw: real_reproduce(
-        PAPER_SCENARIOS, ("smc", "hinf"), uncertain=False, **kw))  # fmt: skip
+        PAPER_SCENARIOS, ("smc", "hinf"), uncertain=False, variants=False, tyres=False,
+        hinf_variants=("hinf",), **{**kw, "ranges_dir": None}))  # fmt: skip
     return main(["reproduce", "--out", str(out), "--json"])
 
 
