@@ -415,7 +415,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             print(f"  {scenario:<20} {controller:<24} {outcome.status[:50]}  ({elapsed:.1f} s)",
                   file=sys.stderr, flush=True)  # fmt: skip
             return
-        recording.mark_stability(f"{scenario}/{controller}", outcome.kept_stability)
         recording.record_metrics(f"{scenario}/{controller}", outcome.metrics.as_dict())
         streams.pop((scenario, controller)).close(verdict=outcome.verdict)
         print(f"  {scenario:<20} {controller:<8} {outcome.status[:70]}  "

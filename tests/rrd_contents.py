@@ -74,11 +74,24 @@ def series_names(columns, entity: str) -> list[str]:
     return columns[entity]["static"]["SeriesLines:names"]
 
 
-def status(columns, run_entity: str) -> list[tuple[str, str]]:
-    """(text, level) of each status entry of a run, in time order."""
+def status_entries(columns, run_entity: str) -> list[tuple[str, str]]:
+    """(text, level) of each status entry of a run, in time order, as stored: each text
+    begins with the run's name, "paper-2 / hinf: ..." (`status_run_names`)."""
     data = columns[f"{run_entity}/status"]
     return [(t[0], lv[0]) for t, lv in zip(data["TextLog:text"], data["TextLog:level"],
                                            strict=True)]  # fmt: skip
+
+
+def status_run_names(columns, run_entity: str) -> list[str]:
+    """The run name that begins each status entry of a run (the text before ": ")."""
+    return [text.split(": ", 1)[0] for text, _ in status_entries(columns, run_entity)]
+
+
+def status(columns, run_entity: str) -> list[tuple[str, str]]:
+    """(text after the run's name, level) of each status entry of a run, in time order."""
+    entries = status_entries(columns, run_entity)
+    assert all(": " in text for text, _ in entries), entries
+    return [(text.split(": ", 1)[1], level) for text, level in entries]
 
 
 def document(columns, entity: str) -> str:

@@ -29,9 +29,12 @@ from rrd_contents import (
     scalars,
     series_names,
     status,
+    status_entries,
+    status_run_names,
 )
 
 from qcar_mj.analysis.trajectory import Trajectory
+from qcar_mj.analysis.verdict import GROWING, KEPT_STABILITY, UNBOUNDED, Verdict
 from qcar_mj.controllers import PassiveController
 from qcar_mj.errors import InputError, ViewerError
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad
@@ -356,6 +359,12 @@ def test_unknown_runs_and_repeated_runs_are_named(trajectory):
 # -- several runs: the study layout -------------------------------------------------------
 
 
+def packed(rgb) -> int:
+    """An RGB colour as Rerun stores it (0xRRGGBBAA, opaque)."""
+    r, g, b = rgb
+    return (r << 24) | (g << 16) | (b << 8) | 0xFF
+
+
 def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
     # a run that grew: its body went 100 times as far (a stand-in for an unstable law)
     diverging = dataclasses.replace(passive, zs=100.0 * passive.zs, status="completed")
@@ -365,6 +374,10 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
                                   metrics={"rms_control": 1.0})  # fmt: skip
         rec.record_trajectory(diverging, "bump/hinf", label="hinf", group="bump")
         rec.mark_stability("bump/hinf", False)
+        # marked by its verdict, as reproduce does
+        lqr = rec.stream("bump/lqr", label="lqr", group="bump")
+        lqr.on_block(dataclasses.replace(passive, zs=-50.0 * passive.zs))
+        lqr.close(verdict=Verdict(UNBOUNDED, "travel 0.9 m > 0.5 m"))
         rec.record_trajectory(passive, "sine/passive", label="passive", group="sine")
         rec.record_document("tables", "# Tables")
     columns = read_columns(Path("study.rrd"))
@@ -377,6 +390,13 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
     assert series_names(columns, "/runs/bump/smc/suspension_deflection") == [
         "z_s − z_u smc (mm)"
     ]
+    # the runs that lost stability are named so wherever they are named
+    for c in ("hinf", "lqr"):
+        for s in lay.PAPER_FIGURE_SERIES:
+            (name,) = series_names(columns, f"/runs/bump/{c}/{s.entity}")
+            assert name == lay.series_name(s.symbol, "", f"{c} (unstable)", s.unit)
+        assert columns[f"/runs/bump/{c}/scene/label"]["static"]["Points3D:labels"] == [
+            f"{c} (unstable)"]  # fmt: skip
     # each car its own lane of the scenario's scene
     lanes = [columns[f"/runs/bump/{c}/scene"]["static"]["Transform3D:translation"][0]
              for c in ("smc", "passive", "hinf")]  # fmt: skip
@@ -390,7 +410,7 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
     views = {v.name: v for v in blueprint.views_under(blueprint.tab("bump"))}
     shared = views["bump: Suspension deflection (mm)"]
     assert shared.queries == [f"+ /runs/bump/{c}/suspension_deflection"
-                              for c in ("smc", "passive", "hinf")]  # fmt: skip
+                              for c in ("smc", "passive")]  # fmt: skip
     # the y range comes from the stable runs, rounded out to 1, 2 or 5 x 10^k
     stable = np.concatenate([SERIES_SOURCES[lay.SUSPENSION](r).ravel() for r in
                              (trajectory, passive)]) * 1e3  # fmt: skip
@@ -398,11 +418,77 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
     assert lo <= stable.min() and hi >= stable.max()
     assert hi < 2.5 * stable.max() and lo > 2.5 * stable.min()
     assert {f"{abs(x):.0e}"[0] for x in (lo, hi) if x} <= {"1", "2", "5"}
-    unstable = [v for name, v in views.items() if "unstable" in name]
-    assert len(unstable) == 1 and unstable[0].queries == ["+ /runs/bump/hinf/suspension_deflection"]
+    # the unstable runs: the four figures on their own, rounded-out scale
+    unstable = {name: v for name, v in views.items() if name.endswith(lay.UNSTABLE_VIEW)}
+    assert len(unstable) == len(lay.PAPER_FIGURE_SERIES)
+    own = unstable[f"bump: {lay.SUSPENSION.view_name}, {lay.UNSTABLE_VIEW}"]
+    assert own.queries == [f"+ /runs/bump/{c}/suspension_deflection" for c in ("hinf", "lqr")]
+    data = np.concatenate([scalars(columns, f"/runs/bump/{c}/suspension_deflection")[1].ravel()
+                           for c in ("hinf", "lqr")])  # fmt: skip
+    lo, hi = own.y_range
+    assert lo <= data.min() < 0.0 < data.max() <= hi
+    assert {f"{abs(x):.0e}"[0] for x in (lo, hi) if x} <= {"1", "2", "5"}
     legends = [views[f"bump: {s.view_name}"].legend_visible for s in lay.PAPER_FIGURE_SERIES]
     assert legends == [True, False, False, False]  # same runs, same colours in each plot
     assert views["bump: the cars"].kind == "3D"
+
+
+def test_a_shared_plot_never_holds_an_unstable_run(trajectory, passive):
+    with Recording("unstable.rrd", layout="study", sample_rate_hz=50.0) as rec:
+        for group in ("bump", "sine"):
+            for label, run in (("smc", trajectory), ("hinf", passive), ("passive", passive)):
+                stream = rec.stream(f"{group}/{label}", label=label, group=group)
+                stream.on_block(run)
+                lost = label == "hinf" or (group == "sine" and label == "smc")
+                stream.close(verdict=Verdict(GROWING if lost else KEPT_STABILITY, ""))
+    blueprint = read_blueprint(Path("unstable.rrd"))
+    unstable = {"/runs/bump/hinf/", "/runs/sine/hinf/", "/runs/sine/smc/"}
+    shown_apart = set()
+    for view in blueprint.views.values():
+        if view.kind != "TimeSeries":  # the cars and the statuses show every run
+            continue
+        held = {run for run in unstable for q in view.queries if run in q}
+        if view.name.endswith(lay.UNSTABLE_VIEW):
+            shown_apart |= held
+        else:
+            assert not held, (view.name, held)
+    assert shown_apart == unstable
+
+
+def test_labels_series_and_statuses_wear_their_controller_colour(trajectory, passive):
+    with Recording("colours.rrd", layout="study", sample_rate_hz=50.0) as rec:
+        # the same controllers in another order in each tab: the colours stay
+        for group, order in (("bump", ("smc", "hinf-delay", "mine")),
+                             ("sine", ("mine", "hinf-delay", "smc"))):  # fmt: skip
+            for label in order:
+                rec.record_trajectory(passive, f"{group}/{label}", label=label, group=group)
+    columns = read_columns(Path("colours.rrd"))
+    for group in ("bump", "sine"):
+        for label in ("smc", "hinf-delay", "mine"):
+            root = f"/runs/{group}/{label}"
+            colour = packed(lay.controller_colour(label))
+            for s in lay.PAPER_FIGURE_SERIES:
+                assert columns[f"{root}/{s.entity}"]["static"]["SeriesLines:colors"] == [colour]
+            assert columns[f"{root}/scene/label"]["static"]["Points3D:colors"] == [colour]
+            chassis = columns[f"{root}/scene/chassis"]["static"]["Boxes3D:colors"][0]
+            assert chassis >> 8 == colour >> 8  # the body: the same RGB, translucent
+            assert {c[0] for c in columns[f"{root}/status"]["TextLog:color"]} == {colour}
+    assert lay.controller_colour("smc") == lay.RUN_COLOURS["smc"]
+    assert len({lay.controller_colour(c) for c in lay.RUN_COLOURS}) == len(lay.RUN_COLOURS)
+
+
+def test_every_status_names_its_run(trajectory, passive):
+    with Recording("named.rrd", layout="study", sample_rate_hz=50.0) as rec:
+        rec.record_trajectory(passive, "paper-2/smc", label="smc", group="paper-2")
+        stream = rec.stream("paper-2/hinf", label="hinf", group="paper-2")
+        stream.on_block(passive)
+        stream.close(verdict=Verdict(UNBOUNDED, "travel 0.562 m > 0.5 m"))
+    columns = read_columns(Path("named.rrd"))
+    assert set(status_run_names(columns, "/runs/paper-2/smc")) == {"paper-2 / smc"}
+    entries = status_entries(columns, "/runs/paper-2/hinf")
+    assert entries[0] == ("paper-2 / hinf: started", "INFO")
+    assert entries[-1] == ("paper-2 / hinf (unstable): unbounded (travel 0.562 m > 0.5 m): "
+                           f"{len(passive)} samples, t = 0 .. {passive.t[-1]:.6g} s", "ERROR")
 
 
 def test_nice_bounds_round_outwards():

@@ -42,6 +42,7 @@ __all__ = [
     "GROWTH_RATIO_LIMIT",
     "KEPT_STABILITY",
     "LEVELS",
+    "LOST_STABILITY",
     "PLAUSIBLE_TRAVEL_LIMIT_M",
     "STOPPED",
     "UNBOUNDED",
@@ -58,6 +59,8 @@ DIVERGED = "diverged"
 STOPPED = "stopped"
 #: Every verdict word, from the best to the worst.
 VERDICTS = (KEPT_STABILITY, GROWING, UNBOUNDED, DIVERGED, STOPPED)
+#: The verdicts of a run that lost stability (recordings mark it "(unstable)").
+LOST_STABILITY = (GROWING, UNBOUNDED, DIVERGED)
 #: The level of each verdict in a recording's status entry (Rerun's text-log levels).
 LEVELS = {KEPT_STABILITY: "INFO", GROWING: "WARN", UNBOUNDED: "ERROR", DIVERGED: "ERROR",
           STOPPED: "ERROR"}  # fmt: skip
@@ -103,6 +106,12 @@ class Verdict:
     @property
     def kept_stability(self) -> bool:
         return self.word == KEPT_STABILITY
+
+    @property
+    def lost_stability(self) -> bool:
+        """The run lost stability: `GROWING`, `UNBOUNDED` or `DIVERGED` (a run
+        `STOPPED` for another reason did not)."""
+        return self.word in LOST_STABILITY
 
     def __str__(self) -> str:
         return f"{self.word} ({self.figure})" if self.figure else self.word

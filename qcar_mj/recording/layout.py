@@ -13,8 +13,10 @@ questions:
   paper's, the claims and their verdicts, the Lyapunov audit), then one tab per scenario
   in which the controllers are compared on the same axes: the paper's four figures
   (suspension and tyre deflection, sprung acceleration, actuator force), the y range set
-  from the runs that kept stability so that a diverging run does not flatten the others;
-  the unstable runs on their own scale in a view of their own.
+  from the runs that kept stability (rounded out to 1, 2 or 5 × 10^k) so that a
+  diverging run does not flatten the others; a run that lost stability is in none of
+  them but in views of its own (the same four figures, on the unstable runs' own
+  rounded-out scale), and is marked "(unstable)" wherever it is named.
 - `validation_blueprint` (``qcar-mj validate --rrd``): a summary tab with the validation
   table and the cars side by side, one plot per case of its position differences
   MuJoCo − SciPy (for a car of several corners, the worst corner's |Δ|), then tabs of
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import zlib
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -60,6 +63,8 @@ __all__ = [
     "TIMELINE",
     "TYRE",
     "UNSPRUNG",
+    "UNSTABLE_MARK",
+    "UNSTABLE_VIEW",
     "VALIDATION_ANGLES",
     "VALIDATION_CORNERS",
     "VALIDATION_POSITIONS",
@@ -67,6 +72,7 @@ __all__ = [
     "Extent",
     "RunLayout",
     "Series",
+    "controller_colour",
     "entity_part",
     "palette",
     "run_entity_path",
@@ -167,15 +173,22 @@ VALIDATION_CORNERS = Series(
 #: Run paths: parts without '/' or control characters, joined by '/'; each part is made
 #: entity-safe by `entity_part` (spaces and non-ASCII names are fine).
 _CONTROL = re.compile(r"[\x00-\x1f\x7f]")
-#: Colours (RGB) of the runs of a study, by controller, and of corners in a single run.
+#: Colours (RGB) of the controllers (`controller_colour`: the one source of a controller's
+#: colour in plots, 3D bodies, labels and statuses), and of corners in a single run.
 RUN_COLOURS = {
     "smc": (230, 85, 75),
     "hinf": (80, 145, 240),
     "lqr": (95, 200, 110),
     "skyhook": (240, 180, 60),
     "passive": (185, 185, 195),
+    "hinf-delay": (70, 210, 210),
 }
-EXTRA_COLOURS = ((190, 110, 230), (70, 210, 210), (240, 120, 190), (150, 150, 90))
+EXTRA_COLOURS = ((190, 110, 230), (240, 120, 190), (150, 150, 90), (70, 210, 210))
+#: The title's end of a study's views of the runs that lost stability.
+UNSTABLE_VIEW = "unstable runs (own scale)"
+#: What the name of a run that lost stability (`Verdict.lost_stability`) carries in its
+#: series names, status entries and 3D label.
+UNSTABLE_MARK = "(unstable)"
 CORNER_COLOURS = ((80, 145, 240), (240, 180, 60), (95, 200, 110), (230, 85, 75))
 #: Colours of the quantities that share a view in a one-corner run.
 QUANTITY_COLOURS = {
@@ -232,6 +245,15 @@ def series_name(symbol: str, corner: str, label: str, unit: str) -> str:
     return f"{' '.join(parts)} ({unit})"
 
 
+def controller_colour(name: str) -> tuple[int, int, int]:
+    """The colour (RGB) of a controller, the same in every view of every recording: its
+    entry of `RUN_COLOURS`, else one of `EXTRA_COLOURS` chosen by the name alone (CRC-32),
+    so that it does not depend on the order in which runs are recorded."""
+    if name in RUN_COLOURS:
+        return RUN_COLOURS[name]
+    return EXTRA_COLOURS[zlib.crc32(name.encode("utf-8")) % len(EXTRA_COLOURS)]
+
+
 def palette(n: int) -> list[tuple[int, int, int]]:
     """``n`` colours (RGB): the corner colours, then the others, repeating."""
     colours = list(CORNER_COLOURS) + list(EXTRA_COLOURS) + list(RUN_COLOURS.values())
@@ -285,6 +307,13 @@ def _plot(
         axis_y=rrb.ScalarAxis(range=y_range, zoom_lock=False) if y_range is not None else None,
         plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop, visible=legend),
     )
+
+
+def _readable(y_range: tuple[float, float] | None) -> tuple[float, float] | None:
+    """A y range the viewer can label, or None (the viewer's own) for an empty one."""
+    if y_range is None or not y_range[0] < y_range[1]:
+        return None
+    return y_range
 
 
 def _columns(views: Sequence[rrb.View]) -> list[rrb.Vertical]:
@@ -370,8 +399,13 @@ def study_blueprint(
     y_ranges: Mapping[tuple[str, str], tuple[float, float]],
     extents: Mapping[str, Extent],
     active_tab: int = 0,
+    unstable_y_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
 ) -> rrb.Blueprint:
     """The summary tab, then one tab per group of runs (module docstring).
+
+    A run that lost stability (``layout.stable`` false) is in none of the shared plots:
+    the paper's four figures of the group's unstable runs are views of their own, in
+    tabs beside the metrics, each on the unstable runs' own y range.
 
     Parameters
     ----------
@@ -383,7 +417,10 @@ def study_blueprint(
         group -> where its cars stand in its 3D view.
     active_tab
         the tab shown first (0: the summary).
+    unstable_y_ranges
+        (group, series entity) -> y range from the unstable runs of the group.
     """
+    unstable_y_ranges = unstable_y_ranges or {}
     summary = rrb.Horizontal(
         _documents("Tables 1–2: ours / the paper's", f"{SUMMARY_ROOT}/tables"),
         rrb.Vertical(
@@ -398,37 +435,45 @@ def study_blueprint(
     for path, layout in runs.items():
         groups.setdefault(layout.group, []).append(path)
     for group, paths in groups.items():
+        stable = [p for p in paths if runs[p].stable]
         unstable = [p for p in paths if not runs[p].stable]
         # Two by two, so each plot is tall enough for its legend; every plot has the
         # same runs in the same colours, so only the first one shows the legend.
         plots: list[rrb.View] = [
             _plot(
                 f"{group}: {series.view_name}",
-                [f"{RUNS_ROOT}/{p}/{series.entity}" for p in paths],
-                y_ranges.get((group, series.entity)),
+                [f"{RUNS_ROOT}/{p}/{series.entity}" for p in stable],
+                _readable(y_ranges.get((group, series.entity))),
                 legend=i == 0,
             )
             for i, series in enumerate(PAPER_FIGURE_SERIES)
         ]
+        texts: list[rrb.View] = [
+            _documents(
+                f"{group}: metrics",
+                f"{SUMMARY_ROOT}/metrics/{rr.escape_entity_path_part(group or 'all')}",
+            ),
+            rrb.TextLogView(
+                name=f"{group}: run status",
+                origin="/",
+                contents=[f"+ /{RUNS_ROOT}/{p}/status" for p in paths],
+            ),
+        ]
         side: list[rrb.View | rrb.Container] = [
             _scene(f"{group}: the cars", paths, extents[group]),
-            rrb.Tabs(
-                _documents(
-                    f"{group}: metrics",
-                    f"{SUMMARY_ROOT}/metrics/{rr.escape_entity_path_part(group or 'all')}",
-                ),
-                rrb.TextLogView(
-                    name=f"{group}: run status",
-                    origin="/",
-                    contents=[f"+ /{RUNS_ROOT}/{p}/status" for p in paths],
-                ),
-            ),
+            rrb.Tabs(*texts),
         ]
         if unstable:
             side.append(
-                _plot(
-                    f"{group}: {SUSPENSION.view_name}, unstable runs (own scale)",
-                    [f"{RUNS_ROOT}/{p}/{SUSPENSION.entity}" for p in unstable],
+                rrb.Tabs(
+                    *(
+                        _plot(
+                            f"{group}: {series.view_name}, {UNSTABLE_VIEW}",
+                            [f"{RUNS_ROOT}/{p}/{series.entity}" for p in unstable],
+                            _readable(unstable_y_ranges.get((group, series.entity))),
+                        )
+                        for series in PAPER_FIGURE_SERIES
+                    )
                 )
             )
         tabs.append(

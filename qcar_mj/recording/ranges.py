@@ -4,9 +4,10 @@ A study compares the controllers of one scenario on the same axes (`layout.study
 Each series' values are tracked per run as they are sent (`DataRanges.widen`); a group's
 y range of a series is the union over its runs marked stable (`RunLayout.stable`),
 rounded out to 1, 2 or 5 × 10^k so that the viewer labels its axis at round values
-(`nice_ceiling`). A diverging run therefore does not flatten the others; it gets a view
-of its own on its own scale. Values are in the recorded unit of the series (mm, m/s², N,
-...: the `layout.Series` factor already applied).
+(`nice_ceiling`). A diverging run therefore does not flatten the others; it is left out
+of the shared views and shown in views of its own, whose y range is the union over the
+group's unstable runs, rounded out the same way. Values are in the recorded unit of the
+series (mm, m/s², N, ...: the `layout.Series` factor already applied).
 """
 
 from __future__ import annotations
@@ -40,21 +41,24 @@ class DataRanges:
         self._ranges[(run_path, entity)] = (lo, hi)
 
     def group_y_ranges(
-        self, runs: Mapping[str, RunLayout]
+        self, runs: Mapping[str, RunLayout], stable: bool = True
     ) -> dict[tuple[str, str], tuple[float, float]]:
-        """(group, series entity) -> the y range of the group's stable runs, rounded out
-        to 1, 2 or 5 × 10^k (the viewer labels its axis at round values).
+        """(group, series entity) -> the y range of the group's stable runs (or, with
+        ``stable=False``, of its unstable runs: their own scale), rounded out to 1, 2 or
+        5 × 10^k (the viewer labels its axis at round values).
 
         Parameters
         ----------
         runs
             run path -> layout (its ``group`` and ``stable``); runs not in it are
             left out.
+        stable
+            the runs that kept stability, or those that did not.
         """
         out: dict[tuple[str, str], tuple[float, float]] = {}
         for (run_path, entity), (lo, hi) in self._ranges.items():
             layout = runs.get(run_path)
-            if layout is None or not layout.stable:
+            if layout is None or layout.stable != stable:
                 continue
             key = (layout.group, entity)
             if key in out:

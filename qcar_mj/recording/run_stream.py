@@ -37,13 +37,13 @@ from qcar_mj.recording.layout import (
     ANGLES,
     CONTROLLER_ROOT,
     CORNER_COLOURS,
-    EXTRA_COLOURS,
     HEAVE,
     QUANTITY_COLOURS,
-    RUN_COLOURS,
     RUNS_ROOT,
+    UNSTABLE_MARK,
     RunLayout,
     Series,
+    controller_colour,
     entity_part,
     palette,
     series_name,
@@ -51,7 +51,13 @@ from qcar_mj.recording.layout import (
     unit_slug,
 )
 from qcar_mj.recording.ranges import DataRanges
-from qcar_mj.recording.scene import RoadDrawing, SceneGeometry, log_static_scene, send_scene
+from qcar_mj.recording.scene import (
+    RoadDrawing,
+    SceneGeometry,
+    log_scene_label,
+    log_static_scene,
+    send_scene,
+)
 from qcar_mj.recording.sinks import RecordingSinks
 from qcar_mj.sim.simulate import SimulationError, SimulationInterrupted
 
@@ -160,6 +166,10 @@ class RunStream:
         self._corners: tuple[tuple[str, float, float], ...] = ()
         self._road_drawing: RoadDrawing | None = None
         self._internal_groups: dict[str, list[str]] = {}
+        #: the run's controller colour (RGB, `layout.controller_colour`), set by the first
+        #: samples (a validation case's controller is named in its metadata)
+        self.colour: tuple[int, int, int] = controller_colour(layout.label)
+        self._dofs: tuple[str, ...] = ()
 
     def __enter__(self) -> RunStream:
         return self
@@ -326,7 +336,9 @@ class RunStream:
         """End the run: log how it ended and flush.
 
         With ``verdict`` (`qcar_mj.analysis.verdict.Verdict`) the entry is the verdict in
-        its words at its level (INFO kept stability, WARN growing, ERROR the rest).
+        its words at its level (INFO kept stability, WARN growing, ERROR the rest), and a
+        run that lost stability (`Verdict.lost_stability`) is marked unstable
+        (`set_stable`).
         Without, the status (default: the last block's): ``"completed"`` as INFO unless
         ``level`` says otherwise; anything else (a block still ``"running"``, a failure
         message) as WARN or ERROR.
@@ -334,6 +346,7 @@ class RunStream:
         if self._closed:
             return
         if verdict is not None:
+            self.set_stable(not verdict.lost_stability)
             self._finish(f"{verdict}: {self._describe_samples()}", verdict.level)
             return
         status = status or self._last_status or "completed"
@@ -374,13 +387,42 @@ class RunStream:
             if not recording.closed:
                 recording.send_blueprint()
 
+    @property
+    def run_name(self) -> str:
+        """How the run is named in its status entries: the parts of its path joined by
+        " / " (``paper-2 / hinf``: scenario and controller), marked `UNSTABLE_MARK` once
+        it lost stability."""
+        name = " / ".join(self.run_path.split("/"))
+        return name if self.layout.stable else f"{name} {UNSTABLE_MARK}"
+
+    def _display_label(self, label: str) -> str:
+        """``label`` as a shared view names the run (marked once it lost stability)."""
+        return label if self.layout.stable or not label else f"{label} {UNSTABLE_MARK}"
+
+    def set_stable(self, stable: bool) -> None:
+        """Whether the run kept stability (its ``layout.stable``): a run that lost it is
+        left out of a study's shared plots (`layout.study_blueprint`), and its series
+        names (where they carry the run's label) and its 3D label are marked
+        `UNSTABLE_MARK`; what was already logged of them is logged again."""
+        if stable == self.layout.stable:
+            return
+        self.layout.stable = stable
+        if self._t_first_s is None or self.recording.closed or self._sinks.failure is not None:
+            return  # nothing logged yet: the first samples log the names as they are
+        self._log_names()
+        log_scene_label(self._sinks.stream, self.root, self.recording.scene, self._corners,
+                        self._display_label(self.layout.label), self.colour)  # fmt: skip
+
     def _log_status(self, t_s: float, text: str, level: str) -> None:
+        """A status entry "<run name>: <text>" at ``t_s`` (s), in the run's colour."""
         if self._sinks.failure is not None:
             return
         self._sinks.stream.send_columns(
             f"{self.root}/status",
             indexes=[time_column(np.array([t_s]))],
-            columns=rr.TextLog.columns(text=[text], level=[level]),
+            columns=rr.TextLog.columns(
+                text=[f"{self.run_name}: {text}"], level=[level], color=[self.colour]
+            ),
         )
 
     def _start(self, block: Trajectory) -> None:
@@ -405,40 +447,19 @@ class RunStream:
             if self._roads is not None
             else None
         )
-        label = self.layout.label if rec.layout != "single" else ""
-        for series in rec.series:
-            stream.log(f"{root}/{series.entity}", self._lines(series, label), static=True)
+        if rec.layout == "validation":  # labelled by case: the colour is its controller's
+            controller = metadata.get("controller", {})
+            name = controller.get("name") if isinstance(controller, Mapping) else None
+            self.colour = controller_colour(str(name or self.layout.label))
+        self._dofs = tuple(block.dofs)
         if len(block.dofs) > 1:
-            stream.log(
-                f"{root}/{HEAVE.entity}",
-                rr.SeriesLines(
-                    names=[series_name("heave z", "", label, HEAVE.unit)],
-                    colors=[CORNER_COLOURS[0]],
-                ),
-                static=True,
-            )
-            angles = [
-                series_name(f"{d} {'θ' if d == 'pitch' else 'φ'}", "", label, "rad")
-                for d in block.dofs[1:]
-            ]
-            stream.log(
-                f"{root}/{ANGLES.entity}",
-                rr.SeriesLines(names=angles, colors=CORNER_COLOURS[: len(angles)]),
-                static=True,
-            )
             self.layout.has_chassis_angles = True
         units = dict(metadata.get("internal_units", {}))
         groups: dict[str, list[str]] = {}
         for name in self._internal_names if rec.layout != "study" else ():
             groups.setdefault(units.get(name, "no unit given"), []).append(name)
         self._internal_groups = groups
-        for unit, names in groups.items():
-            labels = [series_name(n, c, label, unit) for n in names for c in self.corner_names]
-            stream.log(
-                f"{root}/{CONTROLLER_ROOT}/{unit_slug(unit)}",
-                rr.SeriesLines(names=labels, colors=palette(len(labels))),
-                static=True,
-            )
+        self._log_names()
         self.layout.controller_units = tuple(groups)
         rec.fit_scene(self._corners)
         stream.log(
@@ -454,24 +475,55 @@ class RunStream:
             root,
             rec.scene,
             self._corners,
-            self.layout.label,
+            self._display_label(self.layout.label),
             rec.scene.lane_position_m(self.layout.lane),
+            self.colour,
         )
         self._log_status(self._t_first_s, "started", LEVEL_INFO)
         rec.send_blueprint()
 
+    def _log_names(self) -> None:
+        """The names and colours (static ``SeriesLines``) of every series of the run; the
+        names carry the run's label (marked once it lost stability) except in a single
+        run, where the one run needs no name."""
+        rec, stream, root = self.recording, self._sinks.stream, self.root
+        label = self._display_label(self.layout.label) if rec.layout != "single" else ""
+        for series in rec.series:
+            stream.log(f"{root}/{series.entity}", self._lines(series, label), static=True)
+        if len(self._dofs) > 1:
+            stream.log(
+                f"{root}/{HEAVE.entity}",
+                rr.SeriesLines(
+                    names=[series_name("heave z", "", label, HEAVE.unit)],
+                    colors=[CORNER_COLOURS[0]],
+                ),
+                static=True,
+            )
+            angles = [
+                series_name(f"{d} {'θ' if d == 'pitch' else 'φ'}", "", label, "rad")
+                for d in self._dofs[1:]
+            ]
+            stream.log(
+                f"{root}/{ANGLES.entity}",
+                rr.SeriesLines(names=angles, colors=CORNER_COLOURS[: len(angles)]),
+                static=True,
+            )
+        for unit, names in self._internal_groups.items():
+            labels = [series_name(n, c, label, unit) for n in names for c in self.corner_names]
+            stream.log(
+                f"{root}/{CONTROLLER_ROOT}/{unit_slug(unit)}",
+                rr.SeriesLines(names=labels, colors=palette(len(labels))),
+                static=True,
+            )
+
     def _lines(self, series: Series, label: str) -> rr.SeriesLines:
         """Names and colours of a series' columns: corners in a single run, the run's
-        controller colour in a study."""
+        controller colour (`colour`) in a study."""
         corners = self.corner_names
         names = [series_name(series.symbol, c, label, series.unit) for c in corners]
         rec = self.recording
         if rec.layout == "study":
-            colour = (
-                RUN_COLOURS.get(self.layout.label)
-                or EXTRA_COLOURS[self.layout.lane % len(EXTRA_COLOURS)]
-            )
-            colours = [colour] * len(corners)
+            colours = [self.colour] * len(corners)
         elif len(corners) == 1 and series.entity in QUANTITY_COLOURS:
             colours = [QUANTITY_COLOURS[series.entity]]
         else:

@@ -43,6 +43,7 @@ __all__ = [
     "RoadDrawing",
     "SceneGeometry",
     "body_quaternions",
+    "log_scene_label",
     "log_static_scene",
     "send_scene",
     "unit_spring",
@@ -227,30 +228,24 @@ def log_static_scene(
     corners: Sequence[tuple[str, float, float]],
     label: str,
     lane_position_m: tuple[float, float, float],
+    colour: tuple[int, int, int] | None = None,
 ) -> None:
     """The static parts of a run's scene under ``<root>/scene`` (drawn once).
 
     ``corners`` are (entity suffix, x, y) of each corner; ``label`` is shown above the body.
+    ``colour`` (RGB) is the run's controller colour
+    (`qcar_mj.recording.layout.controller_colour`): the body and the label's text wear
+    it; None keeps `CHASSIS_RGBA`.
     """
     stream.log(f"{root}/scene", rr.Transform3D(translation=lane_position_m), static=True)
     half_size_m = geometry.half_size_m(corners)
+    body = CHASSIS_RGBA if colour is None else (*colour[:3], CHASSIS_RGBA[3])
     stream.log(
         f"{root}/scene/chassis",
-        rr.Boxes3D(half_sizes=[half_size_m], colors=[CHASSIS_RGBA], fill_mode="solid"),
+        rr.Boxes3D(half_sizes=[half_size_m], colors=[body], fill_mode="solid"),
         static=True,
     )
-    # Static, above the body's rest height: a label on the body itself hides behind the
-    # spring of a quarter car.
-    stream.log(
-        f"{root}/scene/label",
-        rr.Points3D(
-            [(0.0, 0.0, geometry.chassis_height_m + half_size_m[2] + LABEL_HEIGHT_M)],
-            radii=[0.0],
-            labels=[label],
-            show_labels=True,
-        ),
-        static=True,
-    )
+    log_scene_label(stream, root, geometry, corners, label, colour)
     stream.log(
         f"{root}/scene/road",
         rr.LineStrips3D.from_fields(
@@ -295,6 +290,36 @@ def log_static_scene(
             ),
             static=True,
         )
+
+
+def log_scene_label(
+    stream: rr.RecordingStream,
+    root: str,
+    geometry: SceneGeometry,
+    corners: Sequence[tuple[str, float, float]],
+    label: str,
+    colour: tuple[int, int, int] | None = None,
+) -> None:
+    """The run's label ``<root>/scene/label`` (static; logging it again replaces it).
+
+    It stands `LABEL_HEIGHT_M` above the body's rest height (a label on the body itself
+    hides behind the spring of a quarter car). The viewer draws a label's text in the
+    point's colour over its own dark label background: ``colour`` (RGB) is the run's
+    controller colour, so the label and the run's series match; None leaves it to the
+    viewer (which then picks a colour of its own, different from view to view).
+    """
+    half_size_m = geometry.half_size_m(corners)
+    stream.log(
+        f"{root}/scene/label",
+        rr.Points3D(
+            [(0.0, 0.0, geometry.chassis_height_m + half_size_m[2] + LABEL_HEIGHT_M)],
+            radii=[0.0],
+            labels=[label],
+            colors=None if colour is None else [colour],
+            show_labels=True,
+        ),
+        static=True,
+    )
 
 
 def send_scene(

@@ -410,9 +410,15 @@ class Recording:
         self._sinks.flush()
 
     def mark_stability(self, run_path: str, stable: bool) -> None:
-        """Whether a study's run kept stability: unstable runs leave the shared y range
-        and get a view of their own."""
-        self._layout(run_path).stable = stable
+        """Whether a run kept stability (`RunStream.close` with a verdict marks it too):
+        an unstable run leaves a study's shared plots and their y range, is shown on its
+        own scale in views of its own, and its series names, status and 3D label are
+        marked "(unstable)" (`RunStream.set_stable`)."""
+        layout = self._layout(run_path)
+        stream = self._streams.get(run_path)
+        if stream is not None:
+            stream.set_stable(stable)
+        layout.stable = stable
         self.send_blueprint()
 
     # -- closing -------------------------------------------------------------------------
@@ -468,9 +474,15 @@ class Recording:
         stream = self._streams.get(run_path)
         return stream.corner_names if stream is not None else ("",)
 
-    def _group_y_ranges(self) -> dict[tuple[str, str], tuple[float, float]]:
-        """(group, series) -> the shared y range of a study's group (none elsewhere)."""
-        return self._ranges.group_y_ranges(self._runs) if self._ranges is not None else {}
+    def _group_y_ranges(
+        self, stable: bool = True
+    ) -> dict[tuple[str, str], tuple[float, float]]:
+        """(group, series) -> the y range of a study's group over its stable runs (the
+        shared plots), or with ``stable=False`` over its unstable runs (their own views);
+        none in the other layouts."""
+        if self._ranges is None:
+            return {}
+        return self._ranges.group_y_ranges(self._runs, stable=stable)
 
     def _blueprint(self) -> Any:
         runs = {r.entity_path: r for r in self._runs.values()}
@@ -483,7 +495,8 @@ class Recording:
             for r in runs.values():
                 sizes[r.group] = sizes.get(r.group, 0) + 1
             extents = {group: extent(n) for group, n in sizes.items()}
-            return lay.study_blueprint(runs, self._group_y_ranges(), extents, self.active_tab)
+            return lay.study_blueprint(runs, self._group_y_ranges(), extents, self.active_tab,
+                                       self._group_y_ranges(stable=False))  # fmt: skip
         if self.layout == "validation":
             return lay.validation_blueprint(runs, extent(len(runs)), self.active_tab)
         path = next(iter(runs), "run")
@@ -509,6 +522,7 @@ class Recording:
             tuple(dataclasses.astuple(r) for r in self._runs.values()),
             self._widest,
             tuple(sorted(self._group_y_ranges().items())) if self.layout == "study" else (),
+            tuple(sorted(self._group_y_ranges(False).items())) if self.layout == "study" else (),
         )
         if key == self._blueprint_sent:
             return
