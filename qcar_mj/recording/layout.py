@@ -309,6 +309,12 @@ def _plot(
     )
 
 
+def _time_panel() -> rrb.TimePanel:
+    """The time panel on ``sim_time``, collapsed to its one row of controls: expanded,
+    it and its streams tree take a quarter of a 1000 px window's height (issue #18)."""
+    return rrb.TimePanel(timeline=TIMELINE, state="collapsed")
+
+
 def _readable(y_range: tuple[float, float] | None) -> tuple[float, float] | None:
     """A y range the viewer can label, or None (the viewer's own) for an empty one."""
     if y_range is None or not y_range[0] < y_range[1]:
@@ -389,7 +395,7 @@ def single_run_blueprint(run_path: str, layout: RunLayout, extent: Extent) -> rr
             *_columns(plots),
             column_shares=[4, 3, 3][: 1 + len(_columns(plots))],
         ),
-        rrb.TimePanel(timeline=TIMELINE),
+        _time_panel(),
         collapse_panels=True,
     )
 
@@ -478,7 +484,7 @@ def study_blueprint(
             )
         tabs.append(
             rrb.Horizontal(
-                rrb.Vertical(*side, row_shares=[3, 2, 2][: len(side)]),
+                rrb.Vertical(*side, row_shares=[3, 2, 3][: len(side)]),
                 rrb.Grid(*plots, grid_columns=2),
                 name=group,
                 column_shares=[2, 3],
@@ -486,7 +492,7 @@ def study_blueprint(
         )
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),
-        rrb.TimePanel(timeline=TIMELINE),
+        _time_panel(),
         collapse_panels=True,
     )
 
@@ -535,6 +541,6 @@ def validation_blueprint(
         tabs.append(rrb.Grid(*corners, grid_columns=3, name="Cases: per-corner differences"))
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),
-        rrb.TimePanel(timeline=TIMELINE),
+        _time_panel(),
         collapse_panels=True,
     )
