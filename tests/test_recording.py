@@ -246,6 +246,16 @@ def test_the_single_run_layout(trajectory, full_car):
         assert {"Run status", "Metrics", "Run context"} <= set(views)
     assert "Body pitch θ and roll φ (rad)" in views  # the full car's
     assert "Controller internals (m/s)" not in views  # passive: no internals
+    assert lay.DELAY.view_name not in views  # no delay: no delay panel
+
+
+def test_the_delay_panel_is_drawn_when_there_is_a_delay(trajectory):
+    delayed = dataclasses.replace(trajectory, delay=np.full_like(trajectory.delay, 0.01))
+    for name, run in (("none", trajectory), ("delayed", delayed)):
+        with Recording(f"{name}.rrd") as rec:
+            rec.record_trajectory(run, "bump/probe")
+        views = {v.name for v in read_blueprint(Path(f"{name}.rrd")).views.values()}
+        assert (lay.DELAY.view_name in views) == (name == "delayed"), name
 
 
 def test_streamed_recording_equals_post_hoc(vehicle, trajectory):

@@ -283,6 +283,8 @@ class RunLayout:
     has_validation: bool = False
     has_validation_corners: bool = False
     stable: bool = True
+    #: the run has an actuator delay h(t) other than 0 (else no delay panel is drawn)
+    has_delay: bool = False
     lane: int = 0
     name: str = ""
     entity_path: str = ""
@@ -379,7 +381,8 @@ def single_run_blueprint(run_path: str, layout: RunLayout, extent: Extent) -> rr
                 "Actuator force (N)", [f"{root}/{s.entity}" for s in (FORCE_COMMAND, FORCE_APPLIED)]
             ),
         ]
-    plots.append(_plot(DELAY.view_name, [f"{root}/{DELAY.entity}"]))
+    if layout.has_delay:  # a panel without data is left out
+        plots.append(_plot(DELAY.view_name, [f"{root}/{DELAY.entity}"]))
     plots += [
         _plot(f"Controller internals ({unit})", [f"{root}/{CONTROLLER_ROOT}/{unit_slug(unit)}"])
         for unit in layout.controller_units[: 2 * MAX_PLOTS_PER_COLUMN - len(plots)]

@@ -252,6 +252,8 @@ class RunStream:
         """Every time series and 3D animation of ``block``, one call per entity."""
         rec, stream, root = self.recording, self._sinks.stream, self.root
         kept = self._thin(block)
+        if not self.layout.has_delay and np.any(block.delay != 0.0):
+            self.layout.has_delay = True  # the single run's delay panel is drawn
         if len(kept):
             index = [time_column(kept.t)]
             b = kept
