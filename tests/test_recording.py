@@ -43,7 +43,7 @@ from qcar_mj.recording import layout as lay
 from qcar_mj.recording import ranges, sinks, viewer
 from qcar_mj.recording import run_stream as rs
 from qcar_mj.recording import scene as sc
-from qcar_mj.recording.content import format_value, metrics_markdown
+from qcar_mj.recording.content import format_value, metrics_markdown, window_phrase
 from qcar_mj.recording.layout import sim_time_ns
 from qcar_mj.recording.scene import SceneGeometry
 from qcar_mj.recording.stream import Recording, record_run
@@ -327,6 +327,20 @@ def test_context_and_metrics_documents(trajectory):
     metrics = document(columns, "/runs/run/metrics")
     assert "| ise_tyre (m^2 s) | 2.5e-06 |" in metrics
     assert "| rms_control (N) | 12 |" in metrics
+    assert "window" not in metrics.splitlines()[0]  # the metrics do not say their window
+
+
+def test_metrics_headings_state_the_window(trajectory):
+    with Recording("window.rrd", layout="study") as rec:
+        for label, duration in (("smc", 10.0), ("hinf", 10.0)):
+            rec.record_trajectory(trajectory, f"paper-2/{label}", label=label, group="paper-2",
+                                  metrics={"rms_control": 1.0, "duration_s": duration})  # fmt: skip
+    columns = read_columns(Path("window.rrd"))
+    assert document(columns, "/summary/metrics/paper-2").startswith(
+        "# Metrics, paper-2, 10 s window")  # fmt: skip
+    assert document(columns, "/runs/paper-2/smc/metrics").startswith(
+        "# Metrics of `paper-2/smc`, 10 s window")  # fmt: skip
+    assert window_phrase([{"duration_s": 5.0}, {"duration_s": 10.0}]) == ", windows 5–10 s"
 
 
 def test_metrics_tables_are_transposed_with_units():

@@ -24,6 +24,7 @@ __all__ = [
     "format_value",
     "metrics_markdown",
     "validation_markdown",
+    "window_phrase",
 ]
 
 #: Metadata sections in the order the context document shows them.
@@ -38,6 +39,19 @@ _CONTEXT_SECTIONS = (
     ("initial_state", "Initial state (deviations from the static equilibrium)"),
 )
 _VERSION_KEYS = ("qcar_mj_version", "mujoco_version")
+
+
+def window_phrase(metrics: Sequence[Mapping[str, Any]]) -> str:
+    """The metrics window for a heading, from each run's ``duration_s`` (s): ", 10 s
+    window", ", windows 5-10 s" when the runs differ, or "" when none says."""
+    lengths = sorted({float(m["duration_s"]) for m in metrics
+                      if isinstance(m.get("duration_s"), int | float)
+                      and math.isfinite(m["duration_s"])})  # fmt: skip
+    if not lengths:
+        return ""
+    if len(lengths) == 1:
+        return f", {lengths[0]:g} s window"
+    return f", windows {lengths[0]:g}–{lengths[-1]:g} s"
 
 
 def format_value(value: Any) -> str:

@@ -55,7 +55,7 @@ from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.errors import InputError, OutputError
 from qcar_mj.inputs.tracks import CornerRoads
 from qcar_mj.recording import layout as lay
-from qcar_mj.recording.content import metrics_markdown
+from qcar_mj.recording.content import metrics_markdown, window_phrase
 from qcar_mj.recording.layout import (
     LAYOUTS,
     RUNS_ROOT,
@@ -366,7 +366,8 @@ class Recording:
     def record_metrics(self, run_path: str, metrics: Mapping[str, Any]) -> None:
         """Record a run's metrics (``runs/<run>/metrics``) and add its column to its
         group's table (``summary/metrics/<group>``), units by
-        `qcar_mj.analysis.metrics.metric_unit`."""
+        `qcar_mj.analysis.metrics.metric_unit`; each heading states the window
+        (`content.window_phrase`, from the metrics' ``duration_s``)."""
         # Imported here, not at the top: metrics brings scipy.signal (the ISO 2631-1
         # filters), 0.4 s to import on an idle 2-core machine (measured), which
         # `qcar-mj view` and `validate --rrd` would pay for recordings that hold no metrics.
@@ -381,12 +382,14 @@ class Recording:
         self.rerun_stream.log(
             f"{RUNS_ROOT}/{layout.entity_path}/metrics",
             rr.TextDocument(
-                metrics_markdown(f"Metrics of `{run_path}`", {layout.label: metrics}, metric_unit),
+                metrics_markdown(f"Metrics of `{run_path}`{window_phrase([metrics])}",
+                                 {layout.label: metrics}, metric_unit),
                 media_type=rr.MediaType.MARKDOWN,
             ),
             static=True,
         )
         title = f"Metrics, {layout.group}" if layout.group else "Metrics"
+        title += window_phrase(list(by_run.values()))
         self.rerun_stream.log(
             f"{SUMMARY_ROOT}/metrics/{entity_part(layout.group or 'all')}",
             rr.TextDocument(

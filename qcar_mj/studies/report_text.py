@@ -146,11 +146,11 @@ def format_tables(reproduction: Reproduction) -> str:
 def tables_markdown(reproduction: Reproduction) -> str:
     """Our Tables 1 and 2 beside the paper's, narrow enough for a half-width view (the
     recording's summary document): one row per scenario and controller, each cell
-    "ours / paper's" (3 digits)."""
+    "ours / paper's" (3 digits); every heading states the metrics window."""
     tables = reproduction.tables()
     runs = [(s, c) for s in reproduction.scenarios for c in reproduction.controllers]
     lines = [
-        "# Tables 1 and 2: ours / the paper's",
+        f"# Tables 1 and 2: ours / the paper's ({reproduction.window_s:g} s window)",
         "",
         "ISE (m²s), ITSE (m²s²), IAE (m s), ITAE (m s²); the paper prints only the SMC "
         "and H∞ rows. Verdict: the run's (kept stability, growing, unbounded, diverged).",
@@ -163,7 +163,8 @@ def tables_markdown(reproduction: Reproduction) -> str:
                 in ours_paper_rows(tables, deflection, runs))  # fmt: skip
         lines += [
             "",
-            f"## Table {TABLE_NUMBERS[deflection]}: {deflection} deflection",
+            f"## Table {TABLE_NUMBERS[deflection]}: {deflection} deflection, "
+            f"{reproduction.window_s:g} s window",
             "",
             *ours_paper_table(("run", "verdict"), rows),
         ]
