@@ -197,8 +197,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 outcome = run_scenario(
                     scenario, controller, on_block=stream.on_block, progress=progress
                 )
+                stream.close(verdict=outcome.verdict)  # marks a run that lost stability
                 recording.record_metrics(run_path, outcome.metrics.as_dict())
-                stream.close(verdict=outcome.verdict)
     except (SimulationError, SimulationInterrupted) as exc:
         # the partial run is kept where asked, and the recording closed with its footer
         if save is not None:
@@ -415,8 +415,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             print(f"  {scenario:<20} {controller:<24} {outcome.status[:50]}  ({elapsed:.1f} s)",
                   file=sys.stderr, flush=True)  # fmt: skip
             return
-        recording.record_metrics(f"{scenario}/{controller}", outcome.metrics.as_dict())
+        # closed first: the verdict marks a run that lost stability, in its metrics too
         streams.pop((scenario, controller)).close(verdict=outcome.verdict)
+        recording.record_metrics(f"{scenario}/{controller}", outcome.metrics.as_dict())
         print(f"  {scenario:<20} {controller:<8} {outcome.status[:70]}  "
               f"({time.perf_counter() - started:.1f} s)", file=sys.stderr, flush=True)  # fmt: skip
 

@@ -402,6 +402,7 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
         lqr = rec.stream("bump/lqr", label="lqr", group="bump")
         lqr.on_block(dataclasses.replace(passive, zs=-50.0 * passive.zs))
         lqr.close(verdict=Verdict(UNBOUNDED, "travel 0.9 m > 0.5 m"))
+        lqr.record_metrics({"rms_control": 2.0})
         rec.record_trajectory(passive, "sine/passive", label="passive", group="sine")
         rec.record_document("tables", "# Tables")
     columns = read_columns(Path("study.rrd"))
@@ -426,7 +427,7 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
              for c in ("smc", "passive", "hinf")]  # fmt: skip
     assert len({tuple(lane) for lane in lanes}) == 3
     table = document(columns, "/summary/metrics/bump")
-    assert "| metric (unit) | smc | passive |" in table
+    assert "| metric (unit) | smc | passive | lqr (unstable) |" in table
     assert document(columns, "/summary/tables") == "# Tables"
 
     blueprint = read_blueprint(Path("study.rrd"))

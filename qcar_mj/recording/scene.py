@@ -55,7 +55,8 @@ WHEEL_RGBA = (175, 178, 188, 255)
 ROAD_RGBA = (225, 200, 140, 255)
 SPRING_RGBA = (250, 210, 60, 255)
 DAMPER_RGBA = (90, 225, 225, 255)
-FORCE_RGBA = (245, 80, 80, 255)
+#: White: the bodies wear their controller's colour (red for the SMC), an arrow must not.
+FORCE_RGBA = (245, 245, 245, 255)
 #: Line widths (UI points, so that zooming does not thicken them).
 SPRING_WIDTH_UI_POINTS = 2.5
 DAMPER_WIDTH_UI_POINTS = 6.0

@@ -378,12 +378,15 @@ class Recording:
             return
         layout = self._layout(run_path)
         by_run = self._metrics.setdefault(layout.group, {})
-        by_run[layout.label] = dict(metrics)
+        # a run that lost stability is marked in its table's column (mark it first)
+        column = layout.label if layout.stable else f"{layout.label} {lay.UNSTABLE_MARK}"
+        by_run.pop(layout.label, None)
+        by_run[column] = dict(metrics)
         self.rerun_stream.log(
             f"{RUNS_ROOT}/{layout.entity_path}/metrics",
             rr.TextDocument(
                 metrics_markdown(f"Metrics of `{run_path}`{window_phrase([metrics])}",
-                                 {layout.label: metrics}, metric_unit),
+                                 {column: metrics}, metric_unit),
                 media_type=rr.MediaType.MARKDOWN,
             ),
             static=True,
