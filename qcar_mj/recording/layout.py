@@ -180,7 +180,7 @@ RUN_COLOURS = {
     "hinf": (80, 145, 240),
     "lqr": (95, 200, 110),
     "skyhook": (240, 180, 60),
-    "passive": (185, 185, 195),
+    "passive": (215, 215, 225),  # light: its label text must stand out on a dark box
     "hinf-delay": (70, 210, 210),
 }
 EXTRA_COLOURS = ((190, 110, 230), (240, 120, 190), (150, 150, 90), (70, 210, 210))
