@@ -34,7 +34,14 @@ from rrd_contents import (
 )
 
 from qcar_mj.analysis.trajectory import Trajectory
-from qcar_mj.analysis.verdict import GROWING, KEPT_STABILITY, UNBOUNDED, Verdict
+from qcar_mj.analysis.verdict import (
+    DIVERGED,
+    GROWING,
+    KEPT_STABILITY,
+    UNBOUNDED,
+    VERDICTS,
+    Verdict,
+)
 from qcar_mj.controllers import PassiveController
 from qcar_mj.errors import InputError, ViewerError
 from qcar_mj.inputs.roads import BumpRoad, FlatRoad
@@ -500,6 +507,11 @@ def test_labels_series_and_statuses_wear_their_controller_colour(trajectory, pas
             assert {c[0] for c in columns[f"{root}/status"]["TextLog:color"]} == {colour}
     assert lay.controller_colour("smc") == lay.RUN_COLOURS["smc"]
     assert len({lay.controller_colour(c) for c in lay.RUN_COLOURS}) == len(lay.RUN_COLOURS)
+
+
+def test_lost_stability_is_the_ladder_s_growing_unbounded_diverged():
+    lost = {word for word in VERDICTS if Verdict(word, "").lost_stability}
+    assert lost == {GROWING, UNBOUNDED, DIVERGED}  # a run stopped by Ctrl-C did not lose it
 
 
 def test_every_status_names_its_run(trajectory, passive):
