@@ -2,7 +2,8 @@
 
 Every run goes under ``runs/<run>`` (`run_entity_path`); each quantity of it is one
 Scalars entity with one column per corner (`SERIES`, named by `series_name`, coloured by
-`palette` and the colour tables), all on the ``sim_time`` timeline (`sim_time_ns`,
+`palette` and the colour tables; a controller's one colour, in every view and
+recording, is `controller_colour`), all on the ``sim_time`` timeline (`sim_time_ns`,
 `time_column`), so a view shows one quantity in one unit. Documents (context, metrics,
 summaries) are text entities, one per view. Three layouts (`LAYOUTS`) answer three
 questions:
