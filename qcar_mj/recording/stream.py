@@ -55,7 +55,7 @@ from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.errors import InputError, OutputError
 from qcar_mj.inputs.tracks import CornerRoads
 from qcar_mj.recording import layout as lay
-from qcar_mj.recording.content import metrics_markdown
+from qcar_mj.recording.content import metrics_markdown, window_phrase
 from qcar_mj.recording.layout import (
     LAYOUTS,
     RUNS_ROOT,
@@ -366,7 +366,8 @@ class Recording:
     def record_metrics(self, run_path: str, metrics: Mapping[str, Any]) -> None:
         """Record a run's metrics (``runs/<run>/metrics``) and add its column to its
         group's table (``summary/metrics/<group>``), units by
-        `qcar_mj.analysis.metrics.metric_unit`."""
+        `qcar_mj.analysis.metrics.metric_unit`; each heading states the window
+        (`content.window_phrase`, from the metrics' ``duration_s``)."""
         # Imported here, not at the top: metrics brings scipy.signal (the ISO 2631-1
         # filters), 0.4 s to import on an idle 2-core machine (measured), which
         # `qcar-mj view` and `validate --rrd` would pay for recordings that hold no metrics.
@@ -377,16 +378,21 @@ class Recording:
             return
         layout = self._layout(run_path)
         by_run = self._metrics.setdefault(layout.group, {})
-        by_run[layout.label] = dict(metrics)
+        # a run that lost stability is marked in its table's column (mark it first)
+        column = layout.label if layout.stable else f"{layout.label} {lay.UNSTABLE_MARK}"
+        by_run.pop(layout.label, None)
+        by_run[column] = dict(metrics)
         self.rerun_stream.log(
             f"{RUNS_ROOT}/{layout.entity_path}/metrics",
             rr.TextDocument(
-                metrics_markdown(f"Metrics of `{run_path}`", {layout.label: metrics}, metric_unit),
+                metrics_markdown(f"Metrics of `{run_path}`{window_phrase([metrics])}",
+                                 {column: metrics}, metric_unit),
                 media_type=rr.MediaType.MARKDOWN,
             ),
             static=True,
         )
         title = f"Metrics, {layout.group}" if layout.group else "Metrics"
+        title += window_phrase(list(by_run.values()))
         self.rerun_stream.log(
             f"{SUMMARY_ROOT}/metrics/{entity_part(layout.group or 'all')}",
             rr.TextDocument(
@@ -410,9 +416,15 @@ class Recording:
         self._sinks.flush()
 
     def mark_stability(self, run_path: str, stable: bool) -> None:
-        """Whether a study's run kept stability: unstable runs leave the shared y range
-        and get a view of their own."""
-        self._layout(run_path).stable = stable
+        """Whether a run kept stability (`RunStream.close` with a verdict marks it too):
+        an unstable run leaves a study's shared plots and their y range, is shown on its
+        own scale in views of its own, and its series names, status and 3D label are
+        marked "(unstable)" (`RunStream.set_stable`)."""
+        layout = self._layout(run_path)
+        stream = self._streams.get(run_path)
+        if stream is not None:
+            stream.set_stable(stable)
+        layout.stable = stable
         self.send_blueprint()
 
     # -- closing -------------------------------------------------------------------------
@@ -468,9 +480,15 @@ class Recording:
         stream = self._streams.get(run_path)
         return stream.corner_names if stream is not None else ("",)
 
-    def _group_y_ranges(self) -> dict[tuple[str, str], tuple[float, float]]:
-        """(group, series) -> the shared y range of a study's group (none elsewhere)."""
-        return self._ranges.group_y_ranges(self._runs) if self._ranges is not None else {}
+    def _group_y_ranges(
+        self, stable: bool = True
+    ) -> dict[tuple[str, str], tuple[float, float]]:
+        """(group, series) -> the y range of a study's group over its stable runs (the
+        shared plots), or with ``stable=False`` over its unstable runs (their own views);
+        none in the other layouts."""
+        if self._ranges is None:
+            return {}
+        return self._ranges.group_y_ranges(self._runs, stable=stable)
 
     def _blueprint(self) -> Any:
         runs = {r.entity_path: r for r in self._runs.values()}
@@ -483,7 +501,8 @@ class Recording:
             for r in runs.values():
                 sizes[r.group] = sizes.get(r.group, 0) + 1
             extents = {group: extent(n) for group, n in sizes.items()}
-            return lay.study_blueprint(runs, self._group_y_ranges(), extents, self.active_tab)
+            return lay.study_blueprint(runs, self._group_y_ranges(), extents, self.active_tab,
+                                       self._group_y_ranges(stable=False))  # fmt: skip
         if self.layout == "validation":
             return lay.validation_blueprint(runs, extent(len(runs)), self.active_tab)
         path = next(iter(runs), "run")
@@ -509,6 +528,7 @@ class Recording:
             tuple(dataclasses.astuple(r) for r in self._runs.values()),
             self._widest,
             tuple(sorted(self._group_y_ranges().items())) if self.layout == "study" else (),
+            tuple(sorted(self._group_y_ranges(False).items())) if self.layout == "study" else (),
         )
         if key == self._blueprint_sent:
             return
