@@ -104,6 +104,7 @@ from qcar_mj.inputs.delay_ring import (
 from qcar_mj.inputs.road_kernel import KIND_PYTHON, RoadTable, evaluate_all, road_rows, run_span_s
 from qcar_mj.inputs.roads import Road
 from qcar_mj.inputs.tracks import CornerRoads
+from qcar_mj.sim.borrow import borrowed
 from qcar_mj.sim.periods import first_beyond, measure
 from qcar_mj.sim.replicas import replica_model
 from qcar_mj.sim.settings import InitialState, SimSettings
@@ -268,6 +269,13 @@ def _run_periods(
     so memory does not grow with the run; what depends only on a road or a delay profile
     (the road's height, the delay's pieces) is computed once per row, not per corner.
     """
+    # The caller holds every array for the call: borrowed views take no references
+    # (`qcar_mj.sim.borrow`; each passed or unpacked tuple of arrays otherwise costs an
+    # atomic increment and decrement per array).
+    (time_view, qpos, qvel, qacc, layout, law, roads, road_index, delays, values, cumulative,
+     state, forces, metrics) = borrowed((time_view, qpos, qvel, qacc, layout, law, roads,
+                                         road_index, delays, values, cumulative, state,
+                                         forces, metrics))  # fmt: skip
     n_rep, n_dofs = layout.cq.shape
     n_corners = layout.lever.shape[0]
     n_g = layout.delay_row.shape[0]
