@@ -586,19 +586,24 @@ def _cmd_model_show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _delay_option(delay_s: float | None) -> float | None:
+    """``--delay-s`` of ``modes`` and ``response``: a constant delay in [0, 1] s."""
+    if delay_s is not None and not (math.isfinite(delay_s) and 0.0 <= delay_s <= 1.0):
+        raise InputError(f"--delay-s must be a number of seconds in [0, 1], got {delay_s}")
+    return delay_s
+
+
 def _cmd_modes(args: argparse.Namespace) -> int:
     from qcar_mj.api import modes
 
     if args.controller is not None and not args.controller.strip():
         raise InputError("--controller: an empty name")
-    delay_ms = args.delay_ms
-    if not (math.isfinite(delay_ms) and delay_ms >= 0.0):
-        raise InputError(f"--delay-ms must be a number of milliseconds >= 0, got {delay_ms}")
+    delay_s = _delay_option(args.delay_s)
     if args.controller is not None and args.controller not in CONTROLLER_NAMES:
         raise InputError(f"--controller: unknown controller '{args.controller}' (allowed: "
                          f"{', '.join(CONTROLLER_NAMES)})")  # fmt: skip
     try:
-        result = modes(args.model, args.controller, delay_s=delay_ms * 1e-3)
+        result = modes(args.model, args.controller, delay_s=delay_s)
     except InputError as exc:
         if args.controller is None or args.model in str(exc):
             raise
@@ -648,7 +653,7 @@ def _cmd_response(args: argparse.Namespace) -> int:
         amplitudes_m=_numbers(args.amplitudes, "--amplitudes"),
         inputs=args.inputs.split(",") if args.inputs else None,
         outputs=args.outputs.split(",") if args.outputs else None, sources=sources,
-        speed_m_per_s=speed, delay_s=args.delay_s, progress=sine_runs,
+        speed_m_per_s=speed, delay_s=_delay_option(args.delay_s), progress=sine_runs,
     )  # fmt: skip
     if bar is not None:
         bar.close()
@@ -791,10 +796,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "vehicle .toml or an MJCF .xml")  # fmt: skip
     modes.add_argument("--controller", metavar="NAME", help="add the closed-loop modes of a "
                        "linear controller (passive, lqr, hinf, hinf-delay, skyhook)")  # fmt: skip
-    modes.add_argument("--delay-ms", type=float, default=15.0, metavar="MS",
-                       help="constant actuator delay of the delayed closed loop (default 15 "
-                       "ms, our choice: the mean of the paper's h(t) = 15 + 10 sin(pi t) ms; "
-                       "0: none)")  # fmt: skip
+    modes.add_argument("--delay-s", type=float, default=0.015, metavar="H",
+                       help="constant actuator delay of the delayed closed loop, s (default "
+                       "0.015, our choice: the mean of the paper's h(t) = 15 + 10 sin(pi t) "
+                       "ms; 0: none)")  # fmt: skip
     modes.add_argument("--json", action="store_true", help="print one JSON object")
     modes.set_defaults(func=_cmd_modes)
 

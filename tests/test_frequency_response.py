@@ -138,6 +138,8 @@ def test_harmonic_sums_leave_the_metrics_bit_for_bit():
     (["--amplitudes", "0,-1"], "amplitude"),
     (["--controller", "smc"], "'smc' has no linear form"),
     (["--freqs", "x"], "--freqs"),
+    (["--delay-s", "-5"], "--delay-s must be a number of seconds in [0, 1]"),
+    (["--delay-s", "nan"], "--delay-s must be a number of seconds in [0, 1]"),
 ])
 def test_bad_input_exits_2_naming_it(capsys, args, words):
     assert main(["response", "quarter_car", *args]) == 2

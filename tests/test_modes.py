@@ -254,7 +254,9 @@ def test_cli_modes_text_and_a_vehicle_toml(capsys):
         (["modes", "quarter_car", "--controller", "smc"], "smc"),
         (["modes", "no_such_car"], "no_such_car"),
         (["modes", "quarter_car", "--controller", "nope"], "nope"),
-        (["modes", "quarter_car", "--delay-ms", "-3"], "--delay-ms"),
+        (["modes", "quarter_car", "--delay-s", "-3"], "--delay-s"),
+        (["modes", "quarter_car", "--delay-s", "2"], "--delay-s"),
+        (["modes", "quarter_car", "--delay-s", "nan"], "--delay-s"),
     ],
 )
 def test_cli_modes_bad_input_exits_2_naming_it(argv, message, capsys):
