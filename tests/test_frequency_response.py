@@ -170,3 +170,13 @@ def test_ctrl_c_keeps_the_finished_rows():
                                 progress=stop)
     measured = [r for r in result.rows if r["source"] == "mujoco"]
     assert result.interrupted and len(measured) == 40  # the first batch of 40, not the 41st
+
+
+def test_the_bode_phase_line_breaks_where_the_phase_wraps():
+    from qcar_mj.studies.response import _broken_at_wraps
+
+    f, phase = _broken_at_wraps([1.0, 2.0, 3.0, 4.0], [170.0, 179.0, -179.0, -170.0])
+    assert np.isnan(phase[2]) and np.isnan(f[2])
+    assert np.array_equal(phase[[0, 1, 3, 4]], [170.0, 179.0, -179.0, -170.0])
+    f, phase = _broken_at_wraps([1.0, 2.0, 3.0], [-10.0, -90.0, -170.0])
+    assert not np.isnan(phase).any() and len(phase) == 3

@@ -425,6 +425,16 @@ def write_response(result: ResponseResult, out_dir: str | Path) -> dict[str, Any
     return written
 
 
+def _broken_at_wraps(
+    frequencies_hz: Sequence[float], phases_deg: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The phase curve with a gap (NaN) wherever it wraps from ±180° to ∓180°, so the line
+    is not drawn as a vertical bar across the plot; the rows keep the wrapped values."""
+    f, phase = np.asarray(frequencies_hz, float), np.asarray(phases_deg, float)
+    wraps = np.flatnonzero(np.abs(np.diff(phase)) > 180.0) + 1
+    return np.insert(f, wraps, np.nan), np.insert(phase, wraps, np.nan)
+
+
 def bode_figure(rows: Sequence[dict[str, Any]], input_name: str, path: Path, plt) -> Path:
     """Gain and phase of every output of one input: the analytic curve, the measured
     points per amplitude."""
@@ -442,7 +452,8 @@ def bode_figure(rows: Sequence[dict[str, Any]], input_name: str, path: Path, plt
         if analytic:
             f = [r["frequency_hz"] for r in analytic]
             gain_ax.loglog(f, [r["gain"] for r in analytic], "k-", lw=1.2, label="analytic")
-            phase_ax.semilogx(f, [r["phase_deg"] for r in analytic], "k-", lw=1.2)
+            phase_ax.semilogx(*_broken_at_wraps(f, [r["phase_deg"] for r in analytic]),
+                              "k-", lw=1.2)  # fmt: skip
         amplitudes = sorted({r["amplitude_m"] for r in mine if r["source"] == "mujoco"})
         for marker, a in zip("o^sdv<>", amplitudes, strict=False):
             pts = sorted((r for r in mine if r["output"] == out and r["amplitude_m"] == a),
