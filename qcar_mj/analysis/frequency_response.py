@@ -51,7 +51,7 @@ import numpy as np
 
 from qcar_mj.analysis.iso2631 import wk_frequency_response
 from qcar_mj.controllers.linear_form import linear_feedback
-from qcar_mj.controllers.linear_model import LinearVehicle, linear_vehicle
+from qcar_mj.controllers.linear_model import linear_vehicle
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.tracks import CENTRE_LINE_TOL_M
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
@@ -59,7 +59,6 @@ from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
 __all__ = [
     "ROAD_INPUTS",
     "FrequencyResponse",
-    "closed_loop_poles",
     "has_tracks",
     "input_names",
     "linear_gain",
@@ -163,11 +162,6 @@ def linear_gain(controller: object, params: VehicleParams | QuarterCarParams) ->
                          "rows need lqr, hinf, skyhook or passive; measure it on MuJoCo "
                          "only (sources mujoco)")  # fmt: skip
     return np.array(form.D_c, dtype=float)
-
-
-def closed_loop_poles(model: LinearVehicle, K: np.ndarray) -> np.ndarray:
-    """Eigenvalues of A + B_u K without delay (1/s), shape (n,)."""
-    return np.linalg.eigvals(model.A + model.B_u @ K)
 
 
 def reference_corner(params: VehicleParams | QuarterCarParams, input_name: str) -> int:

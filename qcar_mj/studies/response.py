@@ -39,7 +39,6 @@ import numpy as np
 from qcar_mj.analysis.batch_harmonics import fit_harmonic, harmonic_signal_names
 from qcar_mj.analysis.frequency_response import (
     ROAD_INPUTS,
-    closed_loop_poles,
     linear_gain,
     output_units,
     selected_signals,
@@ -47,6 +46,8 @@ from qcar_mj.analysis.frequency_response import (
 )
 from qcar_mj.analysis.iso2631 import wk_frequency_response
 from qcar_mj.analysis.spectral_ride import SpectralRide, spectral_ride
+from qcar_mj.controllers.delay_margin import closed_loop_matrix
+from qcar_mj.controllers.linear_form import static_feedback
 from qcar_mj.controllers.linear_model import linear_vehicle
 from qcar_mj.errors import InputError
 from qcar_mj.experiment import build_controller
@@ -318,7 +319,8 @@ def frequency_response(
             K_settle = linear_gain(built, params)
         except InputError:
             K_settle = np.zeros((params.n_corners, model.n_states))
-        sigma = float(np.min(-closed_loop_poles(model, K_settle).real))
+        A_cl = closed_loop_matrix(model.A, model.B_u, static_feedback(K_settle))
+        sigma = float(np.min(-np.linalg.eigvals(A_cl).real))
         settle = MAX_SETTLE_S if sigma <= 0 else min(MAX_SETTLE_S, SETTLE_TIME_CONSTANTS / sigma)
         plan = [(i, f, a) for i in measured_inputs for f in sorted(freqs) for a in amps]
         t0, c0 = time.perf_counter(), time.process_time()
