@@ -284,15 +284,19 @@ def test_csv_interpolates_the_points_and_holds_the_ends(tmp_path):
     np.testing.assert_allclose(road.profile(t_knots)[0], TABLE_HEIGHT_M, rtol=0, atol=1e-15)
     for t_i, h_i in zip(t_knots, TABLE_HEIGHT_M, strict=True):
         assert road(float(t_i))[0] == pytest.approx(h_i, abs=1e-15)
-    assert road.breakpoints_s == (0.0, 2.0)
+    # the default "pchip": every knot is a breakpoint (z̈_r jumps there)
+    np.testing.assert_allclose(road.breakpoints_s, t_knots, rtol=1e-15)
+    assert road.breakpoints_s[0] == 0.0 and road.breakpoints_s[-1] == 2.0
     z, zd = road.profile(np.array([-5.0, -0.1, 2.1, 100.0]))
     np.testing.assert_array_equal(z, [0.0, 0.0, 0.01, 0.01])
     np.testing.assert_array_equal(zd, 0.0)
     assert road(-1.0) == (0.0, 0.0) and road(3.0) == (0.01, 0.0)
 
 
-def test_measured_road_is_the_clamped_spline_in_distance():
-    road = ROADS["measured"]
+def test_measured_road_is_the_clamped_spline_in_distance_when_asked():
+    road = MeasuredRoad(TABLE_DISTANCE_M, TABLE_HEIGHT_M, TABLE_SPEED_M_PER_S,
+                        interpolation="spline")  # fmt: skip
+    assert road.breakpoints_s == (0.0, 2.0)
     reference = CubicSpline(TABLE_DISTANCE_M, TABLE_HEIGHT_M, bc_type="clamped")
     t = np.linspace(0.001, 1.999, 777)
     z, zd = road.profile(t)
@@ -306,7 +310,7 @@ def test_measured_road_is_the_clamped_spline_in_distance():
 
 def test_measured_road_starts_where_the_table_starts():
     road = MeasuredRoad([5.0, 6.0, 7.0, 8.0], [0.1, 0.2, 0.0, 0.3], speed_m_per_s=2.0)
-    assert road.breakpoints_s == (2.5, 4.0)
+    assert road.breakpoints_s == (2.5, 3.0, 3.5, 4.0)
     assert road(3.0) == pytest.approx((0.2, road(3.0)[1]))
     assert road(0.0) == (0.1, 0.0)
 
@@ -327,7 +331,7 @@ def test_csv_without_header_with_comments_and_blank_lines(tmp_path):
         ("distance_m,height_m\n0,0\n1,0\n2,0\n", "at least 4 data rows, got 3"),
         ("distance_m,height_m\n0,0\n1,0\n1,0.1\n2,0\n3,0\n", "line 4: distance must be strictly"),
         ("distance_m,height_m\n0,0\n2,0\n1,0.1\n3,0\n", "line 4: distance must be strictly"),
-        ("distance_m,height_m\n0,0\n1,nan\n2,0\n3,0\n", "line 3: non-finite"),
+        ("distance_m,height_m\n0,0\n1,nan\n2,0\n3,0\n", "line 3: column 2 (height_m) is nan; allowed: a finite number"),
         ("distance_m,height_m\n0,0\n1,0,5\n2,0\n3,0\n", "line 3: expected 2 comma-separated"),
         ("distance_m,height_m\n0,0\n1\n2,0\n3,0\n", "line 3: expected 2 comma-separated"),
         ("distance_m,height_m\n0,0\n1,abc\n2,0\n3,0\n", "line 3: not a number"),
@@ -578,7 +582,7 @@ def test_config_builds_every_type(tmp_path):
     )
     assert isinstance(measured, MeasuredRoad)
     assert measured.source == str(tmp_path / "p.csv")
-    assert measured.breakpoints_s == (0.0, 1.5)
+    assert measured.breakpoints_s == (0.0, 0.5, 1.0, 1.5)
     assert measured(0.5)[0] == pytest.approx(0.1, abs=1e-15)
 
 

@@ -1,4 +1,16 @@
-"""A measured road profile: a table of distance and height driven at constant speed."""
+"""A measured road profile: a table of distance and height driven at constant speed.
+
+Interpolant (issue 19): by default ``"pchip"``, the monotone piecewise cubic of Fritsch &
+Carlson (1980) as scipy's `PchipInterpolator` computes its node slopes, with the slopes
+at the first and last point set to zero. On every interval it stays between the two
+samples it joins (a zero end slope keeps that property), so a measured profile never
+shows a bump or a dip it does not have: a sharp -30 mm pothole stays within [-30, 0] mm,
+where the C2 spline rings to -33.0 ... +3.2 mm. It is C1: z_r and ż_r are continuous, z̈_r
+jumps at the knots. ``"spline"`` is the clamped C2 cubic spline (scipy's
+``CubicSpline(bc_type="clamped")``), a smoothing choice the user asks for by name. Both are
+piecewise cubics with the same coefficient layout, so the compiled road kernel evaluates
+either with the same code (`qcar_mj.inputs.road_kernel.KIND_CSV`).
+"""
 
 from __future__ import annotations
 
@@ -10,21 +22,66 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
 
 from qcar_mj.checks import positive
 from qcar_mj.errors import InputError
-from qcar_mj.inputs.files import MAX_CSV_BYTES, read_text
+from qcar_mj.inputs.files import MAX_CSV_BYTES, read_text, shown
 from qcar_mj.inputs.road_kernel import KIND_CSV, RoadRow
 from qcar_mj.inputs.roads import Road, set_derived
 
-__all__ = ["MEASURED_MIN_ROWS", "MeasuredRoad"]
+__all__ = [
+    "INTERPOLATIONS",
+    "INTERPOLATION_PCHIP",
+    "INTERPOLATION_SPLINE",
+    "MAX_CSV_ROWS",
+    "MAX_DISTANCE_M",
+    "MAX_HEIGHT_M",
+    "MEASURED_MIN_ROWS",
+    "MeasuredRoad",
+]
 
 #: A measured table needs this many rows (a cubic spline has four coefficients per piece).
 MEASURED_MIN_ROWS = 4
 #: Columns of a measured-profile CSV: distance (m), height (m).
 _CSV_COLUMNS = 2
+#: The interpolants of a measured table (module docstring); the first is the default.
+INTERPOLATION_PCHIP = "pchip"
+INTERPOLATION_SPLINE = "spline"
+INTERPOLATIONS = (INTERPOLATION_PCHIP, INTERPOLATION_SPLINE)
+#: Most data rows of a CSV profile (our choice): 2 million rows is 100 km at 5 cm
+#: spacing. Reading costs about 0.4 kB of Python objects per row while parsing, so the
+#: bound keeps a profile under about 1 GB and a few seconds; counted before parsing.
+MAX_CSV_ROWS = 2_000_000
+#: Largest |distance| of a measured profile (m, our choice): 10,000 km.
+MAX_DISTANCE_M = 1e7
+#: Largest |height| of a measured profile (m, our choice): a road is not 100 m high; the
+#: bound keeps the interpolant's arithmetic far from overflow.
+MAX_HEIGHT_M = 100.0
 
+
+
+def _check_cells(file: Path, line_no: int, values: list[float]) -> None:
+    """Every value of a CSV row finite and within its column's range, else `InputError`
+    naming the file, the line, the column and the range."""
+    for column, value in enumerate(values):
+        name = "distance_m" if column == 0 else ("height_m" if len(values) == 2 else
+                                                  ("left_m", "right_m")[column - 1])  # fmt: skip
+        bound = MAX_DISTANCE_M if column == 0 else MAX_HEIGHT_M
+        if not (math.isfinite(value) and abs(value) <= bound):
+            raise InputError(
+                f"{shown(file)}: line {line_no}: column {column + 1} ({name}) is {value!r}; "
+                f"allowed: a finite number of metres in [{-bound:g}, {bound:g}]"
+            )
+
+
+def _interpolant(x: np.ndarray, h: np.ndarray, interpolation: str):
+    """The piecewise cubic through (x, h) (m): a scipy ``PPoly`` (module docstring)."""
+    if interpolation == INTERPOLATION_SPLINE:
+        return CubicSpline(x, h, bc_type="clamped")
+    slopes = PchipInterpolator(x, h)(x, 1)
+    slopes[0] = slopes[-1] = 0.0  # held ends; a smaller slope keeps the piece monotone
+    return CubicHermiteSpline(x, h, slopes)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -32,20 +89,22 @@ class MeasuredRoad(Road):
     """A measured profile h(x), driven at constant speed V from distance x = 0 at t = 0.
 
     The wheel is at distance x = V t (m). Between the first and the last table point,
-    z_r(t) = h(V t) with h the clamped C2 cubic spline through the points (first
-    derivative zero at both ends, ``scipy.interpolate.CubicSpline(bc_type="clamped")``),
-    and ż_r(t) = V h'(V t), the exact derivative of that interpolant. Before the first
-    point and after the last one the end heights are held (ż_r = 0). With the clamped
-    ends z_r and ż_r are continuous there; z̈_r jumps, and the two end times
-    x_first / V and x_last / V are the breakpoints.
+    z_r(t) = h(V t) with h the table's interpolant (``interpolation``, module docstring:
+    the monotone ``"pchip"`` by default, the clamped C2 ``"spline"`` on request), and
+    ż_r(t) = V h'(V t), the exact derivative of that interpolant. Before the first point
+    and after the last one the end heights are held (ż_r = 0). Both interpolants have a
+    zero slope at the ends, so z_r and ż_r are continuous there; z̈_r jumps, and the two
+    end times x_first / V and x_last / V are the breakpoints.
 
     Attributes
     ----------
-      distance_m: distances x_i (m), shape (n,), strictly increasing, n >= 4.
-      height_m: heights h_i (m), shape (n,).
+      distance_m: distances x_i (m), shape (n,), strictly increasing, n >= 4,
+        |x_i| <= `MAX_DISTANCE_M`.
+      height_m: heights h_i (m), shape (n,), |h_i| <= `MAX_HEIGHT_M`.
       speed_m_per_s: vehicle speed V (m/s), > 0.
       source: where the table came from, for provenance (``from_csv`` stores the
         absolute path of the file); or None.
+      interpolation: ``"pchip"`` (default) or ``"spline"`` (`INTERPOLATIONS`).
 
     The arrays are stored as read-only float64 copies. Equality is identity (arrays).
     """
@@ -54,6 +113,7 @@ class MeasuredRoad(Road):
     height_m: np.ndarray
     speed_m_per_s: float
     source: str | None = None
+    interpolation: str = INTERPOLATION_PCHIP
     _knots_m: tuple[float, ...] = dataclasses.field(init=False, repr=False)
     _coeff_array: np.ndarray = dataclasses.field(init=False, repr=False)
     _end_heights_m: tuple[float, float] = dataclasses.field(init=False, repr=False)
@@ -73,10 +133,21 @@ class MeasuredRoad(Road):
             )
         if x.size < MEASURED_MIN_ROWS:
             raise InputError(f"{owner}: need at least {MEASURED_MIN_ROWS} points, got {x.size}")
-        for name, arr in (("distance_m", x), ("height_m", h)):
+        if self.interpolation not in INTERPOLATIONS:
+            raise InputError(
+                f"{owner}: interpolation must be one of {', '.join(INTERPOLATIONS)}, "
+                f"got {self.interpolation!r}"
+            )
+        for name, arr, bound in (("distance_m", x, MAX_DISTANCE_M), ("height_m", h, MAX_HEIGHT_M)):
             if not np.all(np.isfinite(arr)):
                 bad = int(np.flatnonzero(~np.isfinite(arr))[0])
                 raise InputError(f"{owner}: {name}[{bad}] is not finite ({arr[bad]!r})")
+            if np.any(np.abs(arr) > bound):
+                bad = int(np.flatnonzero(np.abs(arr) > bound)[0])
+                raise InputError(
+                    f"{owner}: {name}[{bad}] = {arr[bad]!r} is outside the allowed range "
+                    f"[{-bound:g}, {bound:g}] m"
+                )
         steps = np.diff(x)
         if np.any(steps <= 0.0):
             bad = int(np.flatnonzero(steps <= 0.0)[0]) + 1
@@ -91,24 +162,39 @@ class MeasuredRoad(Road):
         h.setflags(write=False)
         set_derived(self, "distance_m", x)
         set_derived(self, "height_m", h)
-        spline = CubicSpline(x, h, bc_type="clamped")
-        # Rows of c: coefficients of dx³, dx², dx, 1 on each interval, dx = x - x_i.
-        coeff_array = np.ascontiguousarray(spline.c, dtype=float)
+        with np.errstate(all="ignore"):  # overflow shows as a non-finite coefficient
+            piecewise = _interpolant(x, h, self.interpolation)
+            # Rows of c: coefficients of dx³, dx², dx, 1 on each interval, dx = x - x_i.
+            coeff_array = np.ascontiguousarray(piecewise.c, dtype=float)
+        if not np.all(np.isfinite(coeff_array)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(coeff_array), axis=0))[0])
+            raise InputError(
+                f"{owner}: the {self.interpolation} interpolant overflows between "
+                f"distance_m[{bad}] = {x[bad]!r} and distance_m[{bad + 1}] = {x[bad + 1]!r} "
+                "(points too close for their height difference)"
+            )
         coeff_array.setflags(write=False)
         set_derived(self, "_coeff_array", coeff_array)
         set_derived(self, "_knots_m", tuple(x.tolist()))
         set_derived(self, "_end_heights_m", (float(h[0]), float(h[-1])))
 
     @classmethod
-    def from_csv(cls, path: str | os.PathLike[str], speed_m_per_s: float) -> MeasuredRoad:
+    def from_csv(
+        cls,
+        path: str | os.PathLike[str],
+        speed_m_per_s: float,
+        interpolation: str = INTERPOLATION_PCHIP,
+    ) -> MeasuredRoad:
         """Read a two-column CSV table ``distance_m,height_m`` (metres).
 
         One header line is allowed (a first line that is not two numbers); blank lines
         and lines starting with ``#`` are skipped. Raises ``InputError`` naming the file
-        (and line) for a missing file, a wrong column count, a non-numeric or non-finite
-        value, a distance that does not strictly increase, or fewer than 4 rows.
+        (and line) for a missing file, more than `MAX_CSV_ROWS` lines, a wrong column
+        count, a non-numeric or non-finite value, a value outside its range
+        (`MAX_DISTANCE_M`, `MAX_HEIGHT_M`: the message names the column and the range),
+        a distance that does not strictly increase, or fewer than 4 rows.
         """
-        (road,) = cls.tracks_from_csv(path, speed_m_per_s, columns=(_CSV_COLUMNS,))
+        (road,) = cls.tracks_from_csv(path, speed_m_per_s, (_CSV_COLUMNS,), interpolation)
         return road
 
     @classmethod
@@ -117,6 +203,7 @@ class MeasuredRoad(Road):
         path: str | os.PathLike[str],
         speed_m_per_s: float,
         columns: tuple[int, ...] = (_CSV_COLUMNS, _CSV_COLUMNS + 1),
+        interpolation: str = INTERPOLATION_PCHIP,
     ) -> tuple[MeasuredRoad, ...]:
         """Read ``distance_m,height_m`` (one track) or ``distance_m,left_m,right_m`` (two).
 
@@ -125,6 +212,12 @@ class MeasuredRoad(Road):
         """
         file = Path(path)
         text = read_text(file, "road profile file", MAX_CSV_BYTES)
+        lines = text.count("\n") + 1
+        if lines > MAX_CSV_ROWS:  # counted before any line is parsed
+            raise InputError(
+                f"{shown(file)}: {lines} lines, more than the {MAX_CSV_ROWS} a road profile "
+                "file may have (rows, header and comments)"
+            )
         distance: list[float] = []
         heights: list[list[float]] = []
         width: int | None = None
@@ -142,42 +235,48 @@ class MeasuredRoad(Road):
             except ValueError:
                 if is_header:
                     continue
-                raise InputError(f"{file}: line {line_no}: not a number in {line!r}") from None
+                raise InputError(
+                    f"{shown(file)}: line {line_no}: not a number in {shown(line)!r}"
+                ) from None
             if len(values) not in columns or (width is not None and len(values) != width):
                 raise InputError(
-                    f"{file}: line {line_no}: expected {width or expected} comma-separated "
-                    f"columns (distance_m, height_m{', ...' if len(columns) > 1 else ''}), "
-                    f"got {len(values)}"
+                    f"{shown(file)}: line {line_no}: expected {width or expected} "
+                    f"comma-separated columns (distance_m, height_m"
+                    f"{', ...' if len(columns) > 1 else ''}), got {len(values)}"
                 )
             width = len(values)
-            if not all(math.isfinite(v) for v in values):
-                raise InputError(f"{file}: line {line_no}: non-finite value (NaN or inf)")
+            _check_cells(file, line_no, values)
             if distance and values[0] <= distance[-1]:
                 raise InputError(
-                    f"{file}: line {line_no}: distance must be strictly increasing "
+                    f"{shown(file)}: line {line_no}: distance must be strictly increasing "
                     f"({values[0]!r} after {distance[-1]!r})"
                 )
             distance.append(values[0])
             heights.append(values[1:])
         if len(distance) < MEASURED_MIN_ROWS:
             raise InputError(
-                f"{file}: need at least {MEASURED_MIN_ROWS} data rows, got {len(distance)}"
+                f"{shown(file)}: need at least {MEASURED_MIN_ROWS} data rows, got {len(distance)}"
             )
         try:
             return tuple(
                 cls(distance, [row[j] for row in heights], speed_m_per_s,
-                    source=str(file.absolute()) + ("" if width == 2 else f"#column{j + 2}"))
+                    source=str(file.absolute()) + ("" if width == 2 else f"#column{j + 2}"),
+                    interpolation=interpolation)
                 for j in range(len(heights[0]))
             )  # fmt: skip
         except ValueError as exc:
-            raise InputError(f"{file}: {exc}") from None
+            raise InputError(f"{shown(file)}: {exc}") from None
 
     @property
     def breakpoints_s(self) -> tuple[float, ...]:
-        return (
-            self._knots_m[0] / self.speed_m_per_s,
-            self._knots_m[-1] / self.speed_m_per_s,
-        )
+        """The end times x_first / V, x_last / V (s) and, for ``"pchip"``, every knot's
+        time too: z̈_r jumps there, and the single-run stepper ends a step at each
+        breakpoint (as at a damper kink), which keeps RK4's order (module docstring)."""
+        if self.interpolation == INTERPOLATION_SPLINE:
+            knots = (self._knots_m[0], self._knots_m[-1])
+        else:
+            knots = self._knots_m
+        return tuple(x / self.speed_m_per_s for x in knots)
 
     def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:
         knots = np.asarray(self._knots_m, dtype=float)

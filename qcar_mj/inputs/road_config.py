@@ -11,8 +11,10 @@ selects the road; the other keys, by type (defaults in brackets, no bracket = re
     ``amplitude_m`` [0.2], ``frequency_hz`` [3.0], ``phase_rad`` [0.0].
 ``type = "step"``  (quintic C2 smoothed step from 0 to H over [t0, t0 + T])
     ``height_m``, ``start_s``, ``rise_time_s``.
-``type = "csv"``  (measured profile, distance x = V t, C2 cubic spline in distance)
-    ``path`` (relative paths are resolved against ``base_dir``), speed.
+``type = "csv"``  (measured profile, distance x = V t, a piecewise cubic in distance)
+    ``path`` (relative paths are resolved against ``base_dir``), speed,
+    ``interpolation`` ["pchip": monotone, never beyond its neighbouring samples; or
+    "spline": the clamped C2 cubic spline, which may overshoot; `qcar_mj.inputs.measured`].
 ``type = "iso8608"``  (ISO 8608 random road, sum of sinusoids)
     ``road_class`` ("A" … "H"), speed, ``seed``, ``n_min_cycles_per_m`` [0.011],
     ``n_max_cycles_per_m`` [2.83], ``n_components`` [1000], ``fade_in_s`` [0.0].
@@ -44,7 +46,7 @@ from typing import Any
 
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.iso8608 import IsoRoad
-from qcar_mj.inputs.measured import MeasuredRoad
+from qcar_mj.inputs.measured import INTERPOLATION_PCHIP, INTERPOLATIONS, MeasuredRoad
 from qcar_mj.inputs.roads import (
     KM_PER_H_IN_M_PER_S,
     BumpRoad,
@@ -81,7 +83,11 @@ _CONFIG_KEYS: dict[str, tuple[type[Road], dict[str, str], tuple[str, ...]]] = {
         {"height_m": _NUMBER, "start_s": _NUMBER, "rise_time_s": _NUMBER},
         ("height_m", "start_s", "rise_time_s"),
     ),
-    "csv": (MeasuredRoad, {"path": _STRING, "speed_m_per_s": _SPEED}, ("path", "speed_m_per_s")),
+    "csv": (
+        MeasuredRoad,
+        {"path": _STRING, "speed_m_per_s": _SPEED, "interpolation": _STRING},
+        ("path", "speed_m_per_s"),
+    ),
     "iso8608": (
         IsoRoad,
         {
@@ -199,9 +205,17 @@ def _roads_from_config(
             path = Path(kwargs["path"])
             if not path.is_absolute() and base_dir is not None:
                 path = Path(base_dir) / path
+            interpolation = kwargs.get("interpolation", INTERPOLATION_PCHIP)
+            if interpolation not in INTERPOLATIONS:
+                raise InputError(
+                    f"key 'interpolation' for type 'csv' must be one of "
+                    f"{', '.join(repr(i) for i in INTERPOLATIONS)}, got {interpolation!r}"
+                )
             if max_tracks == 1:
-                return (MeasuredRoad.from_csv(path, kwargs["speed_m_per_s"]),)
-            return MeasuredRoad.tracks_from_csv(path, kwargs["speed_m_per_s"])
+                return (MeasuredRoad.from_csv(path, kwargs["speed_m_per_s"], interpolation),)
+            return MeasuredRoad.tracks_from_csv(
+                path, kwargs["speed_m_per_s"], interpolation=interpolation
+            )
         return (cls(**kwargs),)
     except ValueError as exc:
         raise InputError(f"road: {exc}") from None
