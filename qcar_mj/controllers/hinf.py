@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -95,7 +95,9 @@ __all__ = [
     "GAMMA_SUBOPTIMALITY",
     "HINF_NORM_RTOL",
     "IMAGINARY_AXIS_RTOL",
+    "MAX_DOUBLINGS",
     "MAX_GRAPH_CONDITION",
+    "MAX_SUBOPTIMALITY",
     "PSD_RTOL",
     "HInfinityController",
     "HInfinityDesign",
@@ -107,11 +109,20 @@ __all__ = [
     "hinf_norm",
     "optimal_gamma",
     "solve_hinf_riccati",
+    "suboptimality_option",
 ]
 
 #: Design γ over the optimum: a 5 % suboptimal central controller, the usual choice to
 #: keep the gain finite and well conditioned (the central gain diverges at γ_opt).
 GAMMA_SUBOPTIMALITY = 1.05
+#: Largest design γ over the optimum (our choice): at 1000 γ_opt the design is already
+#: the γ = ∞ (H2) one to within rounding, and 1e300 overflowed γ² in the Riccati step.
+MAX_SUBOPTIMALITY = 1e3
+#: Most doublings of an upper bound before a bisection gives up (2^200 ≈ 1.6e60 times
+#: the start): a bound that doubling does not reach is a numerical failure (the
+#: Hamiltonian test at the imaginary axis), and without this limit it reached inf and
+#: looped for ever (h_max_s = 1e6 s).
+MAX_DOUBLINGS = 200
 #: Relative width at which the γ bisection stops.
 GAMMA_BISECTION_RTOL = 1e-6
 #: Relative tolerance of the H∞-norm bisection (Hamiltonian test).
@@ -220,8 +231,7 @@ def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, rtol: float = HINF_NO
     eye = np.eye(A.shape[0])
     lo = max(np.linalg.norm(C @ np.linalg.solve(1j * w * eye - A, B), 2) for w in probes)
     hi = max(2.0 * lo, 1e-300)
-    while not above(hi):
-        hi *= 2.0
+    hi = _doubled_until(above, hi, "the H∞ norm")
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         if above(mid):
@@ -229,6 +239,34 @@ def hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, rtol: float = HINF_NO
         else:
             lo = mid
     return hi
+
+
+def _doubled_until(holds: Callable[[float], bool], start: float, what: str) -> float:
+    """The first of start, 2 start, 4 start, ... (at most `MAX_DOUBLINGS` doublings) at
+    which ``holds``; ValueError naming ``what`` if none does or the bound overflows."""
+    bound = float(start)  # a Python float overflows to inf without a warning
+    for _ in range(MAX_DOUBLINGS):
+        if not math.isfinite(bound):
+            break
+        if holds(bound):
+            return bound
+        bound *= 2.0
+    raise ValueError(
+        f"no upper bound on {what} found by doubling {start:.3g} {MAX_DOUBLINGS} times "
+        "(the problem is numerically ill-posed)"
+    )
+
+
+def suboptimality_option(name: str, options: Mapping[str, Any]) -> float:
+    """The ``suboptimality`` option of controller ``name`` (default
+    `GAMMA_SUBOPTIMALITY`), checked to lie in (1, `MAX_SUBOPTIMALITY`]."""
+    ratio = option_number(name, "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY))
+    if not 1.0 < ratio <= MAX_SUBOPTIMALITY:
+        raise InputError(
+            f"controller '{name}': option 'suboptimality' must be > 1 and <= "
+            f"{MAX_SUBOPTIMALITY:g}, got {ratio!r}"
+        )
+    return ratio
 
 
 def solve_hinf_riccati(
@@ -319,8 +357,8 @@ def optimal_gamma(
     X2 = solve_continuous_are(A, B_u, C_e.T @ C_e, R, s=S)
     K2 = -np.linalg.solve(R, B_u.T @ X2 + S.T)
     hi = hinf_norm(A + B_u @ K2, B_w, C_e + D_e @ K2) * (1.0 + 1e-3)
-    while not solve_hinf_riccati(A, B_u, B_w, C_e, D_e, hi).admissible:
-        hi *= 2.0
+    hi = _doubled_until(lambda g: solve_hinf_riccati(A, B_u, B_w, C_e, D_e, g).admissible,
+                        hi, "γ_opt")  # fmt: skip
     lo = 0.0
     while hi - lo > GAMMA_BISECTION_RTOL * hi:
         mid = 0.5 * (lo + hi)
@@ -457,10 +495,13 @@ def build(nominal: VehicleParams, delay_estimate: object,
             others = sorted(set(options) - {"gain"})
             raise InputError(f"controller 'hinf': option '{others[0]}' has no effect with 'gain'")
         return HInfinityController.from_gain(_gain_option(nominal, options["gain"]), nominal)
-    return HInfinityController(
-        nominal, limits_from_options("hinf", options),
-        option_number("hinf", "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY)),
-    )  # fmt: skip
+    ratio = suboptimality_option("hinf", options)
+    limits = limits_from_options("hinf", options)
+    try:
+        return HInfinityController(nominal, limits, ratio)
+    except (ValueError, FloatingPointError) as exc:
+        raise InputError(f"controller 'hinf': no design for suboptimality = {ratio:g}: {exc}"
+                         ) from None  # fmt: skip
 
 
 ENTRY = ControllerEntry(

@@ -84,6 +84,7 @@ from qcar_mj.controllers.hinf import (
     hinf_norm,
     optimal_gamma,
     solve_hinf_riccati,
+    suboptimality_option,
 )
 from qcar_mj.controllers.linear_model import (
     DesignLimits,
@@ -101,7 +102,9 @@ from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
 __all__ = [
     "ENTRY",
+    "MAX_DESIGN_DELAY_S",
     "MAX_PADE_ORDER",
+    "MIN_DESIGN_DELAY_S",
     "PADE_ORDER",
     "DelayAwareHInfinityController",
     "DelayAwareHInfinityDesign",
@@ -117,6 +120,13 @@ __all__ = [
 PADE_ORDER = 2
 #: Highest Padé order accepted (each adds a state per corner; 3 is already converged).
 MAX_PADE_ORDER = 6
+#: Range of a designed-for delay h_max > 0 (s, our choice): 0.1 ms (a tenth of the
+#: bundled timestep; the Padé poles at ~2N / h_max are then ~10^4-10^5 rad/s) to 1 s
+#: (forty times the largest delay of the bundled scenarios, 25 ms). Outside it the Padé
+#: model's poles overflow the arithmetic (h_max = 1e-300) or sit numerically on the
+#: imaginary axis (1e6 s: the H∞-norm bisection looped for ever).
+MIN_DESIGN_DELAY_S = 1e-4
+MAX_DESIGN_DELAY_S = 1.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -288,8 +298,11 @@ def design_hinf_delay(
         h_max_s < 0 or not finite, suboptimality <= 1, pade_order not an
         integer in 1..`MAX_PADE_ORDER`.
     """
-    if not (isinstance(h_max_s, int | float) and math.isfinite(h_max_s) and h_max_s >= 0.0):
-        raise ValueError(f"h_max_s must be a finite delay >= 0 s, got {h_max_s!r}")
+    if not (isinstance(h_max_s, int | float) and _designable_delay(h_max_s)):
+        raise ValueError(
+            f"h_max_s must be 0 or from {MIN_DESIGN_DELAY_S:g} to {MAX_DESIGN_DELAY_S:g} s, "
+            f"got {h_max_s!r}"
+        )
     if not suboptimality > 1.0:
         raise ValueError(f"suboptimality must be > 1, got {suboptimality!r}")
     if (isinstance(pade_order, bool) or not isinstance(pade_order, int)
@@ -421,6 +434,11 @@ class DelayAwareHInfinityController:
         }
 
 
+def _designable_delay(h_s: float) -> bool:
+    """h_s (s) is 0 (delay-free) or within [`MIN_DESIGN_DELAY_S`, `MAX_DESIGN_DELAY_S`]."""
+    return h_s == 0.0 or (math.isfinite(h_s) and MIN_DESIGN_DELAY_S <= h_s <= MAX_DESIGN_DELAY_S)
+
+
 def peak_delay_s(delay_estimate: object) -> float:
     """The largest declared bound ``max_delay_s`` (s) of a delay profile or a sequence of
     them (one per corner): the registry's default h_max."""
@@ -434,12 +452,15 @@ def build(nominal: VehicleParams, delay_estimate: object,
           options: Mapping[str, Any]) -> DelayAwareHInfinityController:  # fmt: skip
     """The ``hinf-delay`` of a scenario: h_max given or the estimate's peak."""
     name = "hinf-delay"
-    if "h_max_s" in options:
-        h_max = option_number(name, "h_max_s", options["h_max_s"])
-        if h_max < 0.0:
-            raise InputError(f"controller '{name}': option 'h_max_s' must be >= 0 s, got {h_max}")
-    else:
-        h_max = peak_delay_s(delay_estimate)
+    given = "h_max_s" in options
+    h_max = option_number(name, "h_max_s", options["h_max_s"]) if given else (
+        peak_delay_s(delay_estimate))  # fmt: skip
+    if not _designable_delay(h_max):
+        raise InputError(
+            f"controller '{name}': option 'h_max_s' "
+            f"{'' if given else '(default: the delay estimate peak) '}must be 0 or from "
+            f"{MIN_DESIGN_DELAY_S:g} to {MAX_DESIGN_DELAY_S:g} s, got {h_max!r}"
+        )
     order = options.get("pade_order", PADE_ORDER)
     if (isinstance(order, bool) or not isinstance(order, int)
             or not 1 <= order <= MAX_PADE_ORDER):  # fmt: skip
@@ -447,11 +468,15 @@ def build(nominal: VehicleParams, delay_estimate: object,
             f"controller '{name}': option 'pade_order' must be an integer from 1 to "
             f"{MAX_PADE_ORDER}, got {order!r}"
         )
-    ratio = option_number(name, "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY))
-    if not ratio > 1.0:
-        raise InputError(f"controller '{name}': option 'suboptimality' must be > 1, got {ratio}")
-    return DelayAwareHInfinityController(nominal, h_max, limits_from_options(name, options),
-                                         ratio, order)  # fmt: skip
+    ratio = suboptimality_option(name, options)
+    limits = limits_from_options(name, options)
+    try:
+        return DelayAwareHInfinityController(nominal, h_max, limits, ratio, order)
+    except (ValueError, FloatingPointError) as exc:
+        raise InputError(
+            f"controller '{name}': no design for h_max_s = {h_max:g} s, pade_order = {order}, "
+            f"suboptimality = {ratio:g}: {exc}"
+        ) from None
 
 
 ENTRY = ControllerEntry(
