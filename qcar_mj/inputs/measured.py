@@ -38,6 +38,7 @@ __all__ = [
     "MAX_DISTANCE_M",
     "MAX_HEIGHT_M",
     "MEASURED_MIN_ROWS",
+    "MIN_KNOT_STEP_S",
     "MeasuredRoad",
 ]
 
@@ -53,6 +54,9 @@ INTERPOLATIONS = (INTERPOLATION_PCHIP, INTERPOLATION_SPLINE)
 #: spacing. Reading costs about 0.4 kB of Python objects per row while parsing, so the
 #: bound keeps a profile under about 1 GB and a few seconds; counted before parsing.
 MAX_CSV_ROWS = 2_000_000
+#: Knots of a "pchip" profile are breakpoints only if every two are at least this far
+#: apart in time (s, our choice: the bundled timestep); a finer table is stepped across.
+MIN_KNOT_STEP_S = 1e-3
 #: Largest |distance| of a measured profile (m, our choice): 10,000 km.
 MAX_DISTANCE_M = 1e7
 #: Largest |height| of a measured profile (m, our choice): a road is not 100 m high; the
@@ -271,11 +275,14 @@ class MeasuredRoad(Road):
     def breakpoints_s(self) -> tuple[float, ...]:
         """The end times x_first / V, x_last / V (s) and, for ``"pchip"``, every knot's
         time too: z̈_r jumps there, and the single-run stepper ends a step at each
-        breakpoint (as at a damper kink), which keeps RK4's order (module docstring)."""
-        if self.interpolation == INTERPOLATION_SPLINE:
-            knots = (self._knots_m[0], self._knots_m[-1])
-        else:
-            knots = self._knots_m
+        breakpoint (as at a damper kink), which keeps RK4's order (module docstring).
+        Not where two knots are less than `MIN_KNOT_STEP_S` apart in time: such a table
+        is finer than the steps, which then step across its knots."""
+        knots = self._knots_m
+        if self.interpolation == INTERPOLATION_SPLINE or (
+            float(np.min(np.diff(self.distance_m))) < MIN_KNOT_STEP_S * self.speed_m_per_s
+        ):
+            knots = (knots[0], knots[-1])
         return tuple(x / self.speed_m_per_s for x in knots)
 
     def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:

@@ -40,6 +40,7 @@ from qcar_mj.inputs.delay import DelayProfile, NoDelay
 from qcar_mj.inputs.delay_kernel import delay_rows
 from qcar_mj.inputs.delay_queue import (
     DEFAULT_HISTORY_MARGIN_S,
+    MAX_JUMPS_PER_INTERVAL,
     ActuatorQueues,
     QueueHistoryError,
     new_queue_state,
@@ -256,6 +257,7 @@ def simulate(
     static_events = np.array(sorted(
         set(roads.breakpoints_s) | {b for profile in delays for b in profile.breakpoints_s}
     ), dtype=float)  # fmt: skip
+    _check_events_per_period(static_events, period)
     dist_kind, dist_params = disturbance.row()
     limit = settings.force_limit_N
     bounds = loop.Bounds(settings.max_displacement_m, settings.max_velocity_m_per_s,
@@ -380,6 +382,23 @@ class _PythonStep:
 
         self._pointer = PYTHON_CONTROLLER(step)
         self.address = ctypes.cast(self._pointer, ctypes.c_void_p).value
+
+
+def _check_events_per_period(events_s: np.ndarray, period_s: float) -> None:
+    """`InputError` if one control period holds more road and delay breakpoints (s) than
+    the stepper can end steps at (half of `MAX_JUMPS_PER_INTERVAL`; the other half is
+    left to the delay queues' jumps), e.g. a dense measured profile at a low control
+    rate."""
+    if events_s.size == 0:
+        return
+    _, counts = np.unique(np.floor(events_s / period_s), return_counts=True)
+    if counts.max() > MAX_JUMPS_PER_INTERVAL // 2:
+        raise InputError(
+            f"road or delay: {int(counts.max())} breakpoints (a measured profile's knots, "
+            f"a delay's jumps) in one control period of {period_s:g} s, more than the "
+            f"{MAX_JUMPS_PER_INTERVAL // 2} the stepper ends steps at: raise [sim] "
+            "control_rate_hz, or use a coarser table"
+        )
 
 
 def _python_step(controller, record, history, period, n_corners, internal_names,
