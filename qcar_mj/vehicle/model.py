@@ -24,6 +24,7 @@ from qcar_mj.inputs.files import MAX_TEXT_BYTES, bundled_or_path, check_readable
 from qcar_mj.vehicle import callbacks
 from qcar_mj.vehicle.builder import CHASSIS_JOINTS, build_spec
 from qcar_mj.vehicle.description import VehicleDescription
+from qcar_mj.vehicle.mjcf_files import check_mjcf_files
 from qcar_mj.vehicle.params import (
     CHASSIS_DOFS,
     CORNER_COEFFICIENTS,
@@ -38,8 +39,9 @@ from qcar_mj.vehicle.params import (
 CHASSIS_BODY = "chassis"
 CHASSIS_HEAVE_JOINT = CHASSIS_JOINTS["heave"]
 
-_TENDON_PATTERN = re.compile(r"^suspension_(?P<corner>\w+)$")
-_ANTI_ROLL_PATTERN = re.compile(r"^anti_roll_(?P<axle>\w+)$")
+# used with fullmatch ("$" would admit a final newline)
+_TENDON_PATTERN = re.compile(r"suspension_(?P<corner>\w+)")
+_ANTI_ROLL_PATTERN = re.compile(r"anti_roll_(?P<axle>\w+)")
 _JOINT_TYPES = {
     "heave": (mujoco.mjtJoint.mjJNT_SLIDE, (0.0, 0.0, 1.0)),
     "pitch": (mujoco.mjtJoint.mjJNT_HINGE, (0.0, 1.0, 0.0)),
@@ -79,10 +81,14 @@ def resolve_model_path(name_or_path: str | Path) -> Path:
     ------
     InputError
         an unknown name, or a path that is not a readable regular file
-        (`qcar_mj.inputs.files.check_readable`).
+        (`qcar_mj.inputs.files.check_readable`), or a file it includes or an asset it
+        names that is not (`qcar_mj.vehicle.mjcf_files.check_mjcf_files`): checked
+        before MuJoCo opens any of them.
     """
     path = bundled_or_path(name_or_path, ".xml", models_dir(), "vehicle model", bundled_models)
-    return check_readable(path, "model file", MAX_TEXT_BYTES)
+    path = check_readable(path, "model file", MAX_TEXT_BYTES)
+    check_mjcf_files(path)
+    return path
 
 
 @dataclasses.dataclass(frozen=True)
@@ -300,7 +306,7 @@ def _index(model: mujoco.MjModel, path: Path) -> Vehicle:
     dof_of_joint = {int(model.jnt_dofadr[j]): d for j, d in zip(chassis_joints, dofs, strict=True)}
     corners = []
     for tendon_id in range(model.ntendon):
-        match = _TENDON_PATTERN.match(model.tendon(tendon_id).name)
+        match = _TENDON_PATTERN.fullmatch(model.tendon(tendon_id).name)
         if not match:
             continue
         corner = match["corner"]
@@ -365,6 +371,7 @@ def _index(model: mujoco.MjModel, path: Path) -> Vehicle:
         )
     if not corners:
         raise InputError(f"{path}: no tendon named suspension_<corner>")
+    _check_structure(model, path, chassis, corners)
     params = _read_params(model, path, chassis, dofs, dof_of_joint, corners)
     return Vehicle(
         model=model,
@@ -375,6 +382,56 @@ def _index(model: mujoco.MjModel, path: Path) -> Vehicle:
         chassis_qpos_adr=tuple(int(model.jnt_qposadr[j]) for j in chassis_joints),
         chassis_dof_adr=tuple(int(model.jnt_dofadr[j]) for j in chassis_joints),
     )
+
+
+def _body_name(model: mujoco.MjModel, body: int) -> str:
+    return model.body(body).name or f"#{body} (unnamed)"
+
+
+def _check_structure(
+    model: mujoco.MjModel, path: Path, chassis: int, corners: list[Corner]
+) -> None:
+    """Refuse what MuJoCo would simulate but the parameters do not describe (issue 19).
+
+    Everything qcar_mj computes besides the stepping (`model show`, the controllers'
+    nominal models, the metrics, the static loads, the analytic modes) is read from the
+    chassis body, the wheel bodies, the tendons and the numerics. A body with mass or
+    joints beyond those (a seat, a trailer), a wheel body with other joints or not a
+    child of the world, or an actuator besides ``actuator_C`` would be simulated and
+    ignored by all of that: such a file is refused, naming the element.
+    """
+    wheels = {c.wheel_body_id: c.name for c in corners}
+    if model.body_parentid[chassis] != 0:
+        raise InputError(f"{path}: body '{CHASSIS_BODY}' must be a child of the world body")
+    for body in range(1, model.nbody):
+        if body == chassis:
+            continue
+        joints = int(model.body_jntnum[body])
+        if body in wheels:
+            corner = wheels[body]
+            if model.body_parentid[body] != 0 or joints != 1:
+                raise InputError(
+                    f"{path}: wheel body '{_body_name(model, body)}' of corner {corner} must "
+                    f"be a child of the world body with the one joint wheel_{corner}_z "
+                    f"(it has {joints} joints)"
+                )
+            continue
+        mass = float(model.body_mass[body])
+        if mass > 0.0 or joints > 0:
+            raise InputError(
+                f"{path}: body '{_body_name(model, body)}' ({mass:g} kg, {joints} joint"
+                f"{'' if joints == 1 else 's'}) is not part of the corner convention (the "
+                "chassis and one wheel body per corner): MuJoCo would simulate it while the "
+                "parameters, nominal models, metrics and static loads ignore it; remove it, "
+                "or put its mass into the chassis"
+            )
+    if model.nu != len(corners):
+        known = {c.actuator_id for c in corners}
+        extra = next(a for a in range(model.nu) if a not in known)
+        raise InputError(
+            f"{path}: actuator '{model.actuator(extra).name or extra}' is not one of the "
+            f"corners' actuator_<corner> ({', '.join(f'actuator_{c.name}' for c in corners)})"
+        )
 
 
 def read_params(model: mujoco.MjModel, path: Path | str = "<model>") -> VehicleParams:
@@ -409,7 +466,7 @@ def _read_params(
     names = [c.name for c in corners]
     bars = []
     for tendon_id in range(model.ntendon):
-        match = _ANTI_ROLL_PATTERN.match(model.tendon(tendon_id).name)
+        match = _ANTI_ROLL_PATTERN.fullmatch(model.tendon(tendon_id).name)
         if not match:
             continue
         axle = match["axle"]
