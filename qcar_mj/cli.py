@@ -43,11 +43,13 @@ __all__ = [
     "EXIT_OK",
     "EXIT_TERMINATED",
     "EXIT_USAGE",
+    "MAX_EXAGGERATE",
     "STUDY_FRAME_RATE_HZ",
     "STUDY_SAMPLE_RATE_HZ",
     "Terminated",
     "build_parser",
     "main",
+    "one_line",
 ]
 
 EXIT_OK = 0
@@ -60,6 +62,19 @@ EXIT_TERMINATED = 143
 STUDY_SAMPLE_RATE_HZ = 200.0
 #: ... and its 3D scene this many frames per simulated second.
 STUDY_FRAME_RATE_HZ = 25.0
+#: Largest ``--exaggerate`` factor (our choice): a 0.1 m motion drawn 1000 times larger
+#: is 100 m, far beyond any view; larger factors only overflow the drawing (1e308 wrote
+#: inf into the recording).
+MAX_EXAGGERATE = 1000.0
+
+
+def one_line(text: object) -> str:
+    """``text`` with each control or line-breaking character escaped as Python writes it
+    (a newline as ``\\n``), so that a message naming a path that holds one stays the one
+    line the exit-2 promise gives; every ``qcar-mj: `` line goes through here."""
+    return "".join(
+        c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in str(text)
+    )
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -219,7 +234,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if save is not None:
             with contextlib.suppress(OutputError):
                 exc.trajectory.save(save)
-                print(f"qcar-mj: partial run saved to {save}", file=sys.stderr)
+                print(f"qcar-mj: partial run saved to {one_line(save)}", file=sys.stderr)
         _close_recording(recording, str(exc))
         raise
     except BaseException as exc:
@@ -349,12 +364,12 @@ def _close_recording(recording, reason: str | None, failures: list[str] | None =
         if failures is not None:
             failures.append(str(exc))
     if reason is not None and recording.failure is not None:
-        print(f"qcar-mj: {recording.failure}", file=sys.stderr)
+        print(f"qcar-mj: {one_line(recording.failure)}", file=sys.stderr)
 
 
 def _report(failures: list[str]) -> None:
     for failure in failures:
-        print(f"qcar-mj: {failure}", file=sys.stderr)
+        print(f"qcar-mj: {one_line(failure)}", file=sys.stderr)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -367,8 +382,10 @@ class _Position:
 
 
 def _check_exaggerate(factor: float | None) -> None:
-    if factor is not None and not (math.isfinite(factor) and factor > 0):
-        raise InputError(f"--exaggerate must be a number > 0, got {factor}")
+    if factor is not None and not (math.isfinite(factor) and 0 < factor <= MAX_EXAGGERATE):
+        raise InputError(
+            f"--exaggerate must be a number > 0 and <= {MAX_EXAGGERATE:g}, got {factor}"
+        )
 
 
 def _open_recording(args: argparse.Namespace, name: str, layout: str, **kwargs):
@@ -821,7 +838,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse with its errors in one line (no usage block), exit status 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(EXIT_USAGE, f"qcar-mj: error: {message} (see {self.prog} --help)\n")
+        self.exit(EXIT_USAGE, f"qcar-mj: error: {one_line(message)} (see {self.prog} --help)\n")
 
 
 class Terminated(KeyboardInterrupt):
@@ -870,17 +887,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             with reporter.task(f"qcar-mj {command}", announce=False):
                 return args.func(args)
         except InputError as exc:
-            print(f"qcar-mj: error: {exc}", file=sys.stderr)
+            print(f"qcar-mj: error: {one_line(exc)}", file=sys.stderr)
             return EXIT_USAGE
         except KeyboardInterrupt as exc:
             terminated = _received["signal"] == signal.SIGTERM or isinstance(exc, Terminated)
             text = str(exc) or "interrupted"
             if terminated and not isinstance(exc, Terminated):
                 text = f"terminated (SIGTERM): {text}"
-            print(f"qcar-mj: {text}", file=sys.stderr)
+            print(f"qcar-mj: {one_line(text)}", file=sys.stderr)
             return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
         except (SimulationError, ViewerError, OutputError) as exc:
-            print(f"qcar-mj: {exc}", file=sys.stderr)
+            print(f"qcar-mj: {one_line(exc)}", file=sys.stderr)
             return EXIT_FAILED
 
 

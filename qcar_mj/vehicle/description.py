@@ -60,6 +60,7 @@ from qcar_mj.vehicle.params import (
     AntiRollBar,
     CornerParams,
     VehicleParams,
+    check_element_name,
 )
 
 __all__ = [
@@ -78,7 +79,7 @@ _TOP_KEYS = {"name", "description", "source", "chassis", "corner_defaults", "cor
 _CHASSIS_KEYS = {"dofs", "m_s", "i_pitch", "i_roll", "i_yaw", "m_s_min", "m_s_max"}
 _CORNER_KEYS = {"x_m", "y_m", *CORNER_KEYS}
 _BAR_KEYS = {"left", "right", "k_N_m_per_rad"}
-_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_\-]*$")
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_\-]*")  # fullmatch: "$" admits a final newline
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
 
 
@@ -149,7 +150,7 @@ def parse_description(
     """Build a `VehicleDescription` from a parsed TOML mapping (module docstring)."""
     check_keys("description", table, _TOP_KEYS)
     name = table.get("name", default_name)
-    if not isinstance(name, str) or not _NAME.match(name):
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise InputError(f"name must be letters, digits, '_' or '-', got {name!r}")
     chassis = subtable(table, "chassis")
     check_keys("[chassis]", chassis, _CHASSIS_KEYS)
@@ -188,6 +189,7 @@ def parse_description(
         corners.append(CornerParams(corner_name, **values))
     bars = []
     for axle, bar in subtable(table, "anti_roll_bars").items():
+        check_element_name(f"[anti_roll_bars.{axle}]: the axle name", axle)
         if not isinstance(bar, Mapping):
             raise InputError(f"[anti_roll_bars.{axle}] must be a table")
         check_keys(f"[anti_roll_bars.{axle}]", bar, _BAR_KEYS)

@@ -81,6 +81,7 @@ __all__ = [
     "QuarterCarParams",
     "VehicleParams",
     "as_vehicle",
+    "check_element_name",
     "lever_arm_rows",
     "load_overrides_toml",
     "parameter_unit",
@@ -214,6 +215,17 @@ def with_overrides(base: QuarterCarParams, overrides: Mapping[str, Any]) -> Quar
     return dataclasses.replace(base, **dict(overrides))
 
 
+def check_element_name(what: str, name: object) -> str:
+    """``name`` if it can name MuJoCo elements (``suspension_<name>``, ...) and read
+    back: letters, digits and '_', not starting with a digit; else `InputError` naming
+    ``what``."""
+    if not isinstance(name, str) or not name.isidentifier():
+        raise InputError(
+            f"{what} must be letters, digits and '_' (not starting with a digit), got {name!r}"
+        )
+    return name
+
+
 @dataclasses.dataclass(frozen=True)
 class CornerParams:
     """One suspension corner: where it is, its unsprung mass and its force laws (SI).
@@ -241,11 +253,7 @@ class CornerParams:
     b_f: float = 1_000.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name.isidentifier():
-            raise InputError(
-                f"corner name must be letters, digits and '_' (not starting with a digit), "
-                f"got {self.name!r}"
-            )
+        check_element_name("corner name", self.name)
         _check_coefficients(self, f" of corner '{self.name}'")
         for key in ("x_m", "y_m"):
             object.__setattr__(
@@ -272,6 +280,7 @@ class AntiRollBar:
     k_N_m_per_rad: float = 0.0
 
     def __post_init__(self) -> None:
+        check_element_name("anti-roll axle name", self.axle)
         name = f"k_arb_{self.axle}"
         value = _number(name, self.k_N_m_per_rad, "N m/rad")
         if value < 0.0:
