@@ -17,6 +17,7 @@ from typing import Any
 from qcar_mj.analysis.metrics import Metrics, metric_unit
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.analysis.verdict import DIVERGED, STOPPED, Verdict, growth_ratio, judge
+from qcar_mj.vehicle.params import parameter_unit
 
 __all__ = ["RunResult", "max_travel_m"]
 
@@ -166,19 +167,27 @@ class RunResult:
             "max_travel_m": self.max_travel_m,
             "samples": self.samples,
         }
+        units = {"growth_ratio": "1", "max_travel_m": "m", "samples": "1"}
         if self.plant_params is not None:
             out["plant_params"] = self.plant_params.flat_dict()
         if self.nominal_params is not None:
             out["nominal_params"] = self.nominal_params.flat_dict()
+        for params in (self.plant_params, self.nominal_params):
+            if params is not None:  # "params_units": the unit of each parameter key
+                out.setdefault("params_units", {}).update(
+                    {key: parameter_unit(key) for key in params.flat_dict()}
+                )
         if self.controller_settings is not None:
             out["controller_settings"] = dict(self.controller_settings)
         if self.scenario_spec is not None:
             out["duration_s"] = self.scenario_spec.settings.duration_s
+            units["duration_s"] = "s"
             spec = self.scenario_spec
             if not spec.initial_state.at_rest:  # absent: from rest (the outputs of the runs
                 # from rest, reproduce's among them, stay what they were)
                 out["initial_state"] = spec.initial_state.describe(
                     spec.model_params.dofs, spec.model_params.corner_names)  # fmt: skip
+        out["units"] = units  # of the other top-level numbers (issue 19)
         return out
 
     def to_pandas(self):  # -> pandas.DataFrame

@@ -240,6 +240,19 @@ def _track_speed(table: Mapping[str, Any], where: str) -> float | None:
     return float(speed) * (KM_PER_H_IN_M_PER_S if key == "speed_km_per_h" else 1.0)
 
 
+def _time_domain_speed(
+    table: Mapping[str, Any], where: str
+) -> tuple[Mapping[str, Any], float | None]:
+    """(the table without its speed keys, the speed in m/s) for a road defined in time
+    (``flat``, ``sine``, ``step``): its speed only delays a trailing axle, so it may be
+    given beside ``type``; other tables are returned as they are, with None."""
+    road_type = table.get("type") if isinstance(table, Mapping) else None
+    if not (isinstance(road_type, str) and road_type in _TIME_DOMAIN_TYPES):
+        return table, None
+    speed = _track_speed(table, f"{where}: type '{road_type}'")
+    return {k: v for k, v in table.items() if k not in _SPEED_KEYS}, speed
+
+
 def tracks_from_config(
     table: Mapping[str, Any], base_dir: str | os.PathLike[str] | None = None
 ) -> Tracks:
@@ -262,19 +275,23 @@ def tracks_from_config(
         for side in ("left", "right"):
             if not isinstance(table.get(side), Mapping):
                 raise InputError(f"road: '{side}' must be a table like [road.{side}]")
-        try:
-            left = road_from_config(table["left"], base_dir)
-        except InputError as exc:
-            raise InputError(f"[road.left] {exc}") from None
-        try:
-            right = road_from_config(table["right"], base_dir)
-        except InputError as exc:
-            raise InputError(f"[road.right] {exc}") from None
-        return Tracks(left, right, _track_speed(table, "road"))
-    road_type = table.get("type")
-    speed = None
-    if isinstance(road_type, str) and road_type in _TIME_DOMAIN_TYPES:
-        speed = _track_speed(table, f"road: type '{road_type}'")
-        table = {k: v for k, v in table.items() if k not in _SPEED_KEYS}
+        speeds = {"[road]": _track_speed(table, "road")}
+        sides = {}
+        for side in ("left", "right"):
+            where = f"[road.{side}]"
+            side_table, speeds[where] = _time_domain_speed(table[side], where)
+            try:
+                sides[side] = road_from_config(side_table, base_dir)
+            except InputError as exc:
+                raise InputError(f"{where} {exc}") from None
+        given = {where: v for where, v in speeds.items() if v is not None}
+        if len(set(given.values())) > 1:
+            raise InputError(
+                "road: the speeds of the time-domain tracks differ ("
+                + ", ".join(f"{where} {v:g} m/s" for where, v in given.items())
+                + "): give one, beside 'type' or beside 'left' and 'right'"
+            )
+        return Tracks(sides["left"], sides["right"], next(iter(given.values()), None))
+    table, speed = _time_domain_speed(table, "road")
     roads = _roads_from_config(table, base_dir, max_tracks=2)
     return Tracks(roads[0], roads[1] if len(roads) == 2 else None, speed)

@@ -18,7 +18,7 @@ from qcar_mj.errors import InputError
 from qcar_mj.outputs import write_text
 from qcar_mj.vehicle.builder import build_spec
 from qcar_mj.vehicle.description import VehicleDescription
-from qcar_mj.vehicle.model import read_params
+from qcar_mj.vehicle.model import one_line, read_params
 from qcar_mj.vehicle.params import VehicleParams
 
 __all__ = ["HEADER_WIDTH", "model_xml", "write_model"]
@@ -37,14 +37,17 @@ def model_xml(description: VehicleDescription, source_name: str | None = None) -
         MuJoCo's writer keeps 6 significant digits, so a value with more would be
         stepped as a different one; the message names it.
     """
+    where = f"vehicle '{description.name}'" + (
+        f" ({description.source_file})" if description.source_file else ""
+    )
     spec = build_spec(description)
     try:
         body = spec.to_xml()
+        _check_round_trip(description, body)
     except ValueError as exc:
-        raise InputError(
-            f"vehicle '{description.name}': MuJoCo could not compile it: {exc}"
-        ) from None
-    _check_round_trip(description, body)
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(f"{where}: MuJoCo could not compile it: {one_line(exc)}") from None
     return _header(description, source_name) + body
 
 
