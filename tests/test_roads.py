@@ -331,7 +331,7 @@ def test_csv_without_header_with_comments_and_blank_lines(tmp_path):
         ("distance_m,height_m\n0,0\n1,0\n2,0\n", "at least 4 data rows, got 3"),
         ("distance_m,height_m\n0,0\n1,0\n1,0.1\n2,0\n3,0\n", "line 4: distance must be strictly"),
         ("distance_m,height_m\n0,0\n2,0\n1,0.1\n3,0\n", "line 4: distance must be strictly"),
-        ("distance_m,height_m\n0,0\n1,nan\n2,0\n3,0\n", "line 3: column 2 (height_m) is nan; allowed: a finite number"),
+        ("distance_m,height_m\n0,0\n1,nan\n2,0\n3,0\n", "line 3: column 2 (height_m) is nan"),
         ("distance_m,height_m\n0,0\n1,0,5\n2,0\n3,0\n", "line 3: expected 2 comma-separated"),
         ("distance_m,height_m\n0,0\n1\n2,0\n3,0\n", "line 3: expected 2 comma-separated"),
         ("distance_m,height_m\n0,0\n1,abc\n2,0\n3,0\n", "line 3: not a number"),

@@ -145,11 +145,11 @@ class MeasuredRoad(Road):
         for name, arr, bound in (("distance_m", x, MAX_DISTANCE_M), ("height_m", h, MAX_HEIGHT_M)):
             if not np.all(np.isfinite(arr)):
                 bad = int(np.flatnonzero(~np.isfinite(arr))[0])
-                raise InputError(f"{owner}: {name}[{bad}] is not finite ({arr[bad]!r})")
+                raise InputError(f"{owner}: {name}[{bad}] is not finite ({float(arr[bad])!r})")
             if np.any(np.abs(arr) > bound):
                 bad = int(np.flatnonzero(np.abs(arr) > bound)[0])
                 raise InputError(
-                    f"{owner}: {name}[{bad}] = {arr[bad]!r} is outside the allowed range "
+                    f"{owner}: {name}[{bad}] = {float(arr[bad])!r} is outside the allowed range "
                     f"[{-bound:g}, {bound:g}] m"
                 )
         steps = np.diff(x)
@@ -157,7 +157,8 @@ class MeasuredRoad(Road):
             bad = int(np.flatnonzero(steps <= 0.0)[0]) + 1
             raise InputError(
                 f"{owner}: distance_m must be strictly increasing, but "
-                f"distance_m[{bad}] = {x[bad]!r} <= distance_m[{bad - 1}] = {x[bad - 1]!r}"
+                f"distance_m[{bad}] = {float(x[bad])!r} <= "
+                f"distance_m[{bad - 1}] = {float(x[bad - 1])!r}"
             )
         set_derived(self, "speed_m_per_s", positive(owner, "speed_m_per_s", self.speed_m_per_s))
         if self.source is not None:
@@ -174,7 +175,8 @@ class MeasuredRoad(Road):
             bad = int(np.flatnonzero(~np.all(np.isfinite(coeff_array), axis=0))[0])
             raise InputError(
                 f"{owner}: the {self.interpolation} interpolant overflows between "
-                f"distance_m[{bad}] = {x[bad]!r} and distance_m[{bad + 1}] = {x[bad + 1]!r} "
+                f"distance_m[{bad}] = {float(x[bad])!r} and "
+                f"distance_m[{bad + 1}] = {float(x[bad + 1])!r} "
                 "(points too close for their height difference)"
             )
         coeff_array.setflags(write=False)
