@@ -344,10 +344,37 @@ def test_the_row_bound_is_checked_before_parsing(tmp_path, monkeypatch):
     calls = []
     real_float = builtins.float
     monkeypatch.setattr(builtins, "float", lambda v: calls.append(v) or real_float(v))
-    with pytest.raises(InputError, match=r"more than the 2000000"):
+    with pytest.raises(InputError, match=f"more than the {MAX_CSV_ROWS}"):
         MeasuredRoad.from_csv(path, 10.0)
     monkeypatch.undo()
     assert calls == []
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "distance_m,height_m\n0,0\n1,0.01\n2, -0.02\n3,0\n",
+        "0,0,0\n1,0.01,-0.01\n2,0.02,0\n3,0,0\n4,0,1e-3\n",
+        "0,0\n1,1e1\n2,2.\n3,+3\n\n",
+    ],
+)
+def test_the_fast_parser_reads_a_plain_table_as_the_row_parser_does(text, tmp_path):
+    from qcar_mj.inputs.measured import _parse_fast, _parse_rows
+
+    fast = _parse_fast(text, (2, 3))
+    assert fast is not None  # the plain table takes the fast path
+    np.testing.assert_array_equal(fast, _parse_rows(tmp_path / "t.csv", text, (2, 3)))
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["# c\n0,0\n1,0\n", "0,0\n1,0,0\n2,0\n3\n", "0,0\n1,x\n", "0,0\n0,1\n", "0,0\n1,101\n",
+     "0,0\n1,nan\n", "0,0\r\n1,0\r\n", "0,0\n\n1,0\n"],
+)  # fmt: skip
+def test_anything_but_a_plain_table_goes_to_the_row_parser(text):
+    from qcar_mj.inputs.measured import _parse_fast
+
+    assert _parse_fast(text, (2, 3)) is None
 
 
 def _pothole(width_m: float = 0.5, spacing_m: float = 0.05):

@@ -50,10 +50,12 @@ _CSV_COLUMNS = 2
 INTERPOLATION_PCHIP = "pchip"
 INTERPOLATION_SPLINE = "spline"
 INTERPOLATIONS = (INTERPOLATION_PCHIP, INTERPOLATION_SPLINE)
-#: Most data rows of a CSV profile (our choice): 2 million rows is 100 km at 5 cm
-#: spacing. Reading costs about 0.4 kB of Python objects per row while parsing, so the
-#: bound keeps a profile under about 1 GB and a few seconds; counted before parsing.
-MAX_CSV_ROWS = 2_000_000
+#: Most lines of a CSV profile (our choice): a million rows is 50 km at 5 cm spacing.
+#: Counted before anything is parsed; a table of that size was measured to read in 7 s
+#: and 0.3 GB on the project's 2-core machine while other tests ran (numpy parses a
+#: plain table, about 2 µs per number there; the row-by-row parser that names a bad
+#: line, used only when the table is not plain, is several times slower).
+MAX_CSV_ROWS = 1_000_000
 #: Knots of a "pchip" profile are breakpoints only if every two are at least this far
 #: apart in time (s, our choice: the bundled timestep); a finer table is stepped across.
 MIN_KNOT_STEP_S = 1e-3
@@ -63,6 +65,91 @@ MAX_DISTANCE_M = 1e7
 #: bound keeps the interpolant's arithmetic far from overflow.
 MAX_HEIGHT_M = 100.0
 
+
+def _content_lines(text: str) -> list[tuple[int, str]]:
+    """(line number, stripped line) of every line that is not blank or a ``#`` comment."""
+    return [(n, line) for n, raw in enumerate(text.splitlines(), start=1)
+            if (line := raw.strip()) and not line.startswith("#")]  # fmt: skip
+
+
+def _parse_fast(text: str, columns: tuple[int, ...]) -> np.ndarray | None:
+    """The table (rows, columns) of a CSV text parsed by numpy without a Python loop over
+    its lines, or None for anything but a plain table (comments, blank lines, ``\\r``, a
+    ragged row, a cell that is not a number, a value out of range, a distance that does
+    not increase): `_parse_rows` then reads it, and finds and names a bad line."""
+    body = text.strip()
+    if not body or "#" in body or "\r" in body:
+        return None
+    first, _, rest = body.partition("\n")
+    if not _all_numbers(first):
+        body = rest  # the header
+    raw = np.frombuffer(body.encode("utf-8"), dtype=np.uint8)  # "," and "\n" are 1 byte
+    newlines = np.flatnonzero(raw == ord("\n"))
+    commas_per_line = np.bincount(
+        np.searchsorted(newlines, np.flatnonzero(raw == ord(","))), minlength=newlines.size + 1
+    )
+    width = int(commas_per_line[0]) + 1
+    if width not in columns or np.any(commas_per_line != width - 1):
+        return None
+    try:
+        values = np.fromstring(body.replace("\n", ","), dtype=float, sep=",")
+    except ValueError:  # a cell that is not a number
+        return None
+    if values.size != commas_per_line.size * width:
+        return None
+    table = values.reshape(-1, width)
+    bounds = np.array([MAX_DISTANCE_M] + [MAX_HEIGHT_M] * (width - 1))
+    if not np.all(np.abs(table) <= bounds) or np.any(np.diff(table[:, 0]) <= 0.0):
+        return None  # NaN fails the first test too
+    return table
+
+
+def _all_numbers(line: str) -> bool:
+    try:
+        [float(c) for c in line.split(",")]
+    except ValueError:
+        return False
+    return True
+
+
+def _parse_rows(file: Path, text: str, columns: tuple[int, ...]) -> np.ndarray:
+    """The table of a CSV text parsed row by row, raising `InputError` at the first bad
+    line (the rules of `MeasuredRoad.from_csv`)."""
+    distance: list[float] = []
+    heights: list[list[float]] = []
+    width: int | None = None
+    first_content_line = True
+    expected = " or ".join(str(c) for c in columns)
+    for line_no, line in _content_lines(text):
+        cells = [c.strip() for c in line.split(",")]
+        is_header = first_content_line
+        first_content_line = False
+        try:
+            values = [float(c) for c in cells]
+        except ValueError:
+            if is_header:
+                continue
+            raise InputError(
+                f"{shown(file)}: line {line_no}: not a number in {shown(line)!r}"
+            ) from None
+        if len(values) not in columns or (width is not None and len(values) != width):
+            raise InputError(
+                f"{shown(file)}: line {line_no}: expected {width or expected} "
+                f"comma-separated columns (distance_m, height_m"
+                f"{', ...' if len(columns) > 1 else ''}), got {len(values)}"
+            )
+        width = len(values)
+        _check_cells(file, line_no, values)
+        if distance and values[0] <= distance[-1]:
+            raise InputError(
+                f"{shown(file)}: line {line_no}: distance must be strictly increasing "
+                f"({values[0]!r} after {distance[-1]!r})"
+            )
+        distance.append(values[0])
+        heights.append(values[1:])
+    if not distance:
+        raise InputError(f"{shown(file)}: need at least {MEASURED_MIN_ROWS} data rows, got 0")
+    return np.column_stack([distance, heights])
 
 
 def _check_cells(file: Path, line_no: int, values: list[float]) -> None:
@@ -224,51 +311,21 @@ class MeasuredRoad(Road):
                 f"{shown(file)}: {lines} lines, more than the {MAX_CSV_ROWS} a road profile "
                 "file may have (rows, header and comments)"
             )
-        distance: list[float] = []
-        heights: list[list[float]] = []
-        width: int | None = None
-        first_content_line = True
-        expected = " or ".join(str(c) for c in columns)
-        for line_no, raw in enumerate(text.splitlines(), start=1):
-            line = raw.strip()
-            if not line or line.startswith("#"):
-                continue
-            cells = [c.strip() for c in line.split(",")]
-            is_header = first_content_line
-            first_content_line = False
-            try:
-                values = [float(c) for c in cells]
-            except ValueError:
-                if is_header:
-                    continue
-                raise InputError(
-                    f"{shown(file)}: line {line_no}: not a number in {shown(line)!r}"
-                ) from None
-            if len(values) not in columns or (width is not None and len(values) != width):
-                raise InputError(
-                    f"{shown(file)}: line {line_no}: expected {width or expected} "
-                    f"comma-separated columns (distance_m, height_m"
-                    f"{', ...' if len(columns) > 1 else ''}), got {len(values)}"
-                )
-            width = len(values)
-            _check_cells(file, line_no, values)
-            if distance and values[0] <= distance[-1]:
-                raise InputError(
-                    f"{shown(file)}: line {line_no}: distance must be strictly increasing "
-                    f"({values[0]!r} after {distance[-1]!r})"
-                )
-            distance.append(values[0])
-            heights.append(values[1:])
+        table = _parse_fast(text, columns)
+        if table is None:  # a problem somewhere: the row-by-row parser names its line
+            table = _parse_rows(file, text, columns)
+        distance, heights = table[:, 0], table[:, 1:]
+        width = table.shape[1]
         if len(distance) < MEASURED_MIN_ROWS:
             raise InputError(
                 f"{shown(file)}: need at least {MEASURED_MIN_ROWS} data rows, got {len(distance)}"
             )
         try:
             return tuple(
-                cls(distance, [row[j] for row in heights], speed_m_per_s,
+                cls(distance, heights[:, j], speed_m_per_s,
                     source=str(file.absolute()) + ("" if width == 2 else f"#column{j + 2}"),
                     interpolation=interpolation)
-                for j in range(len(heights[0]))
+                for j in range(heights.shape[1])
             )  # fmt: skip
         except ValueError as exc:
             raise InputError(f"{shown(file)}: {exc}") from None
