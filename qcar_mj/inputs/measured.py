@@ -208,6 +208,7 @@ class MeasuredRoad(Road):
     _knots_m: tuple[float, ...] = dataclasses.field(init=False, repr=False)
     _coeff_array: np.ndarray = dataclasses.field(init=False, repr=False)
     _end_heights_m: tuple[float, float] = dataclasses.field(init=False, repr=False)
+    _breakpoints_s: tuple[float, ...] = dataclasses.field(init=False, repr=False)
 
     type_name: ClassVar[str] = "csv"
 
@@ -270,6 +271,12 @@ class MeasuredRoad(Road):
         set_derived(self, "_coeff_array", coeff_array)
         set_derived(self, "_knots_m", tuple(x.tolist()))
         set_derived(self, "_end_heights_m", (float(h[0]), float(h[-1])))
+        knots = x
+        if self.interpolation == INTERPOLATION_SPLINE or (
+            float(np.min(np.diff(x))) < MIN_KNOT_STEP_S * self.speed_m_per_s
+        ):
+            knots = x[[0, -1]]
+        set_derived(self, "_breakpoints_s", tuple((knots / self.speed_m_per_s).tolist()))
 
     @classmethod
     def from_csv(
@@ -337,12 +344,7 @@ class MeasuredRoad(Road):
         breakpoint (as at a damper kink), which keeps RK4's order (module docstring).
         Not where two knots are less than `MIN_KNOT_STEP_S` apart in time: such a table
         is finer than the steps, which then step across its knots."""
-        knots = self._knots_m
-        if self.interpolation == INTERPOLATION_SPLINE or (
-            float(np.min(np.diff(self.distance_m))) < MIN_KNOT_STEP_S * self.speed_m_per_s
-        ):
-            knots = (knots[0], knots[-1])
-        return tuple(x / self.speed_m_per_s for x in knots)
+        return self._breakpoints_s
 
     def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:
         knots = np.asarray(self._knots_m, dtype=float)
