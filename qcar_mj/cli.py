@@ -561,6 +561,18 @@ def _cmd_model_build(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_model_map(args: argparse.Namespace) -> int:
+    from qcar_mj.vehicle.mapping import map_model
+
+    out = _check_output(args.output, "--output", "model file", ".xml")
+    if out.exists() and not args.force:
+        raise InputError(f"{out} exists (use --force to overwrite it)")
+    vehicle = map_model(args.model, args.mapping, out)
+    print(f"wrote {one_line(out)}: {', '.join(vehicle.params.dofs)}; corners "
+          f"{', '.join(vehicle.corner_names)}", file=sys.stderr)  # fmt: skip
+    return EXIT_OK
+
+
 def _cmd_model_show(args: argparse.Namespace) -> int:
     from qcar_mj.analysis.modes import analytic_modes
     from qcar_mj.vehicle.model import load_vehicle
@@ -822,6 +834,14 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("-o", "--output", required=True, metavar="FILE.xml", help="the model file")
     build.add_argument("--force", action="store_true", help="overwrite an existing file")
     build.set_defaults(func=_cmd_model_build)
+    mapped = model_sub.add_parser("map", help="rename your own MJCF car's elements to the "
+                                  "corner convention by a mapping file (README: The model)")
+    mapped.add_argument("model", help="your MJCF file")
+    mapped.add_argument("mapping", help="the mapping (.toml): the name of each element")
+    mapped.add_argument("-o", "--output", required=True, metavar="FILE.xml",
+                        help="the model file to write (in the folder of MODEL)")
+    mapped.add_argument("--force", action="store_true", help="overwrite an existing file")
+    mapped.set_defaults(func=_cmd_model_map)  # fmt: skip
     show = model_sub.add_parser("show", help="the parameters a model file holds, its static "
                                 "tyre loads and natural frequencies")  # fmt: skip
     show.add_argument("model", help="a bundled model name or an MJCF path")

@@ -22,6 +22,7 @@ import pytest
 from test_hostile_inputs import (  # noqa: F401  (_guard, _compiled_once: autouse fixtures)
     BUILD,
     CONTEXTS,
+    DELETE,
     DIR,
     FIFO,
     FULL_DESC,
@@ -634,3 +635,111 @@ def test_run_json_carries_units(capsys, tmp_path):
     assert result["units"]["max_travel_m"] == "m" and result["units"]["duration_s"] == "s"
     assert set(result["params_units"]) >= set(result["plant_params"])
     assert result["params_units"]["m_s"] == "kg" and result["params_units"]["k_n1"] == "N/m^3"
+
+
+# --------------------------------------------------------------------------------------
+# Your own MJCF: `qcar-mj model map CAR.xml MAPPING.toml -o OUT.xml`.
+
+OWN_NAMES = {
+    "chassis": "body_main", "chassis_heave": "z", "wheel_fl": "wfl", "wheel_fl_z": "wfl_slide",
+    "suspension_fl": "strut", "actuator_fl": "motor", "fl_k_s1": "spring", "fl_k_n1": "cubic",
+    "fl_b_e": "rebound", "fl_b_c": "bump", "fl_k_f": "tyre", "fl_b_f": "tyre_damping",
+}  # fmt: skip
+OWN_MAPPING = {
+    "chassis": "body_main",
+    "chassis_joints": {"heave": "z"},
+    "corners": {
+        "fl": {"wheel_body": "wfl", "wheel_joint": "wfl_slide", "suspension": "strut",
+               "actuator": "motor", "k_s1": "spring", "k_n1": "cubic", "b_e": "rebound",
+               "b_c": "bump", "k_f": "tyre", "b_f": "tyre_damping"}
+    },
+}  # fmt: skip
+
+
+def _own_car(extra=None) -> str:
+    """The bundled quarter car with every convention name replaced by another one."""
+
+    def edit(root: ET.Element) -> None:
+        for element in root.iter():
+            for attribute in ("name", "joint", "tendon"):
+                if element.get(attribute) in OWN_NAMES:
+                    element.set(attribute, OWN_NAMES[element.get(attribute)])
+        if extra is not None:
+            extra(root)
+
+    return _mjcf("quarter_car", edit)
+
+
+MAP = ("model", "map", "own.xml", "map.toml", "-o", "mapped.xml")
+
+
+def _map_case(case_id: str, mapping, *names, car=None, argv=MAP, files=()) -> Case:
+    return Case(
+        f"map {case_id}", argv, names,
+        files=(("own.xml", car or _own_car()), ("map.toml", toml_dumps(mapping)), *files),
+    )  # fmt: skip
+
+
+def _without(table: dict, path: str) -> dict:
+    return mutate(table, {path: DELETE})
+
+
+MAP_CASES = [
+    _map_case("no chassis key", _without(OWN_MAPPING, "chassis"), "chassis"),
+    _map_case("unknown top key", mutate(OWN_MAPPING, {"wheels": 4}), "wheels"),
+    _map_case("no heave", _without(OWN_MAPPING, "chassis_joints.heave"), "heave"),
+    _map_case("unknown joint key", mutate(OWN_MAPPING, {"chassis_joints.yaw": "y"}), "yaw"),
+    _map_case("no corners", _without(OWN_MAPPING, "corners"), "corners"),
+    _map_case("corner without a coefficient", _without(OWN_MAPPING, "corners.fl.b_f"), "b_f"),
+    _map_case("unknown corner key", mutate(OWN_MAPPING, {"corners.fl.spring": "s"}), "spring"),
+    _map_case("bad corner name", {**OWN_MAPPING, "corners": {"front left": {}}}, "front left"),
+    _map_case("a name that is a number", mutate(OWN_MAPPING, {"chassis": 3}), "chassis"),
+    _map_case("an empty name", mutate(OWN_MAPPING, {"corners.fl.actuator": ""}), "actuator"),
+    _map_case("a body not in the file", mutate(OWN_MAPPING, {"chassis": "hull"}), "hull",
+              "chassis"),
+    _map_case("one name mapped twice", mutate(OWN_MAPPING, {"corners.fl.k_n1": "spring"}),
+              "spring", "k_n1"),
+    _map_case("a rename onto another element's name",
+              mutate(OWN_MAPPING, {"corners.fl.k_s1": "fl_k_s1"}), "fl_k_s1"),
+    _map_case("the car has a seat", OWN_MAPPING, "seat",
+              car=_own_car(_inside("body_main", SEAT.format('<joint name="seat_z"/>')))),
+    _map_case("the car's tendon spans another joint", OWN_MAPPING, "suspension_fl",
+              car=_own_car(_append("fixed", '<joint joint="wfl_slide" coef="1"/>'))),
+    _map_case("output in another folder", OWN_MAPPING, "--output", "folder",
+              argv=("model", "map", "own.xml", "map.toml", "-o", "sub/mapped.xml"),
+              files=(("sub/keep", ""),)),
+    _map_case("output not .xml", OWN_MAPPING, "mapped.txt",
+              argv=("model", "map", "own.xml", "map.toml", "-o", "mapped.txt")),
+    _map_case("mapping file missing", OWN_MAPPING, "nomap.toml",
+              argv=("model", "map", "own.xml", "nomap.toml", "-o", "mapped.xml")),
+    _map_case("mapping file a fifo", OWN_MAPPING, "fifo.toml",
+              argv=("model", "map", "own.xml", "fifo.toml", "-o", "mapped.xml"),
+              files=(("fifo.toml", FIFO),)),
+    _map_case("car includes a fifo", OWN_MAPPING, "inc.xml",
+              car=_own_car(lambda root: root.append(ET.fromstring(INCLUDE.format("inc.xml")))),
+              files=(("inc.xml", FIFO),)),
+]  # fmt: skip
+
+
+@_params(MAP_CASES)
+def test_model_map_hostile(case, capsys, monkeypatch):
+    run_case(case, capsys, monkeypatch)
+
+
+def test_model_map_gives_the_bundled_car_back(tmp_path, capsys):
+    """The renamed car mapped back loads with the bundled car's parameters and modes,
+    bit for bit; without the mapping it is refused (the mapping does the work)."""
+    os.chdir(tmp_path)
+    Path("own.xml").write_text(_own_car(), encoding="utf-8")
+    Path("map.toml").write_text(toml_dumps(OWN_MAPPING), encoding="utf-8")
+    code, _, err = invoke(["model", "show", "own.xml"], capsys)
+    assert code == 2 and "no body named 'chassis'" in err and "model map" in err
+    code, _, err = invoke(list(MAP), capsys)
+    assert code == 0, err
+    mapped, bundled = load_vehicle("mapped.xml"), load_vehicle("quarter_car")
+    assert mapped.params == bundled.params
+    assert mapped.timestep_s == bundled.timestep_s and mapped.integrator == bundled.integrator
+    code, out_mapped, _ = invoke(["model", "show", "mapped.xml", "--json"], capsys)
+    code, out_bundled, _ = invoke(["model", "show", "quarter_car", "--json"], capsys)
+    a, b = json.loads(out_mapped), json.loads(out_bundled)
+    assert a["modes"] == b["modes"] and a["params"] == b["params"]

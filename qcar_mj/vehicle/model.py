@@ -263,7 +263,10 @@ def _require(model: mujoco.MjModel, path: Path, obj_type: int, name: str) -> int
     index = mujoco.mj_name2id(model, obj_type, name)
     if index < 0:
         kind = mujoco.mjtObj(obj_type).name.removeprefix("mjOBJ_").lower()
-        raise InputError(f"{path}: no {kind} named '{name}' (see the corner convention)")
+        raise InputError(
+            f"{path}: no {kind} named '{name}' (see the corner convention; a car with "
+            "other names: qcar-mj model map)"
+        )
     return index
 
 
