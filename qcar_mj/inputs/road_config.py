@@ -11,8 +11,10 @@ selects the road; the other keys, by type (defaults in brackets, no bracket = re
     ``amplitude_m`` [0.2], ``frequency_hz`` [3.0], ``phase_rad`` [0.0].
 ``type = "step"``  (quintic C2 smoothed step from 0 to H over [t0, t0 + T])
     ``height_m``, ``start_s``, ``rise_time_s``.
-``type = "csv"``  (measured profile, distance x = V t, C2 cubic spline in distance)
-    ``path`` (relative paths are resolved against ``base_dir``), speed.
+``type = "csv"``  (measured profile, distance x = V t, a piecewise cubic in distance)
+    ``path`` (relative paths are resolved against ``base_dir``), speed,
+    ``interpolation`` ["pchip": monotone, never beyond its neighbouring samples; or
+    "spline": the clamped C2 cubic spline, which may overshoot; `qcar_mj.inputs.measured`].
 ``type = "iso8608"``  (ISO 8608 random road, sum of sinusoids)
     ``road_class`` ("A" … "H"), speed, ``seed``, ``n_min_cycles_per_m`` [0.011],
     ``n_max_cycles_per_m`` [2.83], ``n_components`` [1000], ``fade_in_s`` [0.0].
@@ -44,7 +46,7 @@ from typing import Any
 
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.iso8608 import IsoRoad
-from qcar_mj.inputs.measured import MeasuredRoad
+from qcar_mj.inputs.measured import INTERPOLATION_PCHIP, INTERPOLATIONS, MeasuredRoad
 from qcar_mj.inputs.roads import (
     KM_PER_H_IN_M_PER_S,
     BumpRoad,
@@ -81,7 +83,11 @@ _CONFIG_KEYS: dict[str, tuple[type[Road], dict[str, str], tuple[str, ...]]] = {
         {"height_m": _NUMBER, "start_s": _NUMBER, "rise_time_s": _NUMBER},
         ("height_m", "start_s", "rise_time_s"),
     ),
-    "csv": (MeasuredRoad, {"path": _STRING, "speed_m_per_s": _SPEED}, ("path", "speed_m_per_s")),
+    "csv": (
+        MeasuredRoad,
+        {"path": _STRING, "speed_m_per_s": _SPEED, "interpolation": _STRING},
+        ("path", "speed_m_per_s"),
+    ),
     "iso8608": (
         IsoRoad,
         {
@@ -199,9 +205,17 @@ def _roads_from_config(
             path = Path(kwargs["path"])
             if not path.is_absolute() and base_dir is not None:
                 path = Path(base_dir) / path
+            interpolation = kwargs.get("interpolation", INTERPOLATION_PCHIP)
+            if interpolation not in INTERPOLATIONS:
+                raise InputError(
+                    f"key 'interpolation' for type 'csv' must be one of "
+                    f"{', '.join(repr(i) for i in INTERPOLATIONS)}, got {interpolation!r}"
+                )
             if max_tracks == 1:
-                return (MeasuredRoad.from_csv(path, kwargs["speed_m_per_s"]),)
-            return MeasuredRoad.tracks_from_csv(path, kwargs["speed_m_per_s"])
+                return (MeasuredRoad.from_csv(path, kwargs["speed_m_per_s"], interpolation),)
+            return MeasuredRoad.tracks_from_csv(
+                path, kwargs["speed_m_per_s"], interpolation=interpolation
+            )
         return (cls(**kwargs),)
     except ValueError as exc:
         raise InputError(f"road: {exc}") from None
@@ -226,6 +240,19 @@ def _track_speed(table: Mapping[str, Any], where: str) -> float | None:
     return float(speed) * (KM_PER_H_IN_M_PER_S if key == "speed_km_per_h" else 1.0)
 
 
+def _time_domain_speed(
+    table: Mapping[str, Any], where: str
+) -> tuple[Mapping[str, Any], float | None]:
+    """(the table without its speed keys, the speed in m/s) for a road defined in time
+    (``flat``, ``sine``, ``step``): its speed only delays a trailing axle, so it may be
+    given beside ``type``; other tables are returned as they are, with None."""
+    road_type = table.get("type") if isinstance(table, Mapping) else None
+    if not (isinstance(road_type, str) and road_type in _TIME_DOMAIN_TYPES):
+        return table, None
+    speed = _track_speed(table, f"{where}: type '{road_type}'")
+    return {k: v for k, v in table.items() if k not in _SPEED_KEYS}, speed
+
+
 def tracks_from_config(
     table: Mapping[str, Any], base_dir: str | os.PathLike[str] | None = None
 ) -> Tracks:
@@ -248,19 +275,23 @@ def tracks_from_config(
         for side in ("left", "right"):
             if not isinstance(table.get(side), Mapping):
                 raise InputError(f"road: '{side}' must be a table like [road.{side}]")
-        try:
-            left = road_from_config(table["left"], base_dir)
-        except InputError as exc:
-            raise InputError(f"[road.left] {exc}") from None
-        try:
-            right = road_from_config(table["right"], base_dir)
-        except InputError as exc:
-            raise InputError(f"[road.right] {exc}") from None
-        return Tracks(left, right, _track_speed(table, "road"))
-    road_type = table.get("type")
-    speed = None
-    if isinstance(road_type, str) and road_type in _TIME_DOMAIN_TYPES:
-        speed = _track_speed(table, f"road: type '{road_type}'")
-        table = {k: v for k, v in table.items() if k not in _SPEED_KEYS}
+        speeds = {"[road]": _track_speed(table, "road")}
+        sides = {}
+        for side in ("left", "right"):
+            where = f"[road.{side}]"
+            side_table, speeds[where] = _time_domain_speed(table[side], where)
+            try:
+                sides[side] = road_from_config(side_table, base_dir)
+            except InputError as exc:
+                raise InputError(f"{where} {exc}") from None
+        given = {where: v for where, v in speeds.items() if v is not None}
+        if len(set(given.values())) > 1:
+            raise InputError(
+                "road: the speeds of the time-domain tracks differ ("
+                + ", ".join(f"{where} {v:g} m/s" for where, v in given.items())
+                + "): give one, beside 'type' or beside 'left' and 'right'"
+            )
+        return Tracks(sides["left"], sides["right"], next(iter(given.values()), None))
+    table, speed = _time_domain_speed(table, "road")
     roads = _roads_from_config(table, base_dir, max_tracks=2)
     return Tracks(roads[0], roads[1] if len(roads) == 2 else None, speed)
