@@ -26,7 +26,7 @@ from pathlib import Path
 
 from qcar_mj import progress
 from qcar_mj.controllers.catalog import CONTROLLER_NAMES, LISTINGS
-from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError
+from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError, one_line
 from qcar_mj.inputs.files import read_toml, shown
 from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
 
@@ -489,15 +489,19 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """``qcar-mj sweep``: plan (every combination resolved and checked), then run."""
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
     if args.batch_size is not None and args.batch_size < 1:
         raise InputError(f"--batch-size must be >= 1, got {args.batch_size}")
     if str(args.sweep).endswith(".toml"):  # its TOML read before the studies' 2-3 s of import
         read_toml(Path(args.sweep), "sweep file")
     from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep  # as in reproduce
+    from qcar_mj.studies.sweeps.executor import check_executor, check_workers
+
+    if args.workers is not None:
+        check_workers(args.workers)
+    check_executor(args.executor)  # its name and address: before any file is read
     spec = load_sweep(args.sweep)
-    out_dir = _creatable_folder(args.out or f"qcar_mj_sweep_{spec.name}", "--out")
+    out_dir = _creatable_folder(args.out if args.out is not None else spec.default_folder,
+                                "--out")  # fmt: skip
     plan = plan_sweep(spec)
     if not args.json:
         progress.line(f"sweep {spec.name}: {len(plan.runs)} runs ({', '.join(plan.controllers)}) "
@@ -870,17 +874,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             with reporter.task(f"qcar-mj {command}", announce=False):
                 return args.func(args)
         except InputError as exc:
-            print(f"qcar-mj: error: {exc}", file=sys.stderr)
+            print(f"qcar-mj: error: {one_line(str(exc))}", file=sys.stderr)
             return EXIT_USAGE
         except KeyboardInterrupt as exc:
             terminated = _received["signal"] == signal.SIGTERM or isinstance(exc, Terminated)
             text = str(exc) or "interrupted"
             if terminated and not isinstance(exc, Terminated):
                 text = f"terminated (SIGTERM): {text}"
-            print(f"qcar-mj: {text}", file=sys.stderr)
+            print(f"qcar-mj: {one_line(text)}", file=sys.stderr)
             return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
         except (SimulationError, ViewerError, OutputError) as exc:
-            print(f"qcar-mj: {exc}", file=sys.stderr)
+            print(f"qcar-mj: {one_line(str(exc))}", file=sys.stderr)
             return EXIT_FAILED
 
 

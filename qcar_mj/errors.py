@@ -14,7 +14,17 @@ __all__ = [
     "OutputError",
     "SimulationError",
     "ViewerError",
+    "one_line",
 ]
+
+
+def one_line(text: str) -> str:
+    """``text`` as one line of a message: every character that is not printable (a
+    newline, a tab, an escape, ...) written as its Python escape (``\\n``, ``\\t``,
+    ``\\x1b``), so a path or value holding one cannot split the line. The command
+    line writes every message through it."""
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii")
+                   for ch in text)  # fmt: skip
 
 
 class InputError(ValueError):

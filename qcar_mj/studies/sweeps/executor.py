@@ -8,20 +8,33 @@ results table (`qcar_mj.studies.sweeps.table`), written after every batch. A run
 diverges is a row (its status says when and which quantity); a batch whose worker dies
 is retried once and otherwise recorded as failed rows. Ctrl-C or SIGTERM stops the
 workers and keeps the rows already written.
+
+Before the folder is touched, the executor is checked (`check_executor`: its name or
+address, `MAX_WORKERS`) and started (a Dask scheduler reached), the table already there
+read (only if its stamp says this sweep wrote it: `qcar_mj.studies.sweeps.table`) and the
+folder's lock taken (`qcar_mj.studies.sweeps.lock`), so a refused sweep leaves nothing
+behind. A pool never has more workers than batches to run, and on Linux a worker process
+dies with the process that started it (``PR_SET_PDEATHSIG``), so a sweep killed with
+SIGKILL leaves no worker behind.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
+import ipaddress
 import json
 import math
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
+import urllib.parse
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -29,6 +42,7 @@ from typing import Any
 from qcar_mj.errors import InputError
 from qcar_mj.progress import active, reporting, task
 from qcar_mj.sim.batch import BatchRun, run_batch
+from qcar_mj.studies.sweeps.lock import LOCK, folder_lock
 from qcar_mj.studies.sweeps.plan import PlannedRun, SweepPlan
 from qcar_mj.studies.sweeps.report import REPORT, write_sweep_report
 from qcar_mj.studies.sweeps.table import (
@@ -41,12 +55,17 @@ from qcar_mj.studies.sweeps.table import (
 
 __all__ = [
     "BATCH_ATTEMPTS",
+    "DASK_CONNECT_TIMEOUT_S",
+    "EXECUTORS",
     "MAX_BATCH_DOFS",
+    "MAX_WORKERS",
     "POLL_S",
     "WORKER_PRELOAD",
     "BatchJob",
     "SweepResult",
     "batch_jobs",
+    "check_executor",
+    "check_workers",
     "run_job",
     "run_sweep",
     "worker_context",
@@ -59,6 +78,16 @@ MAX_BATCH_DOFS = 4000
 BATCH_ATTEMPTS = 2
 #: How often the pool is polled while waiting (s): Ctrl-C is seen within this.
 POLL_S = 0.5
+#: The most workers a sweep may ask for (our choice: a local pool of processes takes
+#: about 23 MB each, and a pool never starts more workers than it has batches anyway).
+MAX_WORKERS = 256
+#: How long a Dask scheduler is waited for before the sweep is refused (s; our choice).
+DASK_CONNECT_TIMEOUT_S = 30.0
+#: The executors by name (besides ``dask://HOST:PORT`` and ``tcp://HOST:PORT``).
+EXECUTORS = ("process", "thread", "serial", "dask-local")
+#: The longest host name of a scheduler address (DNS: 253 characters).
+_MAX_HOST_CHARS = 253
+_EXECUTOR_HELP = "process, thread, serial, dask-local or dask://HOST:PORT"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -87,9 +116,94 @@ def worker_context():
     return context
 
 
+def check_workers(workers: Any) -> int:
+    """``workers`` if it is an integer from 1 to `MAX_WORKERS`.
+
+    Raises
+    ------
+    InputError
+        naming ``--workers`` and the bound.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise InputError(f"--workers must be an integer from 1 to {MAX_WORKERS}, got {workers!r}")
+    return workers
+
+
+def check_executor(spec: str | Callable[[], cf.Executor]) -> str | Callable[[], cf.Executor]:
+    """``spec`` if it names an executor (`EXECUTORS`) or a Dask scheduler's address
+    ``dask://HOST:PORT`` / ``tcp://HOST:PORT`` (a host name of at most 253 characters, or
+    an IPv4 or bracketed IPv6 address, and a port from 1 to 65535); a callable passes.
+    Nothing is started or reached here.
+
+    Raises
+    ------
+    InputError
+        naming ``--executor``, the value and what is allowed.
+    """
+    if callable(spec):
+        return spec
+    shown = repr(spec)
+    if not isinstance(spec, str):
+        raise InputError(f"--executor: {shown} is not a name ({_EXECUTOR_HELP})")
+    if spec in EXECUTORS:
+        return spec
+    if not spec.startswith(("dask://", "tcp://")):
+        raise InputError(f"--executor: unknown executor {shown} ({_EXECUTOR_HELP})")
+    if len(spec) > _MAX_HOST_CHARS + 20 or any(ord(c) < 0x21 or ord(c) == 0x7F for c in spec):
+        raise InputError(f"--executor: {spec[:60]!r}... is not an address dask://HOST:PORT (at "
+                         f"most {_MAX_HOST_CHARS} characters of host, no spaces or control "
+                         "characters)")  # fmt: skip
+    try:
+        parts = urllib.parse.urlsplit(spec)
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:  # "Invalid IPv6 URL", "Port out of range", a port not a number
+        raise InputError(f"--executor {shown}: not an address dask://HOST:PORT ({exc})") from None
+    if not host or port is None or parts.path or parts.query or parts.fragment or parts.username:
+        raise InputError(f"--executor {shown}: an address needs a host and a port and nothing "
+                         "else: dask://HOST:PORT")  # fmt: skip
+    if port == 0:
+        raise InputError(f"--executor {shown}: the port must be from 1 to 65535")
+    if "[" in parts.netloc:
+        try:
+            ipaddress.IPv6Address(host)
+        except ValueError:
+            raise InputError(f"--executor {shown}: {host!r} is not an IPv6 address") from None
+    elif len(host) > _MAX_HOST_CHARS or not all(
+            0 < len(label) <= 63 and label.replace("-", "").replace("_", "").isalnum()
+            and label.isascii() for label in host.split(".")):  # fmt: skip
+        raise InputError(f"--executor {shown}: {host[:60]!r} is not a host name (labels of "
+                         f"1-63 letters, digits or '-', at most {_MAX_HOST_CHARS} characters)")
+    return spec
+
+
+def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in the workers
+    """On Linux, ask the kernel to SIGKILL this process when its parent exits
+    (``prctl(PR_SET_PDEATHSIG)``); elsewhere, a thread that exits when the parent
+    changes. ``parent``: the process id the worker started under."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # 1: PR_SET_PDEATHSIG
+                if os.getppid() != parent:  # the parent died before the call
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="qcar-mj-parent-watch", daemon=True).start()
+
+
 def _worker_init() -> None:  # pragma: no cover - runs in the workers
-    """Workers leave Ctrl-C to the parent, which stops them."""
+    """Workers leave Ctrl-C to the parent, which stops them, and die with their parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent(os.getppid())
 
 
 def run_job(job: BatchJob) -> list[dict[str, Any]]:
@@ -183,13 +297,13 @@ class _Pool:
             else:
                 address = spec.replace("dask://", "tcp://", 1)
                 try:
-                    self.client = Client(address, timeout=30)
-                except OSError as exc:
-                    raise InputError(f"--executor: cannot reach the Dask scheduler at "
-                                     f"{address}: {exc}") from None  # fmt: skip
+                    self.client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
+                except (OSError, ValueError) as exc:  # (TimeoutError is an OSError)
+                    reason = " ".join(str(exc).split()) or type(exc).__name__
+                    raise InputError(f"--executor {spec!r}: cannot reach the Dask scheduler "
+                                     f"within {DASK_CONNECT_TIMEOUT_S:g} s: {reason}") from None
         else:
-            raise InputError(f"--executor: unknown executor '{spec}' (process, thread, serial, "
-                             "dask-local, dask://HOST:PORT)")  # fmt: skip
+            check_executor(spec)  # (raises: an unknown name)
 
     @property
     def restartable(self) -> bool:
@@ -386,10 +500,62 @@ def run_sweep(
     """
     started, cpu0 = time.perf_counter(), _cpu_s()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    workers = workers or os.cpu_count() or 1
+    executor = check_executor(executor)
+    workers = check_workers(workers or os.cpu_count() or 1)
+    batch_size = batch_size or plan.spec.batch_size
+    rows, kept, stale = _resumed(plan, out)  # read-only: a table we did not write is refused
+    jobs = batch_jobs(plan, [r for r in plan.runs if r.run_id not in rows], batch_size, workers)
+    created = not os.path.lexists(out)
+    interrupted = False
+    pool_workers = workers
+    worker_cpu = [0.0]
+    with _sigterm_as_interrupt(), contextlib.ExitStack() as held:
+        try:
+            with contextlib.ExitStack() as running:
+                pool = None
+                if jobs:  # started (a Dask scheduler reached) before the folder is touched
+                    pool = running.enter_context(_started(executor, min(workers, len(jobs))))
+                    pool_workers = pool.workers
+                out.mkdir(parents=True, exist_ok=True)
+                try:
+                    held.enter_context(folder_lock(out, plan.spec.name, plan.digest))
+                    seen = set(rows)
+                    rows, kept, stale = _resumed(plan, out)  # again, the folder now ours
+                except InputError:
+                    if created:  # a refused sweep leaves nothing behind
+                        _remove_empty(out)
+                    raise
+                todo = [run for run in plan.runs if run.run_id not in rows]
+                if set(rows) != seen:  # a twin sweep wrote rows meanwhile
+                    jobs = batch_jobs(plan, todo, batch_size, workers)
+                write_table(plan, list(rows.values()), out)  # the kept rows, stale dropped
+                if progress and active() is None:
+                    running.enter_context(reporting())
+                if todo:
+                    bar = task(f"sweep {plan.spec.name}", total=len(todo), unit="runs")
+                    running.callback(bar.close)
+                    if pool is None:
+                        pool = running.enter_context(_started(executor, min(workers, len(jobs))))
+                    _drive(plan, pool, jobs, rows, out, bar, worker_cpu)
+        except KeyboardInterrupt:
+            interrupted = True
+            if not (out / RESULTS_PARQUET).is_file():  # stopped before anything was made
+                if created:
+                    _remove_empty(out)
+                raise
+        write_table(plan, list(rows.values()), out)
+        own = _cpu_s() - cpu0
+        if isinstance(executor, str) and executor in ("serial", "thread"):
+            worker_cpu[0] = 0.0  # the runs' CPU is this process's own
+        return _finish(plan, rows, kept, stale, interrupted, out, started, own + worker_cpu[0],
+                       pool_workers, executor, report)
+
+
+def _resumed(plan: SweepPlan, out: Path) -> tuple[dict[str, dict[str, Any]], dict, int]:
+    """The rows of ``out``'s table this plan keeps (by run id, in the plan's order), those
+    rows as read, and how many rows of the table are not in the plan (stale)."""
     by_id = {run.run_id: run for run in plan.runs}
-    existing = read_rows(out)
+    existing = read_rows(out, plan) if os.path.isdir(out) else []
     kept = {r["run_id"]: r for r in existing if r.get("run_id") in by_id and not r.get("failed")}
     stale = sum(1 for r in existing if r.get("run_id") not in by_id)
     rows: dict[str, dict[str, Any]] = {}
@@ -397,36 +563,24 @@ def run_sweep(
         row = dict(row)
         row["run"] = by_id[run_id].index  # the plan's order, should the file have moved
         rows[run_id] = row
-    todo = [run for run in plan.runs if run.run_id not in rows]
-    own_reporter = reporting() if progress and active() is None else None
-    if own_reporter is not None:
-        own_reporter.__enter__()
-    bar = task(f"sweep {plan.spec.name}", total=len(todo), unit="runs") if todo else None
-    interrupted = False
-    pool = None
-    worker_cpu = [0.0]
-    with _sigterm_as_interrupt():
-        try:
-            jobs = batch_jobs(plan, todo, batch_size or plan.spec.batch_size, workers)
-            write_table(plan, list(rows.values()), out)  # the kept rows, stale ones dropped
-            if jobs:
-                pool = _Pool(executor, workers)
-                _drive(plan, pool, jobs, rows, out, bar, worker_cpu)
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            if bar is not None:
-                bar.close()
-            if own_reporter is not None:
-                own_reporter.__exit__(None, None, None)
-            if pool is not None:
-                pool.stop(kill=True)
-        write_table(plan, list(rows.values()), out)
-        own = _cpu_s() - cpu0
-        if isinstance(executor, str) and executor in ("serial", "thread"):
-            worker_cpu[0] = 0.0  # the runs' CPU is this process's own
-        return _finish(plan, rows, kept, stale, interrupted, out, started, own + worker_cpu[0],
-                       workers, executor, report)
+    return rows, kept, stale
+
+
+@contextmanager
+def _started(executor: str | Callable[[], cf.Executor], workers: int) -> Iterator[_Pool]:
+    """A started `_Pool`, stopped (its workers ended) when the block ends."""
+    pool = _Pool(executor, workers)
+    try:
+        yield pool
+    finally:
+        pool.stop(kill=True)
+
+
+def _remove_empty(folder: Path) -> None:
+    """Remove ``folder`` and what this sweep put there (its lock file), if nothing else."""
+    with contextlib.suppress(OSError):
+        (folder / LOCK).unlink()
+        folder.rmdir()
 
 
 def _finish(plan, rows, kept, stale, interrupted, out, started, cpu_s, workers, executor,
@@ -474,7 +628,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
         attempts[job.number] += 1
         try:
             pending[pool.submit(job)] = job
-        except cf.process.BrokenProcessPool as exc:
+        except BrokenProcessPool as exc:
             # a worker died since the last wait: the pool refuses new jobs at once. This
             # one never ran (not an attempt); it is handled with the jobs the pool lost.
             attempts[job.number] -= 1
@@ -505,7 +659,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             job = pending.pop(future)
             try:
                 results = future.result()
-            except cf.process.BrokenProcessPool:
+            except BrokenProcessPool:
                 broken.append(job)
                 continue
             except Exception as exc:  # the batch raised, or a Dask worker died

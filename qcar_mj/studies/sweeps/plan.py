@@ -27,15 +27,16 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from qcar_mj.analysis.metrics import metric_keys
+from qcar_mj.analysis.metrics import is_quarter_car, metric_keys
 from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS, is_file_reference
 from qcar_mj.errors import InputError
 from qcar_mj.experiment import build_controller
 from qcar_mj.inputs.files import read_toml
 from qcar_mj.scenarios import Scenario, parse_scenario
 from qcar_mj.sim.batch import check_batchable
-from qcar_mj.studies.sweeps.spec import SweepSpec, finite_number
+from qcar_mj.studies.sweeps.spec import DEFAULT_METRICS, RandomAxis, SweepSpec, finite_number
 from qcar_mj.vehicle.model import resolve_model_path
+from qcar_mj.vehicle.params import TYRE_LINEAR
 from qcar_mj.version import __version__
 
 __all__ = [
@@ -97,6 +98,12 @@ class SweepPlan:
         """The controllers of the runs, in plan order, each once."""
         return tuple(dict.fromkeys(r.controller for r in self.runs))
 
+    @functools.cached_property
+    def digest(self) -> str:
+        """The sweep's hash: the first 20 hex digits of the SHA-256 of its run ids in plan
+        order (two plans with the same runs have the same digest; any edit changes it)."""
+        return hashlib.sha256(",".join(r.run_id for r in self.runs).encode()).hexdigest()[:20]
+
 
 def _set_dotted(table: dict, key: str, value: Any) -> None:
     """Set ``table[a][b][c] = value`` for the key ``"a.b.c"``, making missing tables."""
@@ -131,6 +138,20 @@ def _base_value(scenario: Scenario, table: Mapping[str, Any], key: str) -> float
             raise InputError(f"a relative axis needs a base value, and '{key}' has none")
         node = node[part]
     return finite_number(f"the base value of '{key}'", node)
+
+
+def _relative_base(axis: RandomAxis, base: float, where: str) -> float:
+    """``base`` if a relative axis around it makes a distribution: a width (a base value
+    other than 0) and, for a log-uniform axis, positive bounds (a base value > 0)."""
+    if axis.distribution == "log-uniform" and not base > 0:
+        raise InputError(f"{where}: [[random.axis]] '{axis.key}': a log-uniform axis relative "
+                         f"to the base value needs a base value > 0, and it is {base!r}; give "
+                         "low and high")  # fmt: skip
+    if base == 0:
+        raise InputError(f"{where}: [[random.axis]] '{axis.key}': relative to a base value of "
+                         f"0 the {axis.distribution} axis has no width; give "
+                         + ("mean and std" if axis.distribution == "normal" else "low and high"))
+    return base
 
 
 def _samples(spec: SweepSpec, bases: Sequence[float]) -> np.ndarray:
@@ -193,6 +214,9 @@ def run_description(scenario: Scenario, controller: str) -> dict[str, Any]:
     # sweep before [initial] existed) stay what they were, so their folders resume
     initial = {} if scenario.initial_state.at_rest else {"initial": scenario.initial_state.describe(
         scenario.model_params.dofs, scenario.model_params.corner_names)}  # fmt: skip
+    # the tyre law likewise only when it is not the paper's linear tyre (it is no number
+    # of the flat parameters, and a unilateral run must not share a linear run's id)
+    tyre = {} if plant.tyre == TYRE_LINEAR else {"tyre": plant.tyre}
     return _plain({
         "qcar_mj": __version__,
         "engine": ENGINE,
@@ -208,6 +232,7 @@ def run_description(scenario: Scenario, controller: str) -> dict[str, Any]:
         "settings": dataclasses.asdict(scenario.settings),
         "metrics_window_s": scenario.metrics_window_s,
         **initial,
+        **tyre,
     })  # fmt: skip
 
 
@@ -271,8 +296,8 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
         if name not in CONTROLLER_NAMES:
             raise InputError(f"{where}: [sweep] controllers: unknown controller '{name}' "
                              f"(allowed: {', '.join(CONTROLLER_NAMES)})")  # fmt: skip
-    bases = [_base_value(base, base_table, a.key) if a.relative is not None else math.nan
-             for a in spec.random_axes]  # fmt: skip
+    bases = [_relative_base(a, _base_value(base, base_table, a.key), where)
+             if a.relative is not None else math.nan for a in spec.random_axes]  # fmt: skip
     sampled = _samples(spec, bases) if spec.random_axes else np.zeros((1, 0))
     points: list[tuple[tuple[str, Any], ...]] = [()]
     for axis in spec.grid:
@@ -310,20 +335,75 @@ def plan_sweep(spec: SweepSpec) -> SweepPlan:
                     sample=s if spec.random_axes else None,
                     axis_values=dict(assignments), scenario=scenario, built=built[key],
                 ))  # fmt: skip
-    known = set()
-    for run in runs:
-        params = run.scenario.model_params
-        known |= set(metric_keys(params.corner_names, params.dofs))
+    spec = _with_metrics(spec, runs, where)
+    _check_distinct(runs, where)
+    _check_axis_kinds(spec, runs, where)
+    _check_batchable(runs, where)
+    return SweepPlan(spec, tuple(runs))
+
+
+def _vehicles(runs: Sequence[PlannedRun]) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
+    """The (corner names, chassis dofs) of the plan's vehicles, each once, in plan order."""
+    return list(dict.fromkeys((r.scenario.model_params.corner_names, r.scenario.model_params.dofs)
+                              for r in runs))  # fmt: skip
+
+
+def _with_metrics(spec: SweepSpec, runs: Sequence[PlannedRun], where: str) -> SweepSpec:
+    """``spec`` with its metrics checked against the plan's vehicles, or, when the file
+    names none, `DEFAULT_METRICS` as each vehicle has them: the key itself on a quarter
+    car, the first corner's (``itae_suspension_fl``) on a car with several (our choice)."""
+    vehicles = _vehicles(runs)
+    known: dict[str, None] = {}
+    for corners, dofs in vehicles:
+        known.update(dict.fromkeys(metric_keys(corners, dofs)))
+    if not spec.metrics:
+        defaults: dict[str, None] = {}
+        for corners, dofs in vehicles:
+            suffix = "" if is_quarter_car(corners, dofs) or len(corners) == 1 else f"_{corners[0]}"
+            defaults.update(dict.fromkeys(f"{m}{suffix}" for m in DEFAULT_METRICS))
+        return dataclasses.replace(spec, metrics=tuple(m for m in defaults if m in known))
     unknown_metrics = [m for m in spec.metrics if m not in known]
     if unknown_metrics:
         raise InputError(f"{where}: [sweep] metrics: unknown metric '{unknown_metrics[0]}' "
-                         f"(e.g. {', '.join(sorted(known)[:6])}, ...)")  # fmt: skip
-    ids = [r.run_id for r in runs]
-    if len(set(ids)) != len(ids):
-        raise InputError(f"{where}: two combinations resolve to the same scenario "
-                         "(an axis that changes nothing?)")  # fmt: skip
-    _check_batchable(runs, where)
-    return SweepPlan(spec, tuple(runs))
+                         f"(e.g. {', '.join(list(known)[:6])}, ...)")  # fmt: skip
+    return spec
+
+
+def _label(run: PlannedRun) -> str:
+    """How a message names a run: its axes' values and its controller."""
+    axes = ", ".join(f"axis '{k}' = {v!r}" for k, v in run.axis_values.items())
+    return f"{axes or 'the base scenario'} (controller {run.controller})"
+
+
+def _check_distinct(runs: Sequence[PlannedRun], where: str) -> None:
+    """Refuse two runs that resolve to the same run (one run id), naming both points."""
+    first: dict[str, PlannedRun] = {}
+    for run in runs:
+        other = first.setdefault(run.run_id, run)
+        if other is not run:
+            raise InputError(f"{where}: {_label(other)} and {_label(run)} resolve to the same "
+                             "run (an axis value that changes nothing?)")  # fmt: skip
+
+
+def _kind(value: Any) -> str:
+    """The kind of an axis value, as a table column holds it."""
+    if isinstance(value, bool):
+        return "true/false"
+    if isinstance(value, int | float):
+        return "number"
+    if isinstance(value, str):
+        return "text"
+    return "table or list"  # written as its JSON text
+
+
+def _check_axis_kinds(spec: SweepSpec, runs: Sequence[PlannedRun], where: str) -> None:
+    """Refuse an axis whose values mix kinds (a number and a text, ...): a column of the
+    results table holds one."""
+    for key in spec.axis_keys:
+        kinds = dict.fromkeys(_kind(r.axis_values[key]) for r in runs if key in r.axis_values)
+        if len(kinds) > 1:
+            raise InputError(f"{where}: axis '{key}': its values mix kinds ({' and '.join(kinds)});"
+                             " give them one")  # fmt: skip
 
 
 def _check_batchable(runs: Sequence[PlannedRun], where: str) -> None:

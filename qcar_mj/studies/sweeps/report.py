@@ -72,10 +72,33 @@ def _by_controller(rows, controllers):
     return {c: [r for r in rows if r["controller"] == c] for c in controllers}
 
 
-def _margin(rows: Sequence[Mapping[str, Any]], key: str) -> float | None:
+def _axis_values(rows: Sequence[Mapping[str, Any]], key: str) -> list[Any]:
+    """The values of an axis: sorted when they are numbers, else in plan order (a text
+    such as a vehicle model's name, or a table written as its JSON text)."""
+    values = list(dict.fromkeys(r[key] for r in rows))
+    return sorted(values) if _numeric(rows, key) else values
+
+
+def _positions(values: Sequence[Any]) -> np.ndarray:
+    """Where a figure draws an axis's values: the numbers themselves, or 0, 1, 2, ... for
+    values that are not numbers (labelled with the values)."""
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, dtype=float)
+    return np.arange(len(values), dtype=float)
+
+
+def _label_ticks(axis, which: str, values: Sequence[Any]) -> None:
+    """Label the positions of values that are not numbers with the values (shortened)."""
+    if _positions(values).tolist() == list(values):
+        return
+    labels = [str(v) if len(str(v)) <= 24 else f"{str(v)[:22]}…" for v in values]
+    getattr(axis, f"set_{which}ticks")(np.arange(len(values)), labels, fontsize=7)
+
+
+def _margin(rows: Sequence[Mapping[str, Any]], key: str) -> Any:
     """The largest value of ``key`` up to which every run kept stability (None: not even
-    the smallest)."""
-    values = sorted({r[key] for r in rows})
+    the smallest), in the order of `_axis_values`."""
+    values = _axis_values(rows, key)
     best = None
     for value in values:
         if all(r["verdict"] == KEPT_STABILITY for r in rows if r[key] == value):
@@ -142,15 +165,18 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
                       "| controller | margin | first value that did not |", "|---|---:|---:|"]
             for c in controllers:
                 margin = _margin(groups[c], key)
-                later = sorted(r[key] for r in groups[c] if r["verdict"] != KEPT_STABILITY
-                               and (margin is None or r[key] > margin))  # fmt: skip
+                order = _axis_values(groups[c], key)
+                after = 0 if margin is None else order.index(margin) + 1
+                later = [v for v in order[after:]
+                         if any(r[key] == v and r["verdict"] != KEPT_STABILITY
+                                for r in groups[c])]  # fmt: skip
                 failed_at = (f"{_fmt(later[0])} ({_verdict_at(groups[c], key, later[0])})"
                              if later else "—")  # fmt: skip
                 shown = _fmt(margin) if margin is not None else "—"
                 lines.append(f"| {c} | {shown} | {failed_at} |")
         else:
             first, second = spec.map_axes
-            values = sorted({r[first] for r in rows})
+            values = _axis_values(rows, first)
             lines += [f"Largest `{second}` up to which every run kept stability, per `{first}`:",
                       "", "| controller | " + " | ".join(_fmt(v) for v in values) + " |",
                       "|---|" + "---:|" * len(values)]  # fmt: skip
@@ -160,7 +186,7 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
                     margin = _margin([r for r in groups[c] if r[first] == v], second)
                     cells.append(_fmt(margin) if margin is not None else "—")
                 lines.append(f"| {c} | " + " | ".join(cells) + " |")
-        if figures:
+        if figures and rows:  # (a sweep stopped before its first batch has no rows to draw)
             drawn += _stability_figure(spec, groups, out_dir)
             if len(spec.map_axes) == 1:
                 drawn += _metrics_figure(spec, groups, out_dir)
@@ -177,7 +203,7 @@ def write_sweep_report(plan, rows: Sequence[Mapping[str, Any]], out_dir: Path, r
                 q = np.quantile(values, [0.5, 0.05, 0.95])
                 lines.append(f"| {c} | {m} | {_unit(m)} | {q[0]:.4g} | {q[1]:.4g} | {q[2]:.4g} | "
                              f"{values.min():.4g} | {values.max():.4g} |")  # fmt: skip
-        if figures:
+        if figures and rows:
             drawn += _distribution_figure(spec, groups, out_dir)
     numeric_axes = [k for k in spec.axis_keys if _numeric(rows, k)
                     and len({r[k] for r in rows}) > 1]  # fmt: skip
@@ -252,29 +278,32 @@ def _stability_figure(spec, groups, out_dir: Path) -> list[str]:
     controllers = list(groups)
     if len(spec.map_axes) == 1:
         key = spec.map_axes[0]
-        values = sorted({r[key] for rows in groups.values() for r in rows})
+        values = _axis_values([r for rows in groups.values() for r in rows], key)
         grid = np.full((len(controllers), len(values)), np.nan)
         for i, c in enumerate(controllers):
             for r in groups[c]:
                 grid[i, values.index(r[key])] = code[r["verdict"]]
         fig, ax = plt.subplots(figsize=(9, 0.5 * len(controllers) + 1.6))
-        edges = _edges(values)
+        edges = _edges(_positions(values))
         ax.pcolormesh(edges, np.arange(len(controllers) + 1), grid, cmap=cmap, vmin=-0.5,
                       vmax=len(VERDICTS) - 0.5)  # fmt: skip
         ax.set_yticks(np.arange(len(controllers)) + 0.5, controllers)
+        _label_ticks(ax, "x", values)
         ax.set_xlabel(key)
     else:
         first, second = spec.map_axes
-        xs = sorted({r[first] for rows in groups.values() for r in rows})
-        ys = sorted({r[second] for rows in groups.values() for r in rows})
+        every = [r for rows in groups.values() for r in rows]
+        xs, ys = _axis_values(every, first), _axis_values(every, second)
         fig, axes = plt.subplots(1, len(controllers), figsize=(3.2 * len(controllers), 3.4),
                                  sharey=True, squeeze=False)  # fmt: skip
         for ax, c in zip(axes[0], controllers, strict=True):
             grid = np.full((len(ys), len(xs)), np.nan)
             for r in groups[c]:
                 grid[ys.index(r[second]), xs.index(r[first])] = code[r["verdict"]]
-            ax.pcolormesh(_edges(xs), _edges(ys), grid, cmap=cmap, vmin=-0.5,
-                          vmax=len(VERDICTS) - 0.5)  # fmt: skip
+            ax.pcolormesh(_edges(_positions(xs)), _edges(_positions(ys)), grid, cmap=cmap,
+                          vmin=-0.5, vmax=len(VERDICTS) - 0.5)  # fmt: skip
+            _label_ticks(ax, "x", xs)
+            _label_ticks(ax, "y", ys)
             ax.set_title(c)
             ax.set_xlabel(first)
         axes[0][0].set_ylabel(second)
@@ -288,7 +317,7 @@ def _stability_figure(spec, groups, out_dir: Path) -> list[str]:
     return [name]
 
 
-def _edges(values: Sequence[float]) -> np.ndarray:
+def _edges(values: np.ndarray) -> np.ndarray:
     """Cell edges around sorted values (midpoints; ±0.5 around a single value)."""
     v = np.asarray(values, dtype=float)
     if v.size == 1:
@@ -301,15 +330,18 @@ def _metrics_figure(spec, groups, out_dir: Path) -> list[str]:
     """``figures/metrics_vs_axis.png``: each metric against the one map axis."""
     plt = _pyplot()
     key = spec.map_axes[0]
+    values = _axis_values([r for rows in groups.values() for r in rows], key)
+    where = dict(zip(values, _positions(values).tolist(), strict=True))
     fig, axes = plt.subplots(1, len(spec.metrics), figsize=(3.6 * len(spec.metrics), 3.2),
                              squeeze=False)  # fmt: skip
     for ax, m in zip(axes[0], spec.metrics, strict=True):
         for c, rows in groups.items():
-            pts = sorted((r[key], r.get(m)) for r in rows if r.get(m) is not None
+            pts = sorted((where[r[key]], r.get(m)) for r in rows if r.get(m) is not None
                          and r["verdict"] != "failed")  # fmt: skip
             if pts:
                 ax.plot([p[0] for p in pts], [p[1] for p in pts], marker=".", label=c)
         ax.set_yscale("log")
+        _label_ticks(ax, "x", values)
         ax.set_xlabel(key)
         ax.set_title(f"{m} ({_unit(m)})", fontsize=9)
     axes[0][0].legend(fontsize=8)

@@ -14,6 +14,7 @@ Sweep file::
     map = ["vehicle.m_s", "delay.amplitude_s"]   # optional: the stability map's axes
     metrics = ["itae_suspension", "rms_sprung_acc"]   # optional: for the figures
     batch_size = 250                  # optional: runs per batch (`BATCH_SIZE_RUNS`)
+    max_runs = 100000                 # optional: the most runs the sweep may plan (`MAX_RUNS`)
 
     [set]                             # optional: fixed changes to the base scenario
     "delay.type" = "constant"
@@ -44,7 +45,14 @@ Dotted keys are a scenario file's tables and keys (``vehicle.m_s``, ``vehicle.fl
 ``controller.options.smc.k1``, ``sim.duration_s``, ``initial.heave_m``,
 ``initial.fl.zu_m``, ...). Values are in the scenario
 file's units (SI: kg, N/m, N s/m, s, Hz). Grid axes combine as a product (in file
-order), then the random samples, then the controllers. Every number of the sweep that
+order), then the random samples, then the controllers.
+
+Sizes are bounded before anything is allocated: the number of runs (grid points ×
+samples × controllers, counted from the file's numbers) at most ``[sweep] max_runs``
+(`MAX_RUNS` unless the file says, itself at most `MAX_RUNS_LIMIT`), a range's point
+count and the samples likewise, and at most `MAX_AXES` swept keys. The name becomes a
+folder name (``qcar_mj_sweep_<name>``): one path component, without control
+characters. Every number of the sweep that
 the paper does not print (ranges, seeds, sample counts, batch sizes) is our choice, said
 so in the bundled files.
 """
@@ -68,6 +76,10 @@ from qcar_mj.scenarios import bundled_dir, bundled_scenarios
 __all__ = [
     "BATCH_SIZE_RUNS",
     "DEFAULT_METRICS",
+    "MAX_AXES",
+    "MAX_NAME_BYTES",
+    "MAX_RUNS",
+    "MAX_RUNS_LIMIT",
     "GridAxis",
     "RandomAxis",
     "SweepSpec",
@@ -83,10 +95,26 @@ __all__ = [
 #: quarter-car replica); smaller batches spread better over workers, show progress in
 #: finer steps and lose less when a worker dies.
 BATCH_SIZE_RUNS = 250
-#: The metrics of the report's figures and tables unless ``[sweep] metrics`` says.
+#: The metrics of the report's figures and tables unless ``[sweep] metrics`` says: these
+#: keys on a quarter car, the same quantities at the first corner on a car with several
+#: (``itae_suspension_fl``, ...; our choice: `qcar_mj.studies.sweeps.plan` resolves them).
 DEFAULT_METRICS = ("itae_suspension", "rms_sprung_acc", "max_suspension_travel", "rms_control")
+#: The most runs a sweep may plan unless ``[sweep] max_runs`` says (our choice: planning
+#: takes about 1.5 ms and a few kB per run, so 100 000 runs plan in minutes).
+MAX_RUNS = 100_000
+#: The largest ``[sweep] max_runs`` accepted (our choice: 10 M planned runs need tens of
+#: GB before the first batch; split such a study into several sweeps).
+MAX_RUNS_LIMIT = 10_000_000
+#: The most swept keys (grid and random axes together) a sweep may have (our choice; a
+#: full car has about 60 parameters; scipy's Sobol sampler stops at 21 201 dimensions).
+MAX_AXES = 1000
+#: The longest sweep name (bytes): the default folder ``qcar_mj_sweep_<name>`` and its
+#: temporary files must stay within a file system's 255-byte names.
+MAX_NAME_BYTES = 200
+_DEFAULT_FOLDER_PREFIX = "qcar_mj_sweep_"
 
-_SWEEP_KEYS = {"name", "description", "base", "controllers", "map", "metrics", "batch_size"}
+_SWEEP_KEYS = {"name", "description", "base", "controllers", "map", "metrics", "batch_size",
+               "max_runs"}  # fmt: skip
 _TOP_KEYS = {"sweep", "set", "grid", "random"}
 _GRID_KEYS = {"key", "keys", "values", "range"}
 _RANDOM_KEYS = {"samples", "seed", "method", "axis"}
@@ -175,9 +203,13 @@ class SweepSpec:
     map_axes
         the one or two grid keys of the stability map (may be empty).
     metrics
-        the metric keys of the report's figures and tables.
+        the metric keys of the report's figures and tables; empty when the file
+        gives none (`plan_sweep` then puts the vehicle's defaults in its plan's spec,
+        `DEFAULT_METRICS`).
     batch_size
         runs per batch (`BATCH_SIZE_RUNS` unless the file says).
+    max_runs
+        the most runs the sweep may plan (`MAX_RUNS` unless the file says).
     """
 
     name: str
@@ -195,11 +227,17 @@ class SweepSpec:
     map_axes: tuple[str, ...]
     metrics: tuple[str, ...]
     batch_size: int
+    max_runs: int = MAX_RUNS
 
     @property
     def axis_keys(self) -> tuple[str, ...]:
         """Every swept key, in column order."""
         return (*(k for g in self.grid for k in g.keys), *(a.key for a in self.random_axes))
+
+    @property
+    def default_folder(self) -> str:
+        """The results folder when none is given: ``qcar_mj_sweep_<name>``."""
+        return f"{_DEFAULT_FOLDER_PREFIX}{self.name}"
 
 
 def bundled_sweeps_dir() -> Path:
@@ -238,8 +276,9 @@ def _dotted(where: str, key: Any) -> str:
     return key
 
 
-def _range_values(where: str, spec: Any) -> list[float]:
-    """The values of ``range = {start, stop, num | step}`` (the key's unit)."""
+def _range_values(where: str, spec: Any, max_runs: int) -> list[float]:
+    """The values of ``range = {start, stop, num | step}`` (the key's unit), refused
+    before they are made when they would be more than ``max_runs``."""
     check_keys(where, spec, {"start", "stop", "num", "step"})
     start = finite_number(f"{where} start", spec.get("start"))
     stop = finite_number(f"{where} stop", spec.get("stop"))
@@ -249,16 +288,22 @@ def _range_values(where: str, spec: Any) -> list[float]:
         num = spec["num"]
         if isinstance(num, bool) or not isinstance(num, int) or num < 1:
             raise InputError(f"{where}: num must be an integer >= 1, got {num!r}")
+        if num > max_runs:
+            raise InputError(f"{where}: num = {num} is more than [sweep] max_runs = {max_runs}")
         return np.linspace(start, stop, num).tolist()
     step = finite_number(f"{where} step", spec["step"])
     if not step > 0 or stop < start:
         raise InputError(f"{where}: need step > 0 and stop >= start")
-    count = math.floor((stop - start) / step + 1e-9) + 1
+    ratio = (stop - start) / step  # may overflow to inf (a tiny step over a wide range)
+    if not ratio + 1 <= max_runs:
+        raise InputError(f"{where}: step = {step!r} makes {ratio + 1:.3g} points, more than "
+                         f"[sweep] max_runs = {max_runs}")  # fmt: skip
+    count = math.floor(ratio + 1e-9) + 1
     return [start + i * step for i in range(count)]
 
 
-def _parse_grid(where: str, table: Any) -> GridAxis:
-    """One ``[[grid]]`` table."""
+def _parse_grid(where: str, table: Any, max_runs: int) -> GridAxis:
+    """One ``[[grid]]`` table (a range of at most ``max_runs`` points)."""
     check_keys(where, table, _GRID_KEYS)
     if ("key" in table) == ("keys" in table):
         raise InputError(f"{where}: give exactly one of 'key' and 'keys'")
@@ -271,7 +316,7 @@ def _parse_grid(where: str, table: Any) -> GridAxis:
     if "range" in table:
         if len(keys) != 1:
             raise InputError(f"{where}: a range sets one key")
-        values = [(v,) for v in _range_values(f"{where} range", table["range"])]
+        values = [(v,) for v in _range_values(f"{where} range", table["range"], max_runs)]
     else:
         raw = table["values"]
         if not isinstance(raw, list) or not raw:
@@ -371,6 +416,12 @@ def parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
         check_readable(base_path, "scenario file", MAX_TEXT_BYTES)
     except InputError as exc:
         raise InputError(f"[sweep] base: {exc}") from None
+    name = _sweep_name(head.get("name", path.stem))
+    max_runs = head.get("max_runs", MAX_RUNS)
+    if (isinstance(max_runs, bool) or not isinstance(max_runs, int)
+            or not 1 <= max_runs <= MAX_RUNS_LIMIT):  # fmt: skip
+        raise InputError(f"[sweep] max_runs must be an integer from 1 to {MAX_RUNS_LIMIT}, "
+                         f"got {max_runs!r}")  # fmt: skip
     controllers = head.get("controllers")
     if controllers is not None:
         if isinstance(controllers, str) or not isinstance(controllers, list) or not controllers:
@@ -384,7 +435,10 @@ def parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
     grid_tables = table.get("grid", [])
     if not isinstance(grid_tables, list):
         raise InputError("[[grid]] must be an array of tables")
-    grid = tuple(_parse_grid(f"[[grid]] #{i + 1}", g) for i, g in enumerate(grid_tables))
+    if len(grid_tables) > MAX_AXES:
+        raise InputError(f"[[grid]]: {len(grid_tables)} axes, more than {MAX_AXES}")
+    grid = tuple(_parse_grid(f"[[grid]] #{i + 1}", g, max_runs)
+                 for i, g in enumerate(grid_tables))  # fmt: skip
     random_axes: tuple[RandomAxis, ...] = ()
     samples, seed, method = 0, None, "independent"
     if "random" in table:
@@ -393,6 +447,9 @@ def parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
         samples = rand.get("samples")
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
             raise InputError(f"[random] samples must be an integer >= 1, got {samples!r}")
+        if samples > max_runs:
+            raise InputError(f"[random] samples = {samples} is more than [sweep] max_runs = "
+                             f"{max_runs}")  # fmt: skip
         seed = rand.get("seed")
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
             raise InputError(f"[random] seed must be an integer >= 0, got {seed!r}")
@@ -403,8 +460,12 @@ def parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
         axes = rand.get("axis", [])
         if not isinstance(axes, list) or not axes:
             raise InputError("[random] needs at least one [[random.axis]]")
+        if len(axes) + len(grid) > MAX_AXES:
+            raise InputError(f"[[random.axis]]: {len(axes)} random axes and {len(grid)} grid "
+                             f"axes, more than {MAX_AXES} in all")  # fmt: skip
         random_axes = tuple(_parse_random_axis(f"[[random.axis]] #{i + 1}", a)
                             for i, a in enumerate(axes))  # fmt: skip
+    _check_run_count(grid, samples, controllers, max_runs)
     keys = [k for g in grid for k in g.keys] + [a.key for a in random_axes]
     twice = next((k for k in keys if keys.count(k) > 1 or k in fixed), None)
     if twice is not None:
@@ -422,16 +483,47 @@ def parse_sweep(table: Mapping[str, Any], path: Path) -> SweepSpec:
         if len(map_axes) == 2 and owner[map_axes[0]] == owner[map_axes[1]]:
             raise InputError("[sweep] map: the two keys move together (one grid axis)")
         map_axes = tuple(map_axes)
-    metrics = head.get("metrics", list(DEFAULT_METRICS))
-    if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
-        raise InputError("[sweep] metrics must be a list of metric keys")
+    metrics = head.get("metrics", [])
+    if (not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics)
+            or ("metrics" in head and not metrics)):  # fmt: skip
+        raise InputError("[sweep] metrics must be a non-empty list of metric keys")
     batch_size = head.get("batch_size", BATCH_SIZE_RUNS)
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise InputError(f"[sweep] batch_size must be an integer >= 1, got {batch_size!r}")
     return SweepSpec(
-        name=str(head.get("name", path.stem)), description=str(head.get("description", "")),
+        name=name, description=str(head.get("description", "")),
         source=str(path), base=base, base_path=base_path, controllers=controllers,
         fixed=fixed, grid=grid, random_axes=random_axes, samples=samples, seed=seed,
         method=method, map_axes=map_axes, metrics=tuple(metrics), batch_size=batch_size,
+        max_runs=max_runs,
     )  # fmt: skip
+
+
+def _sweep_name(name: Any) -> str:
+    """``[sweep] name`` if it can be a folder name's tail: one path component (no ``/``
+    or ``\\``, not ``.`` or ``..``), no control characters, at most `MAX_NAME_BYTES`."""
+    if not isinstance(name, str) or not name.strip():
+        raise InputError(f"[sweep] name must be a non-empty string, got {name!r}")
+    if ("/" in name or "\\" in name or name in (".", "..")
+            or any(ord(ch) < 0x20 or ord(ch) == 0x7F for ch in name)):  # fmt: skip
+        raise InputError(f"[sweep] name {name!r} must be one folder name (no '/', '\\', "
+                         "'..' or control characters): it names the results folder")  # fmt: skip
+    if len(name.encode()) > MAX_NAME_BYTES:
+        raise InputError(f"[sweep] name is {len(name.encode())} bytes, more than "
+                         f"{MAX_NAME_BYTES}")  # fmt: skip
+    return name
+
+
+def _check_run_count(grid: tuple[GridAxis, ...], samples: int,
+                     controllers: tuple[str, ...] | None, max_runs: int) -> None:  # fmt: skip
+    """Refuse a sweep of more than ``max_runs`` runs, counted before any is made (the
+    base scenario's one controller when ``controllers`` is None)."""
+    sizes = [len(g.values) for g in grid]
+    runs = math.prod(sizes) * max(samples, 1) * (len(controllers) if controllers else 1)
+    if runs > max_runs:
+        parts = " × ".join([*(str(n) for n in sizes), f"{max(samples, 1)} samples",
+                            f"{len(controllers) if controllers else 1} controllers"])  # fmt: skip
+        raise InputError(f"the sweep has {runs:,} runs ({parts}), more than [sweep] max_runs "
+                         f"= {max_runs}; raise max_runs (at most {MAX_RUNS_LIMIT}) or split "
+                         "the sweep")  # fmt: skip
 
