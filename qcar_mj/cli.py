@@ -503,12 +503,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out_dir = _creatable_folder(args.out if args.out is not None else spec.default_folder,
                                 "--out")  # fmt: skip
     plan = plan_sweep(spec)
-    if not args.json:
-        progress.line(f"sweep {spec.name}: {len(plan.runs)} runs ({', '.join(plan.controllers)}) "
-                      f"into {out_dir}")  # fmt: skip
+
+    def started() -> None:  # once the executor, the folder's table and its lock are checked
+        if not args.json:
+            progress.line(f"sweep {spec.name}: {len(plan.runs)} runs "
+                          f"({', '.join(plan.controllers)}) into {out_dir}")  # fmt: skip
+
     result = run_sweep(
         plan, out_dir, workers=args.workers, executor=args.executor,
-        batch_size=args.batch_size,  # its progress: the command's reporter
+        batch_size=args.batch_size, on_start=started,  # its progress: the command's reporter
     )  # fmt: skip
     if args.json:
         _print_json(result.as_json())

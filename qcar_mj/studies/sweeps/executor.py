@@ -471,6 +471,7 @@ def run_sweep(
     batch_size: int | None = None,
     progress: bool = False,
     report: bool = True,
+    on_start: Callable[[], None] | None = None,
 ) -> SweepResult:
     """Run the plan's runs not yet in ``out_dir``'s table, writing rows as batches finish.
 
@@ -494,6 +495,9 @@ def run_sweep(
         ``qcar-mj reproduce``) it is always shown, as its reporter says.
     report
         write ``sweep.md`` and its figures.
+    on_start
+        called once the sweep is accepted (its executor started, its folder's
+        table read and its lock taken), before the first row is written.
 
     A Ctrl-C or SIGTERM stops the workers and keeps every row already written; the
     result then says ``interrupted`` (and the caller exits 130).
@@ -505,7 +509,7 @@ def run_sweep(
     batch_size = batch_size or plan.spec.batch_size
     rows, kept, stale = _resumed(plan, out)  # read-only: a table we did not write is refused
     jobs = batch_jobs(plan, [r for r in plan.runs if r.run_id not in rows], batch_size, workers)
-    created = not os.path.lexists(out)
+    created = _missing_folders(out)  # made below; removed again if the sweep is refused
     interrupted = False
     pool_workers = workers
     worker_cpu = [0.0]
@@ -522,12 +526,13 @@ def run_sweep(
                     seen = set(rows)
                     rows, kept, stale = _resumed(plan, out)  # again, the folder now ours
                 except InputError:
-                    if created:  # a refused sweep leaves nothing behind
-                        _remove_empty(out)
+                    _remove_empty(created)  # a refused sweep leaves nothing behind
                     raise
                 todo = [run for run in plan.runs if run.run_id not in rows]
                 if set(rows) != seen:  # a twin sweep wrote rows meanwhile
                     jobs = batch_jobs(plan, todo, batch_size, workers)
+                if on_start is not None:
+                    on_start()
                 write_table(plan, list(rows.values()), out)  # the kept rows, stale dropped
                 if progress and active() is None:
                     running.enter_context(reporting())
@@ -540,8 +545,7 @@ def run_sweep(
         except KeyboardInterrupt:
             interrupted = True
             if not (out / RESULTS_PARQUET).is_file():  # stopped before anything was made
-                if created:
-                    _remove_empty(out)
+                _remove_empty(created)
                 raise
         write_table(plan, list(rows.values()), out)
         own = _cpu_s() - cpu0
@@ -576,11 +580,26 @@ def _started(executor: str | Callable[[], cf.Executor], workers: int) -> Iterato
         pool.stop(kill=True)
 
 
-def _remove_empty(folder: Path) -> None:
-    """Remove ``folder`` and what this sweep put there (its lock file), if nothing else."""
-    with contextlib.suppress(OSError):
-        (folder / LOCK).unlink()
-        folder.rmdir()
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and its ancestors that do not exist yet, innermost first."""
+    missing = []
+    while not os.path.lexists(folder) and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
+def _remove_empty(folders: Sequence[Path]) -> None:
+    """Remove the folders this sweep made (innermost first) with what it put there (its
+    lock file), as long as nothing else is in them."""
+    if folders:
+        with contextlib.suppress(OSError):
+            (folders[0] / LOCK).unlink()
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
 
 
 def _finish(plan, rows, kept, stale, interrupted, out, started, cpu_s, workers, executor,

@@ -20,7 +20,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from qcar_mj.errors import InputError
+from qcar_mj.errors import InputError, OutputError
 
 __all__ = ["LOCK", "folder_lock"]
 
@@ -55,7 +55,10 @@ def folder_lock(folder: Path, name: str, digest: str) -> Iterator[None]:
         yield
         return
     path = folder / LOCK
-    fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    except OSError as exc:
+        raise OutputError(f"lock file {str(path)!r} not made: {exc.strerror or exc}") from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -68,8 +71,9 @@ def folder_lock(folder: Path, name: str, digest: str) -> Iterator[None]:
                              f"(process {holder.get('pid')}, hash {holder.get('sweep_hash')}); "
                              "wait for it to finish or choose another --out") from None  # fmt: skip
         text = json.dumps({"sweep": name, "sweep_hash": digest, "pid": os.getpid()}).encode()
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, text, 0)
+        with contextlib.suppress(OSError):  # who holds it is for messages (a full disk: none)
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, text, 0)
         yield
     finally:
         os.close(fd)  # releases the lock

@@ -335,21 +335,32 @@ def _metrics_figure(spec, groups, out_dir: Path) -> list[str]:
     fig, axes = plt.subplots(1, len(spec.metrics), figsize=(3.6 * len(spec.metrics), 3.2),
                              squeeze=False)  # fmt: skip
     for ax, m in zip(axes[0], spec.metrics, strict=True):
+        shown: list[float] = []
         for c, rows in groups.items():
             pts = sorted((where[r[key]], r.get(m)) for r in rows if r.get(m) is not None
                          and r["verdict"] != "failed")  # fmt: skip
             if pts:
                 ax.plot([p[0] for p in pts], [p[1] for p in pts], marker=".", label=c)
-        ax.set_yscale("log")
+                shown += [p[1] for p in pts]
+        _log_if_positive(ax, shown)
         _label_ticks(ax, "x", values)
         ax.set_xlabel(key)
         ax.set_title(f"{m} ({_unit(m)})", fontsize=9)
-    axes[0][0].legend(fontsize=8)
+    if axes[0][0].get_legend_handles_labels()[0]:
+        axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     name = "metrics_vs_axis.png"
     fig.savefig(out_dir / FIGURES / name, dpi=110)
     plt.close(fig)
     return [name]
+
+
+def _log_if_positive(ax, values: Sequence[float]) -> None:
+    """A log scale when every finite value drawn is > 0 (a metric that is 0, such as the
+    passive car's force, stays linear: matplotlib would warn and draw nothing)."""
+    finite = [v for v in values if math.isfinite(v)]
+    if finite and min(finite) > 0:
+        ax.set_yscale("log")
 
 
 def _distribution_figure(spec, groups, out_dir: Path) -> list[str]:
@@ -363,7 +374,7 @@ def _distribution_figure(spec, groups, out_dir: Path) -> list[str]:
                 for c in controllers]  # fmt: skip
         ax.boxplot([d if d else [np.nan] for d in data], tick_labels=controllers, showfliers=True,
                    flierprops={"markersize": 2})  # fmt: skip
-        ax.set_yscale("log")
+        _log_if_positive(ax, [v for d in data for v in d])
         ax.set_title(f"{m} ({_unit(m)})", fontsize=9)
         ax.tick_params(axis="x", labelrotation=45, labelsize=8)
     fig.suptitle(f"{spec.name}: runs that kept stability")
