@@ -24,7 +24,7 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from qcar_mj import progress
+from qcar_mj import interrupts, progress
 from qcar_mj.controllers.catalog import CONTROLLER_NAMES, LISTINGS
 from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError, one_line
 from qcar_mj.inputs.files import read_toml, shown
@@ -840,6 +840,7 @@ _received: dict[str, int | None] = {"signal": None}
 
 def _on_sigterm(signum: int, frame) -> None:
     _received["signal"] = signum
+    interrupts.note(signum)  # kept should the exception be swallowed (a ctypes callback)
     raise Terminated("terminated (SIGTERM)")
 
 
@@ -847,6 +848,7 @@ def _on_sigterm(signum: int, frame) -> None:
 def _sigterm_as_interrupt() -> Iterator[None]:
     """SIGTERM (timeout, CI, docker stop) raises `Terminated` while the command runs."""
     _received["signal"] = None
+    interrupts.clear()
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:

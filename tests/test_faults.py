@@ -305,3 +305,228 @@ def test_spawn_without_a_viewer_is_one_line(tmp_path, monkeypatch, capsys):
     (line,) = _stderr_lines(capsys)[-1:]
     assert line.startswith("qcar-mj: ") and "rerun" in line.lower()
     assert len([x for x in _stderr_lines(capsys)]) == 0
+
+
+# -- sweeps (issue 19) ---------------------------------------------------------------------------
+
+#: A sweep of four runs in batches of one, each long enough (5 s simulated, about 2 s of
+#: work here; our choice) for a signal to land mid-batch.
+SWEEP = """
+[sweep]
+name = "{name}"
+base = "paper-1"
+controllers = ["passive"]
+batch_size = 1
+
+[set]
+"sim.duration_s" = {duration}
+
+[[grid]]
+key = "vehicle.m_s"
+values = {values}
+"""
+MASSES = "[550.0, 600.0, 650.0, 700.0]"
+
+
+def _sweep_file(folder: Path, name: str = "faults", duration: float = 5.0,
+                values: str = MASSES) -> Path:  # fmt: skip
+    path = folder / f"{name}.toml"
+    path.write_text(SWEEP.format(name=name, duration=duration, values=values))
+    return path
+
+
+def _start_sweep(path: Path, out: Path, *options: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "qcar_mj.cli", "sweep", str(path), "--out", str(out), "--json",
+         *options],
+        cwd=path.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def _rows(out: Path) -> int:
+    import pyarrow.parquet as pq
+
+    try:
+        return pq.ParquetFile(out / "results.parquet").metadata.num_rows
+    except (OSError, ValueError):
+        return -1
+
+
+def _wait_for_rows(process: subprocess.Popen, out: Path, rows: int, timeout_s: float = 180):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and process.poll() is None:
+        if _rows(out) >= rows:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the sweep did not write {rows} rows: {process.poll()}")
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` now (from /proc)."""
+    parents: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            with contextlib.suppress(OSError, IndexError, ValueError):
+                stat = (entry / "stat").read_text()
+                ppid = int(stat.rsplit(")", 1)[1].split()[1])
+                parents.setdefault(ppid, []).append(int(entry.name))
+    found, todo = set(), [pid]
+    while todo:
+        for child in parents.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child)
+    return found
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            if state != "Z":
+                alive.add(pid)
+    return alive
+
+
+def _reference(tmp_path: Path, path: Path):
+    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
+
+    reference = tmp_path / "reference"
+    run_sweep(plan_sweep(load_sweep(path)), reference, executor="serial", report=False)
+    return _table(reference)
+
+
+def _table(out: Path):
+    import pyarrow.parquet as pq
+
+    return pq.read_table(out / "results.parquet").drop_columns([]).to_pylist()
+
+
+def _same_rows(a: list[dict], b: list[dict]) -> bool:
+    """Rows equal value for value, NaN equal to NaN (bit for bit for floats)."""
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b, strict=True):
+        if x.keys() != y.keys():
+            return False
+        for key in x:
+            u, v = x[key], y[key]
+            if isinstance(u, float) and isinstance(v, float):
+                if np.float64(u).view(np.int64) != np.float64(v).view(np.int64):
+                    return False
+            elif u != v:
+                return False
+    return True
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_sweep_killed_mid_batch_leaves_no_process_and_resumes_exactly(tmp_path):
+    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
+
+    path, out = _sweep_file(tmp_path), tmp_path / "out"
+    process = _start_sweep(path, out, "--workers", "2")
+    try:
+        _wait_for_rows(process, out, 1)
+        helpers = _descendants(process.pid)  # workers, fork server, resource tracker
+        assert len(helpers) >= 3, helpers
+        process.kill()  # SIGKILL: no handler runs
+        process.communicate(timeout=30)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            process.kill()
+    deadline = time.monotonic() + 15
+    while _alive(helpers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(helpers), f"left behind: {_alive(helpers)}"
+    kept = _rows(out)
+    assert 1 <= kept < 4
+    result = run_sweep(plan_sweep(load_sweep(path)), out, executor="serial", report=False)
+    assert (result.resumed, result.completed, result.failed) == (kept, 4, 0)
+    assert _same_rows(_table(out), _reference(tmp_path, path))  # as if never killed
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigterm_mid_batch_keeps_the_rows_ends_the_workers_and_resumes_exactly(tmp_path):
+    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
+
+    path, out = _sweep_file(tmp_path), tmp_path / "out"
+    process = _start_sweep(path, out, "--workers", "2")
+    try:
+        _wait_for_rows(process, out, 1)
+        helpers = _descendants(process.pid)
+        process.send_signal(signal.SIGTERM)
+        stdout, err = process.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            process.kill()
+    assert process.returncode == EXIT_TERMINATED, err
+    assert "Traceback" not in err
+    assert err.splitlines()[-1] == ("qcar-mj: terminated (SIGTERM); the finished runs are in the "
+                                    "table")  # fmt: skip
+    result = json.loads(stdout)
+    assert result["interrupted"] and result["completed"] == _rows(out) >= 1
+    deadline = time.monotonic() + 15
+    while _alive(helpers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(helpers - {process.pid}), f"left behind: {_alive(helpers)}"
+    again = run_sweep(plan_sweep(load_sweep(path)), out, executor="serial", report=False)
+    assert (again.resumed, again.completed) == (result["completed"], 4)
+    assert _same_rows(_table(out), _reference(tmp_path, path))
+
+
+def test_sigterm_before_the_first_batch_ends_gives_143_and_a_report(tmp_path):
+    path, out = _sweep_file(tmp_path, duration=30.0, values="[600.0]"), tmp_path / "out"
+    process = _start_sweep(path, out, "--executor", "serial")
+    try:
+        _wait_for_rows(process, out, 0)  # the (empty) table is written before the first batch
+        time.sleep(0.5)
+        process.send_signal(signal.SIGTERM)
+        stdout, err = process.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            process.kill()
+    assert process.returncode == EXIT_TERMINATED, err
+    assert "Traceback" not in err and "Error" not in err, err
+    result = json.loads(stdout)
+    assert result["interrupted"] and result["completed"] == 0 and _rows(out) == 0
+    assert "**interrupted**" in (out / "sweep.md").read_text()
+
+
+def test_a_different_sweep_into_a_busy_folder_is_refused_naming_the_first(tmp_path, capsys):
+    first, out = _sweep_file(tmp_path, duration=10.0), tmp_path / "out"
+    process = _start_sweep(first, out, "--executor", "serial")
+    try:
+        _wait_for_rows(process, out, 0)
+        # the same name, other values: another plan (its stamp's name agrees; the lock not)
+        edited = tmp_path / "edited"
+        edited.mkdir()
+        second = _sweep_file(edited, values="[800.0, 900.0]")
+        assert main(["sweep", str(second), "--out", str(out), "--executor", "serial"]) == EXIT_USAGE
+        lines = _stderr_lines(capsys)
+        assert len(lines) == 1 and "in use by sweep 'faults'" in lines[0], lines
+        # another name: refused by the table's stamp, naming the first
+        other = _sweep_file(tmp_path, name="other", values="[800.0]")
+        assert main(["sweep", str(other), "--out", str(out), "--executor", "serial"]) == EXIT_USAGE
+        lines = _stderr_lines(capsys)
+        assert len(lines) == 1 and "'faults'" in lines[0] and "'other'" in lines[0], lines
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=120)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            process.kill()
+    assert process.returncode == EXIT_TERMINATED, err
+    import pyarrow.parquet as pq
+
+    names = {r["sweep"] for r in pq.read_table(out / "results.parquet").to_pylist()}
+    assert names <= {"faults"}  # nothing of the refused sweeps
+
+
+def test_a_full_disk_under_the_results_table_is_one_line(tmp_path, full_folder, capsys):
+    path, out = _sweep_file(tmp_path, duration=0.05, values="[600.0]"), full_folder / "out"
+    code = main(["sweep", str(path), "--out", str(out), "--executor", "serial"])
+    lines = _stderr_lines(capsys)
+    assert code == EXIT_FAILED, lines
+    assert lines[-1] == (f"qcar-mj: results table {out / 'results.parquet'} not written: no "
+                         "space left on the device")  # fmt: skip
+    assert not any("Traceback" in line for line in lines)
+    assert not (out / "results.parquet").exists() and not _leftovers(out)

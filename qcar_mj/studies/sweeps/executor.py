@@ -13,9 +13,9 @@ Before the folder is touched, the executor is checked (`check_executor`: its nam
 address, `MAX_WORKERS`) and started (a Dask scheduler reached), the table already there
 read (only if its stamp says this sweep wrote it: `qcar_mj.studies.sweeps.table`) and the
 folder's lock taken (`qcar_mj.studies.sweeps.lock`), so a refused sweep leaves nothing
-behind. A pool never has more workers than batches to run, and on Linux a worker process
-dies with the process that started it (``PR_SET_PDEATHSIG``), so a sweep killed with
-SIGKILL leaves no worker behind.
+behind. A pool never has more workers than batches to run, and a worker process ends when
+the sweep's process ends (it waits on a pidfd of it), so a sweep killed with SIGKILL
+leaves no worker behind (nor the fork server and resource tracker, which end with them).
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ import math
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 import urllib.parse
@@ -39,6 +38,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from qcar_mj import interrupts
 from qcar_mj.errors import InputError
 from qcar_mj.progress import active, reporting, task
 from qcar_mj.sim.batch import BatchRun, run_batch
@@ -176,34 +176,46 @@ def check_executor(spec: str | Callable[[], cf.Executor]) -> str | Callable[[], 
     return spec
 
 
-def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in the workers
-    """On Linux, ask the kernel to SIGKILL this process when its parent exits
-    (``prctl(PR_SET_PDEATHSIG)``); elsewhere, a thread that exits when the parent
-    changes. ``parent``: the process id the worker started under."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
+def _die_with(sweep_pid: int) -> None:  # pragma: no cover - runs in the workers
+    """End this worker when the sweep's process ``sweep_pid`` ends, however it ends.
 
-            libc = ctypes.CDLL(None, use_errno=True)
-            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # 1: PR_SET_PDEATHSIG
-                if os.getppid() != parent:  # the parent died before the call
-                    os._exit(1)
-                return
-        except (OSError, AttributeError):
-            pass
+    A worker is the child of the fork server, not of the sweep, and the fork server waits
+    for its workers: so neither notices a sweep killed with SIGKILL. A daemon thread waits
+    on a pidfd of the sweep's process (Linux; elsewhere it polls every second) and ends
+    the worker at once when it is gone."""
+
+    def gone() -> bool:
+        try:
+            os.kill(sweep_pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            return False
+        return False
 
     def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
+        try:
+            fd = os.pidfd_open(sweep_pid)
+        except (AttributeError, OSError):
+            fd = None
+        if fd is not None:
+            import select
+
+            select.select([fd], [], [])  # readable once the process has ended
+        else:
+            while not gone():
+                time.sleep(1.0)
         os._exit(1)
 
-    threading.Thread(target=watch, name="qcar-mj-parent-watch", daemon=True).start()
+    if gone():
+        os._exit(1)
+    threading.Thread(target=watch, name="qcar-mj-sweep-watch", daemon=True).start()
 
 
-def _worker_init() -> None:  # pragma: no cover - runs in the workers
-    """Workers leave Ctrl-C to the parent, which stops them, and die with their parent."""
+def _worker_init(sweep_pid: int) -> None:  # pragma: no cover - runs in the workers
+    """Workers leave Ctrl-C to the parent, which stops them, and end with the sweep."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent(os.getppid())
+    _die_with(sweep_pid)
 
 
 def run_job(job: BatchJob) -> list[dict[str, Any]]:
@@ -277,6 +289,7 @@ class _Pool:
         elif spec == "process":
             self.executor = cf.ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=worker_context(), initializer=_worker_init,
+                initargs=(os.getpid(),),
             )  # fmt: skip
         elif spec == "thread":
             self.executor = cf.ThreadPoolExecutor(max_workers=self.workers)
@@ -444,6 +457,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         return
 
     def handler(signum, frame):  # pragma: no cover - exercised by a subprocess test
+        interrupts.note(signum)  # kept should the exception be swallowed
         raise KeyboardInterrupt("terminated")
 
     previous = signal.signal(signal.SIGTERM, handler)
@@ -515,6 +529,7 @@ def run_sweep(
     worker_cpu = [0.0]
     with _sigterm_as_interrupt(), contextlib.ExitStack() as held:
         try:
+            interrupts.raise_if_pending()  # (a signal during planning, its exception lost)
             with contextlib.ExitStack() as running:
                 pool = None
                 if jobs:  # started (a Dask scheduler reached) before the folder is touched
@@ -663,6 +678,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             bar.advance(len(job.indices))
 
     while queue or suspects or pending:
+        interrupts.raise_if_pending()  # a signal whose exception was swallowed (numba's cache)
         if suspects:
             if not pending:
                 submit(suspects.pop(0))
