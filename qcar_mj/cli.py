@@ -494,7 +494,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if str(args.sweep).endswith(".toml"):  # its TOML read before the studies' 2-3 s of import
         read_toml(Path(args.sweep), "sweep file")
     from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep  # as in reproduce
-    from qcar_mj.studies.sweeps.executor import check_executor, check_workers
+    from qcar_mj.studies.sweeps.executor import ExecutorLost, check_executor, check_workers
 
     if args.workers is not None:
         check_workers(args.workers)
@@ -509,10 +509,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             progress.line(f"sweep {spec.name}: {len(plan.runs)} runs "
                           f"({', '.join(plan.controllers)}) into {out_dir}")  # fmt: skip
 
-    result = run_sweep(
-        plan, out_dir, workers=args.workers, executor=args.executor,
-        batch_size=args.batch_size, on_start=started,  # its progress: the command's reporter
-    )  # fmt: skip
+    try:
+        result = run_sweep(
+            plan, out_dir, workers=args.workers, executor=args.executor,
+            batch_size=args.batch_size, on_start=started,  # its progress: the command's reporter
+        )  # fmt: skip
+    except ExecutorLost as exc:  # the finished rows are in the table
+        print(f"qcar-mj: {one_line(str(exc))}", file=sys.stderr)
+        return EXIT_FAILED
     if args.json:
         _print_json(result.as_json())
     else:

@@ -530,3 +530,49 @@ def test_a_full_disk_under_the_results_table_is_one_line(tmp_path, full_folder, 
                          "space left on the device")  # fmt: skip
     assert not any("Traceback" in line for line in lines)
     assert not (out / "results.parquet").exists() and not _leftovers(out)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_a_dask_scheduler_that_goes_away_mid_sweep_keeps_the_rows(tmp_path):
+    pytest.importorskip("distributed")
+    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
+
+    dask = Path(sys.executable).with_name("dask")
+    if not dask.exists():
+        pytest.skip("the dask command is not installed beside this Python")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "cwd": tmp_path}
+    scheduler = subprocess.Popen([str(dask), "scheduler", "--port", str(port),
+                                  "--no-dashboard"], **quiet)  # fmt: skip
+    worker = process = None
+    try:
+        worker = subprocess.Popen([str(dask), "worker", address, "--nthreads", "1",
+                                   "--nworkers", "1", "--no-dashboard"], **quiet)  # fmt: skip
+        path, out = _sweep_file(tmp_path), tmp_path / "out"
+        process = _start_sweep(path, out, "--executor", address, "--workers", "1")
+        _wait_for_rows(process, out, 1)
+        scheduler.kill()
+        _, err = process.communicate(timeout=90)
+        assert process.returncode == EXIT_FAILED, err
+        assert "Traceback" not in err, err
+        last = err.strip().splitlines()[-1]
+        assert last.startswith(f"qcar-mj: --executor '{address}': the Dask scheduler went away")
+        kept = _rows(out)
+        assert 1 <= kept < 4 and f"the {kept} finished runs are in" in last, last
+    finally:
+        for child in (process, worker, scheduler):
+            if child is not None:
+                with contextlib.suppress(ProcessLookupError):
+                    child.kill()
+                child.wait(timeout=30)
+    result = run_sweep(plan_sweep(load_sweep(path)), out, executor="serial", report=False)
+    assert (result.resumed, result.completed) == (kept, 4)
+    assert _same_rows(_table(out), _reference(tmp_path, path))

@@ -25,6 +25,7 @@ import contextlib
 import dataclasses
 import ipaddress
 import json
+import logging
 import math
 import multiprocessing
 import os
@@ -62,6 +63,7 @@ __all__ = [
     "POLL_S",
     "WORKER_PRELOAD",
     "BatchJob",
+    "ExecutorLost",
     "SweepResult",
     "batch_jobs",
     "check_executor",
@@ -270,6 +272,11 @@ def batch_jobs(plan: SweepPlan, todo: Sequence[PlannedRun], batch_size: int,
     return jobs
 
 
+class ExecutorLost(RuntimeError):
+    """The executor went away mid-sweep (a Dask scheduler that stopped): the rows of the
+    batches that finished are in the table; running the sweep again resumes."""
+
+
 class _Pool:
     """A pool of workers behind one interface: submit, wait for the next result, stop."""
 
@@ -303,6 +310,10 @@ class _Pool:
             except ImportError:
                 raise InputError("--executor dask needs the extra: pip install "
                                  '"qcar_mj[dask]"') from None  # fmt: skip
+            # distributed logs its own errors (a lost scheduler, retries) with tracebacks
+            # on stderr; the sweep reports them itself, in one line
+            for handler in logging.getLogger("distributed").handlers:  # (its loggers' own)
+                handler.setLevel(logging.CRITICAL + 1)
             if spec == "dask-local":
                 self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                             processes=True, dashboard_address=None)  # fmt: skip
@@ -359,6 +370,10 @@ class _Pool:
                 done, _ = wait(list(futures), timeout=POLL_S, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 return []
+            except cf.CancelledError as exc:  # the scheduler went away: every future with it
+                reason = " ".join(str(exc).split()[:12]) or type(exc).__name__
+                raise ExecutorLost(f"--executor {self.spec!r}: the Dask scheduler went away "
+                                   f"({reason} ...)") from None  # fmt: skip
             return list(done)
         done, _ = cf.wait(list(futures), timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
         return list(done)
@@ -557,6 +572,10 @@ def run_sweep(
                     if pool is None:
                         pool = running.enter_context(_started(executor, min(workers, len(jobs))))
                     _drive(plan, pool, jobs, rows, out, bar, worker_cpu)
+        except ExecutorLost as exc:
+            done = sum(1 for r in rows.values() if not r.get("failed"))
+            raise ExecutorLost(f"{exc}; the {done} finished runs are in "
+                               f"{out / RESULTS_PARQUET}: run the sweep again to resume") from None
         except KeyboardInterrupt:
             interrupted = True
             if not (out / RESULTS_PARQUET).is_file():  # stopped before anything was made
