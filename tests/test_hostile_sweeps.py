@@ -144,6 +144,7 @@ SPEC_CASES = [
     ("name newline", {"sweep.name": "car\n"}, ["[sweep] name", "\\n"]),
     ("name escape char", {"sweep.name": "a\x1b[31m"}, ["[sweep] name"]),
     ("name empty", {"sweep.name": ""}, ["[sweep] name"]),
+    ("name NUL", {"sweep.name": "a\x00b"}, ["[sweep] name"]),
     ("name blank", {"sweep.name": "   "}, ["[sweep] name"]),
     ("name too long", {"sweep.name": "n" * 201}, ["[sweep] name", "200"]),
     ("name not text", {"sweep.name": 5}, ["[sweep] name"]),
@@ -493,8 +494,8 @@ def test_a_results_table_it_did_not_write_is_refused_and_kept(label, writer, nam
 # Valid sweeps that must run.
 
 
-def _run(argv: list[str], capsys) -> tuple[int, dict[str, Any], str]:
-    code, out, err = invoke(argv, capsys)
+def _run(argv: list[str], capsys, timeout_s: int = 20) -> tuple[int, dict[str, Any], str]:
+    code, out, err = invoke(argv, capsys, timeout_s)
     assert "Traceback" not in err, err
     return code, (json.loads(out) if out.strip() else {}), err
 
@@ -581,11 +582,16 @@ def test_the_tyre_law_is_part_of_the_run_id(tmp_path):
     assert not {r.run_id for r in linear.runs} & {r.run_id for r in unilateral.runs}
 
 
-@pytest.mark.parametrize("executor", ["serial", "thread", "process"])
+@pytest.mark.parametrize("executor", ["serial", "thread", "process", "dask-local"])
 def test_the_unilateral_tyre_runs_on_every_executor(executor, capsys):
+    if executor == "dask-local":
+        pytest.importorskip("distributed")
     path = _write(mutate(SWEEP, {"set": {"sim.duration_s": 0.05, "vehicle.tyre": "unilateral"}}))
-    code, result, err = _run(["sweep", path, "--out", "out", "--executor", executor,
-                              "--workers", "2", "--json"], capsys)  # fmt: skip
+    code, result, err = _run(
+        ["sweep", path, "--out", "out", "--executor", executor, "--workers", "2", "--json"],
+        capsys,
+        timeout_s=150,
+    )  # (a Dask cluster starts and its workers load numba: 25-60 s)
     assert code == 0 and (result["completed"], result["failed"]) == (2, 0), err
     assert result["workers"] <= 2
 
