@@ -99,8 +99,10 @@ BATCH_SIZE_RUNS = 250
 #: keys on a quarter car, the same quantities at the first corner on a car with several
 #: (``itae_suspension_fl``, ...; our choice: `qcar_mj.studies.sweeps.plan` resolves them).
 DEFAULT_METRICS = ("itae_suspension", "rms_sprung_acc", "max_suspension_travel", "rms_control")
-#: The most runs a sweep may plan unless ``[sweep] max_runs`` says (our choice: planning
-#: takes about 1.5 ms and a few kB per run, so 100 000 runs plan in minutes).
+#: The most runs a sweep may plan unless ``[sweep] max_runs`` says (our choice. Planning
+#: measured 1.4 ms per run for the bundled monte-carlo on a quiet machine and 15 ms per
+#: distinct scenario under a load of 13 on 2 cores, about 6 kB each: 100 000 runs plan in
+#: minutes to half an hour and a few hundred MB).
 MAX_RUNS = 100_000
 #: The largest ``[sweep] max_runs`` accepted (our choice: 10 M planned runs need tens of
 #: GB before the first batch; split such a study into several sweeps).
