@@ -315,8 +315,10 @@ class _Pool:
             for handler in logging.getLogger("distributed").handlers:  # (its loggers' own)
                 handler.setLevel(logging.CRITICAL + 1)
             if spec == "dask-local":
+                # its HTTP server on a free port (":0"): on its default 8787, taken by another
+                # cluster, distributed warns on stderr and moves anyway
                 self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                            processes=True, dashboard_address=None)  # fmt: skip
+                                            processes=True, dashboard_address=":0")  # fmt: skip
                 self.client = Client(self.cluster)
             else:
                 address = spec.replace("dask://", "tcp://", 1)
