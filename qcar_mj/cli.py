@@ -24,9 +24,9 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from qcar_mj import progress
+from qcar_mj import interrupts, progress
 from qcar_mj.controllers.catalog import CONTROLLER_NAMES, LISTINGS
-from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError
+from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError, one_line
 from qcar_mj.inputs.files import read_toml, shown
 from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
 
@@ -49,7 +49,6 @@ __all__ = [
     "Terminated",
     "build_parser",
     "main",
-    "one_line",
 ]
 
 EXIT_OK = 0
@@ -66,15 +65,6 @@ STUDY_FRAME_RATE_HZ = 25.0
 #: is 100 m, far beyond any view; larger factors only overflow the drawing (1e308 wrote
 #: inf into the recording).
 MAX_EXAGGERATE = 1000.0
-
-
-def one_line(text: object) -> str:
-    """``text`` with each control or line-breaking character escaped as Python writes it
-    (a newline as ``\\n``), so that a message naming a path that holds one stays the one
-    line the exit-2 promise gives; every ``qcar-mj: `` line goes through here."""
-    return "".join(
-        c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in str(text)
-    )
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -506,23 +496,34 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """``qcar-mj sweep``: plan (every combination resolved and checked), then run."""
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
     if args.batch_size is not None and args.batch_size < 1:
         raise InputError(f"--batch-size must be >= 1, got {args.batch_size}")
     if str(args.sweep).endswith(".toml"):  # its TOML read before the studies' 2-3 s of import
         read_toml(Path(args.sweep), "sweep file")
     from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep  # as in reproduce
+    from qcar_mj.studies.sweeps.executor import ExecutorLost, check_executor, check_workers
+
+    if args.workers is not None:
+        check_workers(args.workers)
+    check_executor(args.executor)  # its name and address: before any file is read
     spec = load_sweep(args.sweep)
-    out_dir = _creatable_folder(args.out or f"qcar_mj_sweep_{spec.name}", "--out")
+    out_dir = _creatable_folder(args.out if args.out is not None else spec.default_folder,
+                                "--out")  # fmt: skip
     plan = plan_sweep(spec)
-    if not args.json:
-        progress.line(f"sweep {spec.name}: {len(plan.runs)} runs ({', '.join(plan.controllers)}) "
-                      f"into {out_dir}")  # fmt: skip
-    result = run_sweep(
-        plan, out_dir, workers=args.workers, executor=args.executor,
-        batch_size=args.batch_size,  # its progress: the command's reporter
-    )  # fmt: skip
+
+    def started() -> None:  # once the executor, the folder's table and its lock are checked
+        if not args.json:
+            progress.line(f"sweep {spec.name}: {len(plan.runs)} runs "
+                          f"({', '.join(plan.controllers)}) into {out_dir}")  # fmt: skip
+
+    try:
+        result = run_sweep(
+            plan, out_dir, workers=args.workers, executor=args.executor,
+            batch_size=args.batch_size, on_start=started,  # its progress: the command's reporter
+        )  # fmt: skip
+    except ExecutorLost as exc:  # the finished rows are in the table
+        print(f"qcar-mj: {one_line(str(exc))}", file=sys.stderr)
+        return EXIT_FAILED
     if args.json:
         _print_json(result.as_json())
     else:
@@ -875,6 +876,7 @@ _received: dict[str, int | None] = {"signal": None}
 
 def _on_sigterm(signum: int, frame) -> None:
     _received["signal"] = signum
+    interrupts.note(signum)  # kept should the exception be swallowed (a ctypes callback)
     raise Terminated("terminated (SIGTERM)")
 
 
@@ -882,6 +884,7 @@ def _on_sigterm(signum: int, frame) -> None:
 def _sigterm_as_interrupt() -> Iterator[None]:
     """SIGTERM (timeout, CI, docker stop) raises `Terminated` while the command runs."""
     _received["signal"] = None
+    interrupts.clear()
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
         try:

@@ -43,9 +43,9 @@ from test_hostile_inputs import (  # noqa: F401  (_guard, _compiled_once: autous
     toml_dumps,
 )
 
-from qcar_mj.cli import MAX_EXAGGERATE, main, one_line
+from qcar_mj.cli import MAX_EXAGGERATE, main
 from qcar_mj.controllers.hinf import MAX_SUBOPTIMALITY, hinf_norm
-from qcar_mj.errors import InputError
+from qcar_mj.errors import InputError, one_line
 from qcar_mj.inputs.measured import (
     MAX_CSV_ROWS,
     MAX_HEIGHT_M,

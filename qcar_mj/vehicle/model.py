@@ -199,7 +199,7 @@ def load_vehicle(
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except ValueError as exc:
-        raise InputError(f"{path}: MuJoCo could not read it: {one_line(exc)}") from None
+        raise InputError(f"{path}: MuJoCo could not read it: {mujoco_message(exc)}") from None
     try:
         model = _compile(spec, path)
         params = read_params(model, path)  # the corners, chassis dofs and parameters
@@ -233,10 +233,10 @@ def _compile(spec: mujoco.MjSpec, path: Path) -> mujoco.MjModel:
     try:
         return spec.compile()
     except ValueError as exc:
-        raise InputError(f"{path}: MuJoCo could not compile it: {one_line(exc)}") from None
+        raise InputError(f"{path}: MuJoCo could not compile it: {mujoco_message(exc)}") from None
 
 
-def one_line(exc: BaseException) -> str:
+def mujoco_message(exc: BaseException) -> str:
     """MuJoCo's message in one line (it puts the element and line on lines of their own)."""
     return "; ".join(part.strip() for part in str(exc).splitlines() if part.strip())
 

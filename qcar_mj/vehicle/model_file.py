@@ -18,7 +18,7 @@ from qcar_mj.errors import InputError
 from qcar_mj.outputs import write_text
 from qcar_mj.vehicle.builder import build_spec
 from qcar_mj.vehicle.description import VehicleDescription
-from qcar_mj.vehicle.model import one_line, read_params
+from qcar_mj.vehicle.model import mujoco_message, read_params
 from qcar_mj.vehicle.params import VehicleParams
 
 __all__ = ["HEADER_WIDTH", "model_xml", "write_model"]
@@ -47,7 +47,7 @@ def model_xml(description: VehicleDescription, source_name: str | None = None) -
     except ValueError as exc:
         if isinstance(exc, InputError):
             raise
-        raise InputError(f"{where}: MuJoCo could not compile it: {one_line(exc)}") from None
+        raise InputError(f"{where}: MuJoCo could not compile it: {mujoco_message(exc)}") from None
     return _header(description, source_name) + body
 
 

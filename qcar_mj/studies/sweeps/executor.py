@@ -8,27 +8,42 @@ results table (`qcar_mj.studies.sweeps.table`), written after every batch. A run
 diverges is a row (its status says when and which quantity); a batch whose worker dies
 is retried once and otherwise recorded as failed rows. Ctrl-C or SIGTERM stops the
 workers and keeps the rows already written.
+
+Before the folder is touched, the executor is checked (`check_executor`: its name or
+address, `MAX_WORKERS`) and started (a Dask scheduler reached), the table already there
+read (only if its stamp says this sweep wrote it: `qcar_mj.studies.sweeps.table`) and the
+folder's lock taken (`qcar_mj.studies.sweeps.lock`), so a refused sweep leaves nothing
+behind. A pool never has more workers than batches to run, and a worker process ends when
+the sweep's process ends (it waits on a pidfd of it), so a sweep killed with SIGKILL
+leaves no worker behind (nor the fork server and resource tracker, which end with them).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
+import ipaddress
 import json
+import logging
 import math
 import multiprocessing
 import os
 import signal
 import threading
 import time
+import urllib.parse
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from qcar_mj import interrupts
 from qcar_mj.errors import InputError
 from qcar_mj.progress import active, reporting, task
 from qcar_mj.sim.batch import BatchRun, run_batch
+from qcar_mj.studies.sweeps.lock import LOCK, folder_lock
 from qcar_mj.studies.sweeps.plan import PlannedRun, SweepPlan
 from qcar_mj.studies.sweeps.report import REPORT, write_sweep_report
 from qcar_mj.studies.sweeps.table import (
@@ -41,12 +56,18 @@ from qcar_mj.studies.sweeps.table import (
 
 __all__ = [
     "BATCH_ATTEMPTS",
+    "DASK_CONNECT_TIMEOUT_S",
+    "EXECUTORS",
     "MAX_BATCH_DOFS",
+    "MAX_WORKERS",
     "POLL_S",
     "WORKER_PRELOAD",
     "BatchJob",
+    "ExecutorLost",
     "SweepResult",
     "batch_jobs",
+    "check_executor",
+    "check_workers",
     "run_job",
     "run_sweep",
     "worker_context",
@@ -59,6 +80,16 @@ MAX_BATCH_DOFS = 4000
 BATCH_ATTEMPTS = 2
 #: How often the pool is polled while waiting (s): Ctrl-C is seen within this.
 POLL_S = 0.5
+#: The most workers a sweep may ask for (our choice: a local pool of processes takes
+#: about 23 MB each, and a pool never starts more workers than it has batches anyway).
+MAX_WORKERS = 256
+#: How long a Dask scheduler is waited for before the sweep is refused (s; our choice).
+DASK_CONNECT_TIMEOUT_S = 30.0
+#: The executors by name (besides ``dask://HOST:PORT`` and ``tcp://HOST:PORT``).
+EXECUTORS = ("process", "thread", "serial", "dask-local")
+#: The longest host name of a scheduler address (DNS: 253 characters).
+_MAX_HOST_CHARS = 253
+_EXECUTOR_HELP = "process, thread, serial, dask-local or dask://HOST:PORT"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -87,9 +118,106 @@ def worker_context():
     return context
 
 
-def _worker_init() -> None:  # pragma: no cover - runs in the workers
-    """Workers leave Ctrl-C to the parent, which stops them."""
+def check_workers(workers: Any) -> int:
+    """``workers`` if it is an integer from 1 to `MAX_WORKERS`.
+
+    Raises
+    ------
+    InputError
+        naming ``--workers`` and the bound.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise InputError(f"--workers must be an integer from 1 to {MAX_WORKERS}, got {workers!r}")
+    return workers
+
+
+def check_executor(spec: str | Callable[[], cf.Executor]) -> str | Callable[[], cf.Executor]:
+    """``spec`` if it names an executor (`EXECUTORS`) or a Dask scheduler's address
+    ``dask://HOST:PORT`` / ``tcp://HOST:PORT`` (a host name of at most 253 characters, or
+    an IPv4 or bracketed IPv6 address, and a port from 1 to 65535); a callable passes.
+    Nothing is started or reached here.
+
+    Raises
+    ------
+    InputError
+        naming ``--executor``, the value and what is allowed.
+    """
+    if callable(spec):
+        return spec
+    shown = repr(spec)
+    if not isinstance(spec, str):
+        raise InputError(f"--executor: {shown} is not a name ({_EXECUTOR_HELP})")
+    if spec in EXECUTORS:
+        return spec
+    if not spec.startswith(("dask://", "tcp://")):
+        raise InputError(f"--executor: unknown executor {shown} ({_EXECUTOR_HELP})")
+    if len(spec) > _MAX_HOST_CHARS + 20 or any(ord(c) < 0x21 or ord(c) == 0x7F for c in spec):
+        raise InputError(f"--executor: {spec[:60]!r}... is not an address dask://HOST:PORT (at "
+                         f"most {_MAX_HOST_CHARS} characters of host, no spaces or control "
+                         "characters)")  # fmt: skip
+    try:
+        parts = urllib.parse.urlsplit(spec)
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:  # "Invalid IPv6 URL", "Port out of range", a port not a number
+        raise InputError(f"--executor {shown}: not an address dask://HOST:PORT ({exc})") from None
+    if not host or port is None or parts.path or parts.query or parts.fragment or parts.username:
+        raise InputError(f"--executor {shown}: an address needs a host and a port and nothing "
+                         "else: dask://HOST:PORT")  # fmt: skip
+    if port == 0:
+        raise InputError(f"--executor {shown}: the port must be from 1 to 65535")
+    if "[" in parts.netloc:
+        try:
+            ipaddress.IPv6Address(host)
+        except ValueError:
+            raise InputError(f"--executor {shown}: {host!r} is not an IPv6 address") from None
+    elif len(host) > _MAX_HOST_CHARS or not all(
+            0 < len(label) <= 63 and label.replace("-", "").replace("_", "").isalnum()
+            and label.isascii() for label in host.split(".")):  # fmt: skip
+        raise InputError(f"--executor {shown}: {host[:60]!r} is not a host name (labels of "
+                         f"1-63 letters, digits or '-', at most {_MAX_HOST_CHARS} characters)")
+    return spec
+
+
+def _die_with(sweep_pid: int) -> None:  # pragma: no cover - runs in the workers
+    """End this worker when the sweep's process ``sweep_pid`` ends, however it ends.
+
+    A worker is the child of the fork server, not of the sweep, and the fork server waits
+    for its workers: so neither notices a sweep killed with SIGKILL. A daemon thread waits
+    on a pidfd of the sweep's process (Linux; elsewhere it polls every second) and ends
+    the worker at once when it is gone."""
+
+    def gone() -> bool:
+        try:
+            os.kill(sweep_pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            return False
+        return False
+
+    def watch() -> None:
+        try:
+            fd = os.pidfd_open(sweep_pid)
+        except (AttributeError, OSError):
+            fd = None
+        if fd is not None:
+            import select
+
+            select.select([fd], [], [])  # readable once the process has ended
+        else:
+            while not gone():
+                time.sleep(1.0)
+        os._exit(1)
+
+    if gone():
+        os._exit(1)
+    threading.Thread(target=watch, name="qcar-mj-sweep-watch", daemon=True).start()
+
+
+def _worker_init(sweep_pid: int) -> None:  # pragma: no cover - runs in the workers
+    """Workers leave Ctrl-C to the parent, which stops them, and end with the sweep."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with(sweep_pid)
 
 
 def run_job(job: BatchJob) -> list[dict[str, Any]]:
@@ -144,6 +272,11 @@ def batch_jobs(plan: SweepPlan, todo: Sequence[PlannedRun], batch_size: int,
     return jobs
 
 
+class ExecutorLost(RuntimeError):
+    """The executor went away mid-sweep (a Dask scheduler that stopped): the rows of the
+    batches that finished are in the table; running the sweep again resumes."""
+
+
 class _Pool:
     """A pool of workers behind one interface: submit, wait for the next result, stop."""
 
@@ -163,6 +296,7 @@ class _Pool:
         elif spec == "process":
             self.executor = cf.ProcessPoolExecutor(
                 max_workers=self.workers, mp_context=worker_context(), initializer=_worker_init,
+                initargs=(os.getpid(),),
             )  # fmt: skip
         elif spec == "thread":
             self.executor = cf.ThreadPoolExecutor(max_workers=self.workers)
@@ -176,20 +310,26 @@ class _Pool:
             except ImportError:
                 raise InputError("--executor dask needs the extra: pip install "
                                  '"qcar_mj[dask]"') from None  # fmt: skip
+            # distributed logs its own errors (a lost scheduler, retries) with tracebacks
+            # on stderr; the sweep reports them itself, in one line
+            for handler in logging.getLogger("distributed").handlers:  # (its loggers' own)
+                handler.setLevel(logging.CRITICAL + 1)
             if spec == "dask-local":
+                # its HTTP server on a free port (":0"): on its default 8787, taken by another
+                # cluster, distributed warns on stderr and moves anyway
                 self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                            processes=True, dashboard_address=None)  # fmt: skip
+                                            processes=True, dashboard_address=":0")  # fmt: skip
                 self.client = Client(self.cluster)
             else:
                 address = spec.replace("dask://", "tcp://", 1)
                 try:
-                    self.client = Client(address, timeout=30)
-                except OSError as exc:
-                    raise InputError(f"--executor: cannot reach the Dask scheduler at "
-                                     f"{address}: {exc}") from None  # fmt: skip
+                    self.client = Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
+                except (OSError, ValueError) as exc:  # (TimeoutError is an OSError)
+                    reason = " ".join(str(exc).split()) or type(exc).__name__
+                    raise InputError(f"--executor {spec!r}: cannot reach the Dask scheduler "
+                                     f"within {DASK_CONNECT_TIMEOUT_S:g} s: {reason}") from None
         else:
-            raise InputError(f"--executor: unknown executor '{spec}' (process, thread, serial, "
-                             "dask-local, dask://HOST:PORT)")  # fmt: skip
+            check_executor(spec)  # (raises: an unknown name)
 
     @property
     def restartable(self) -> bool:
@@ -232,6 +372,10 @@ class _Pool:
                 done, _ = wait(list(futures), timeout=POLL_S, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 return []
+            except cf.CancelledError as exc:  # the scheduler went away: every future with it
+                reason = " ".join(str(exc).split()[:12]) or type(exc).__name__
+                raise ExecutorLost(f"--executor {self.spec!r}: the Dask scheduler went away "
+                                   f"({reason} ...)") from None  # fmt: skip
             return list(done)
         done, _ = cf.wait(list(futures), timeout=POLL_S, return_when=cf.FIRST_COMPLETED)
         return list(done)
@@ -330,6 +474,7 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         return
 
     def handler(signum, frame):  # pragma: no cover - exercised by a subprocess test
+        interrupts.note(signum)  # kept should the exception be swallowed
         raise KeyboardInterrupt("terminated")
 
     previous = signal.signal(signal.SIGTERM, handler)
@@ -357,6 +502,7 @@ def run_sweep(
     batch_size: int | None = None,
     progress: bool = False,
     report: bool = True,
+    on_start: Callable[[], None] | None = None,
 ) -> SweepResult:
     """Run the plan's runs not yet in ``out_dir``'s table, writing rows as batches finish.
 
@@ -380,16 +526,76 @@ def run_sweep(
         ``qcar-mj reproduce``) it is always shown, as its reporter says.
     report
         write ``sweep.md`` and its figures.
+    on_start
+        called once the sweep is accepted (its executor started, its folder's
+        table read and its lock taken), before the first row is written.
 
     A Ctrl-C or SIGTERM stops the workers and keeps every row already written; the
     result then says ``interrupted`` (and the caller exits 130).
     """
     started, cpu0 = time.perf_counter(), _cpu_s()
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    workers = workers or os.cpu_count() or 1
+    executor = check_executor(executor)
+    workers = check_workers(workers or os.cpu_count() or 1)
+    batch_size = batch_size or plan.spec.batch_size
+    rows, kept, stale = _resumed(plan, out)  # read-only: a table we did not write is refused
+    jobs = batch_jobs(plan, [r for r in plan.runs if r.run_id not in rows], batch_size, workers)
+    created = _missing_folders(out)  # made below; removed again if the sweep is refused
+    interrupted = False
+    pool_workers = workers
+    worker_cpu = [0.0]
+    with _sigterm_as_interrupt(), contextlib.ExitStack() as held:
+        try:
+            interrupts.raise_if_pending()  # (a signal during planning, its exception lost)
+            with contextlib.ExitStack() as running:
+                pool = None
+                if jobs:  # started (a Dask scheduler reached) before the folder is touched
+                    pool = running.enter_context(_started(executor, min(workers, len(jobs))))
+                    pool_workers = pool.workers
+                out.mkdir(parents=True, exist_ok=True)
+                try:
+                    held.enter_context(folder_lock(out, plan.spec.name, plan.digest))
+                    seen = set(rows)
+                    rows, kept, stale = _resumed(plan, out)  # again, the folder now ours
+                except InputError:
+                    _remove_empty(created)  # a refused sweep leaves nothing behind
+                    raise
+                todo = [run for run in plan.runs if run.run_id not in rows]
+                if set(rows) != seen:  # a twin sweep wrote rows meanwhile
+                    jobs = batch_jobs(plan, todo, batch_size, workers)
+                if on_start is not None:
+                    on_start()
+                write_table(plan, list(rows.values()), out)  # the kept rows, stale dropped
+                if progress and active() is None:
+                    running.enter_context(reporting())
+                if todo:
+                    bar = task(f"sweep {plan.spec.name}", total=len(todo), unit="runs")
+                    running.callback(bar.close)
+                    if pool is None:
+                        pool = running.enter_context(_started(executor, min(workers, len(jobs))))
+                    _drive(plan, pool, jobs, rows, out, bar, worker_cpu)
+        except ExecutorLost as exc:
+            done = sum(1 for r in rows.values() if not r.get("failed"))
+            raise ExecutorLost(f"{exc}; the {done} finished runs are in "
+                               f"{out / RESULTS_PARQUET}: run the sweep again to resume") from None
+        except KeyboardInterrupt:
+            interrupted = True
+            if not (out / RESULTS_PARQUET).is_file():  # stopped before anything was made
+                _remove_empty(created)
+                raise
+        write_table(plan, list(rows.values()), out)
+        own = _cpu_s() - cpu0
+        if isinstance(executor, str) and executor in ("serial", "thread"):
+            worker_cpu[0] = 0.0  # the runs' CPU is this process's own
+        return _finish(plan, rows, kept, stale, interrupted, out, started, own + worker_cpu[0],
+                       pool_workers, executor, report)
+
+
+def _resumed(plan: SweepPlan, out: Path) -> tuple[dict[str, dict[str, Any]], dict, int]:
+    """The rows of ``out``'s table this plan keeps (by run id, in the plan's order), those
+    rows as read, and how many rows of the table are not in the plan (stale)."""
     by_id = {run.run_id: run for run in plan.runs}
-    existing = read_rows(out)
+    existing = read_rows(out, plan) if os.path.isdir(out) else []
     kept = {r["run_id"]: r for r in existing if r.get("run_id") in by_id and not r.get("failed")}
     stale = sum(1 for r in existing if r.get("run_id") not in by_id)
     rows: dict[str, dict[str, Any]] = {}
@@ -397,36 +603,39 @@ def run_sweep(
         row = dict(row)
         row["run"] = by_id[run_id].index  # the plan's order, should the file have moved
         rows[run_id] = row
-    todo = [run for run in plan.runs if run.run_id not in rows]
-    own_reporter = reporting() if progress and active() is None else None
-    if own_reporter is not None:
-        own_reporter.__enter__()
-    bar = task(f"sweep {plan.spec.name}", total=len(todo), unit="runs") if todo else None
-    interrupted = False
-    pool = None
-    worker_cpu = [0.0]
-    with _sigterm_as_interrupt():
+    return rows, kept, stale
+
+
+@contextmanager
+def _started(executor: str | Callable[[], cf.Executor], workers: int) -> Iterator[_Pool]:
+    """A started `_Pool`, stopped (its workers ended) when the block ends."""
+    pool = _Pool(executor, workers)
+    try:
+        yield pool
+    finally:
+        pool.stop(kill=True)
+
+
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and its ancestors that do not exist yet, innermost first."""
+    missing = []
+    while not os.path.lexists(folder) and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
+def _remove_empty(folders: Sequence[Path]) -> None:
+    """Remove the folders this sweep made (innermost first) with what it put there (its
+    lock file), as long as nothing else is in them."""
+    if folders:
+        with contextlib.suppress(OSError):
+            (folders[0] / LOCK).unlink()
+    for folder in folders:
         try:
-            jobs = batch_jobs(plan, todo, batch_size or plan.spec.batch_size, workers)
-            write_table(plan, list(rows.values()), out)  # the kept rows, stale ones dropped
-            if jobs:
-                pool = _Pool(executor, workers)
-                _drive(plan, pool, jobs, rows, out, bar, worker_cpu)
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            if bar is not None:
-                bar.close()
-            if own_reporter is not None:
-                own_reporter.__exit__(None, None, None)
-            if pool is not None:
-                pool.stop(kill=True)
-        write_table(plan, list(rows.values()), out)
-        own = _cpu_s() - cpu0
-        if isinstance(executor, str) and executor in ("serial", "thread"):
-            worker_cpu[0] = 0.0  # the runs' CPU is this process's own
-        return _finish(plan, rows, kept, stale, interrupted, out, started, own + worker_cpu[0],
-                       workers, executor, report)
+            folder.rmdir()
+        except OSError:
+            return
 
 
 def _finish(plan, rows, kept, stale, interrupted, out, started, cpu_s, workers, executor,
@@ -474,7 +683,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
         attempts[job.number] += 1
         try:
             pending[pool.submit(job)] = job
-        except cf.process.BrokenProcessPool as exc:
+        except BrokenProcessPool as exc:
             # a worker died since the last wait: the pool refuses new jobs at once. This
             # one never ran (not an attempt); it is handled with the jobs the pool lost.
             attempts[job.number] -= 1
@@ -490,6 +699,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             bar.advance(len(job.indices))
 
     while queue or suspects or pending:
+        interrupts.raise_if_pending()  # a signal whose exception was swallowed (numba's cache)
         if suspects:
             if not pending:
                 submit(suspects.pop(0))
@@ -505,7 +715,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             job = pending.pop(future)
             try:
                 results = future.result()
-            except cf.process.BrokenProcessPool:
+            except BrokenProcessPool:
                 broken.append(job)
                 continue
             except Exception as exc:  # the batch raised, or a Dask worker died
