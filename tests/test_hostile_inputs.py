@@ -2122,7 +2122,9 @@ def scenario_tables(draw) -> dict[str, Any]:
 @example(table=mutate(QUARTER, {"sim.metrics_window_s": [[0.0], [0.02]]}))
 def test_any_scenario_table_runs_or_is_rejected_cleanly(table, capsys):
     """Any table built from the scenario grammar runs (exit 0 or 1 with the JSON report)
-    or is rejected cleanly (exit 2, one line on stderr): never an exception."""
+    or is rejected cleanly (exit 2, one line on stderr): never an exception. ``--quiet``:
+    on a loaded machine a design that takes more than 4 s adds progress lines to stderr,
+    which are not what this property is about."""
     with tempfile.TemporaryDirectory() as folder:
         root = Path(folder)
         _make_files(root, STANDARD_FILES)
@@ -2131,7 +2133,7 @@ def test_any_scenario_table_runs_or_is_rejected_cleanly(table, capsys):
         previous = Path.cwd()
         os.chdir(root)
         try:
-            code, out, err = invoke(["run", str(path), "--json"], capsys, timeout_s=15)
+            code, out, err = invoke(["run", str(path), "--json", "--quiet"], capsys)
         finally:
             os.chdir(previous)
     detail = f"exit {code}; stderr {err[-1500:]!r}; stdout {out[:300]!r}"
