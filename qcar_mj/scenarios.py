@@ -76,7 +76,14 @@ from qcar_mj.controllers.registry import (
     make_controller,
 )
 from qcar_mj.errors import InputError
-from qcar_mj.inputs.delay import DelayProfile, NoDelay, delay_from_config
+from qcar_mj.inputs.delay import (
+    ConstantDelay,
+    DelayProfile,
+    NoDelay,
+    SinusoidalDelay,
+    StepDelay,
+    delay_from_config,
+)
 from qcar_mj.inputs.road_config import tracks_from_config
 from qcar_mj.inputs.roads import FlatRoad, Road
 from qcar_mj.inputs.tracks import CornerRoads, Tracks, corner_roads
@@ -246,6 +253,8 @@ def make_scenario(
     options = {k: dict(v) for k, v in (controller_options or {}).items()}
     settings = settings or SimSettings()
     settings.check_steps(settings.timestep_s or float(load_vehicle(model).model.opt.timestep))
+    _check_delays_within_run("delay", delays, corners, settings.duration_s)
+    _check_delays_within_run("delay_estimate", estimates, corners, settings.duration_s)
     if metrics_window_s is not None:
         metrics_window_s = _metrics_window(list(metrics_window_s), settings.duration_s)
     for key in {controller, *options}:
@@ -395,6 +404,14 @@ def parse_scenario(
     window = sim.pop("metrics_window_s", None)
     settings = SimSettings(**sim)
     settings.check_steps(settings.timestep_s or float(model_vehicle.model.opt.timestep))
+    _check_delays_within_run("[delay]", delays, corners, settings.duration_s)
+    if delay_estimates is not delays:
+        _check_delays_within_run("[controller] delay_estimate", delay_estimates, corners,
+                                 settings.duration_s)  # fmt: skip
+    if "delay_estimate_s" in options.get("smc", {}):
+        _check_delays_within_run("[controller.options.smc]", (ConstantDelay(
+            options["smc"]["delay_estimate_s"]),), ("",), settings.duration_s,
+            "delay_estimate_s")  # fmt: skip
     if window is not None:
         window = _metrics_window(window, settings.duration_s)
     initial = InitialState.from_table(subtable(table, "initial"), model_params.dofs, corners)
@@ -417,6 +434,50 @@ def parse_scenario(
         model_params=model_params,
         initial_state=initial,
     )
+
+
+#: The names of the plant's delay tables (the others are the controllers' estimates).
+_PLANT_DELAY = ("[delay]", "delay")
+
+
+def _check_delays_within_run(where: str, profiles: Sequence[DelayProfile],
+                             corners: Sequence[str], duration_s: float,
+                             key: str | None = None) -> None:  # fmt: skip
+    """Every profile's largest delay shorter than the run: an actuator (or an estimate)
+    that only reaches commands from before the start never acts (the physical range of a
+    delay, `qcar_mj.physical_ranges`, bounds it further by 10 s).
+
+    Raises
+    ------
+    InputError
+        naming the table (with its corner when the corners differ), the key and the run's
+        ``[sim] duration_s``.
+    """
+    shared = all(p is profiles[0] for p in profiles)
+    for corner, profile in zip(corners, profiles, strict=True):
+        if profile.max_delay_s < duration_s:
+            continue
+        table = where
+        if not shared and corner:  # "[delay.fl]", "[controller] delay_estimate.fl"
+            table = f"{where[:-1]}.{corner}]" if where.endswith("]") else f"{where}.{corner}"
+        raise InputError(
+            f"{table} {key or _largest_delay_key(profile)} = {profile.max_delay_s:g} s is not "
+            f"shorter than the run ([sim] duration_s = {duration_s:g} s): "
+            + ("the actuator would never apply a command of the run" if where in _PLANT_DELAY
+               else "the controller's estimate would reach only commands from before the start")
+            + " (allowed: a delay below the run's duration)"
+        )
+
+
+def _largest_delay_key(profile: DelayProfile) -> str:
+    """The key of a profile's table that sets its largest delay."""
+    if isinstance(profile, ConstantDelay):
+        return "delay_s"
+    if isinstance(profile, SinusoidalDelay):
+        return "mean_s + |amplitude_s|"
+    if isinstance(profile, StepDelay):
+        return f"delays_s[{profile.delays_s.index(profile.max_delay_s)}]"
+    return "max_delay_s"
 
 
 def _resolved_reference(where: str, reference: str, base_dir: Path | None) -> str:

@@ -804,6 +804,154 @@ def test_scenario_key_value(case, capsys, monkeypatch):
 
 
 # --------------------------------------------------------------------------------------
+# Group 2a': every numeric key against its physical range (issue 20; the ranges are our
+# choice, `qcar_mj.physical_ranges`): a value of the right type and sign that no car has
+# (10 x the upper bound, a tenth of a positive lower bound, ±1e300) is refused naming the
+# key, and where the range check is the one that answers, its upper bound is in the line.
+
+#: (context, key path, key of RANGES, the name the message must hold, whether the line
+#: for a value above the range shows the range (False where another check answers
+#: first: a rate bound, the run's size, n_min < n_max), other changes)
+RANGED: list[tuple[str, str, str, str, bool, dict[str, Any]]] = []
+
+
+def _ranged(context: str, path: str, key: str, name: str | None = None, *,
+            shows_range: bool = True, **also: Any) -> None:  # fmt: skip
+    RANGED.append((context, path, key, name or path.rsplit(".", 1)[-1], shows_range, also))
+
+
+for _k in ("m_s", "m_u", "k_s1", "k_n1", "b_e", "b_c", "k_f", "b_f"):
+    _ranged("quarter", f"vehicle.{_k}", _k)
+_ranged("quarter", "vehicle.fl.k_s1", "k_s1")
+_ranged("quarter", "vehicle.k_s1_fl", "k_s1", "k_s1")
+_ranged("half", "vehicle.i_pitch", "i_pitch")
+_ranged("full", "vehicle.i_roll", "i_roll")
+_ranged("full", "vehicle.i_yaw", "i_yaw")
+_ranged("full", "vehicle.k_arb_f", "k_arb", "k_arb_f")
+_ranged("full", "vehicle.rr.k_f", "k_f")
+_ranged("smc", "controller.nominal.k_s1", "k_s1")
+_ranged("smc", "controller.nominal.m_s", "m_s")
+for _k in ("amplitude_N", "frequency_hz", "phase_rad"):
+    _ranged("dist_sine", f"vehicle.disturbance.{_k}", f"disturbance.{_k}")
+for _k in ("force_N", "smoothing_velocity_m_per_s"):
+    _ranged("dist_coulomb", f"vehicle.disturbance.{_k}", f"disturbance.{_k}")
+_ranged("quarter", "sim.duration_s", "sim.duration_s", shows_range=False)  # max_samples
+_ranged("quarter", "sim.control_rate_hz", "sim.control_rate_hz", shows_range=False)
+_ranged("quarter", "sim.timestep_s", "sim.timestep_s")
+_ranged("quarter", "sim.force_limit_N", "sim.force_limit_N")
+for _k in ("height_m", "length_m", "speed_m_per_s", "start_s"):
+    _ranged("bump", f"road.{_k}", f"road.{_k}")
+_ranged("bump", "road.speed_km_per_h", "road.speed_m_per_s", **{"road.speed_m_per_s": DELETE})
+for _k in ("amplitude_m", "frequency_hz", "phase_rad"):
+    _ranged("sine", f"road.{_k}", f"road.{_k}")
+for _k in ("height_m", "start_s", "rise_time_s"):
+    _ranged("step", f"road.{_k}", f"road.{_k}")
+_ranged("csv", "road.speed_m_per_s", "road.speed_m_per_s")
+_ranged("full_sine", "road.speed_m_per_s", "road.speed_m_per_s")
+_ranged("full_tracks", "road.left.height_m", "road.height_m")
+_ranged("iso", "road.speed_m_per_s", "road.speed_m_per_s")
+_ranged("iso", "road.n_min_cycles_per_m", "road.n_min_cycles_per_m", shows_range=False)
+_ranged("iso", "road.n_max_cycles_per_m", "road.n_max_cycles_per_m")
+_ranged("iso", "road.fade_in_s", "road.fade_in_s")
+_ranged("constant", "delay.delay_s", "delay.delay_s")
+_ranged("corner_delays", "delay.fl.delay_s", "delay.delay_s")
+_ranged("estimate", "controller.delay_estimate.delay_s", "delay.delay_s")
+_ranged("sinusoidal", "delay.mean_s", "delay.mean_s")
+# above 10 s the amplitude exceeds the mean (an earlier check), and the frequency the
+# rate bound
+_ranged("sinusoidal", "delay.amplitude_s", "delay.amplitude_s", shows_range=False)
+_ranged("sinusoidal", "delay.frequency_hz", "delay.frequency_hz", shows_range=False)
+_ranged("sinusoidal", "delay.phase_rad", "delay.phase_rad")
+_ranged("smc", "controller.options.smc.delay_estimate_s", "delay.delay_s", "delay_estimate_s",
+        **{"delay": DELETE})  # fmt: skip
+for _k, _unit in (("heave_m", "m"), ("heave_dot_m_per_s", "m_per_s"), ("zu_fl_m", "m")):
+    _ranged("quarter", f"initial.{_k}", f"initial.{_unit}")
+_ranged("half", "initial.pitch_rad", "initial.rad")
+_ranged("full", "initial.roll_dot_rad_per_s", "initial.rad_per_s")
+_ranged("full", "initial.rr.zu_m", "initial.m", "zu_m")
+
+
+def _outside(low: float, high: float) -> tuple[tuple[str, float], ...]:
+    """Values outside [low, high]: above it, below it, and the issue's ±1e300."""
+    below = low / 10.0 if low > 0 else (10.0 * low if low < 0 else -1.0)
+    return (("above", 10.0 * high), ("below", below), ("1e300", 1e300), ("-1e300", -1e300))
+
+
+def _range_cases() -> list[Case]:
+    from qcar_mj.physical_ranges import RANGES
+
+    cases = []
+    for context, path, key, name, shows_range, also in RANGED:
+        allowed = RANGES[key]
+        for label, value in _outside(allowed.low, allowed.high):
+            names = (name, f"{allowed.high:g}") if label == "above" and shows_range else (name,)
+            table = mutate(CONTEXTS[context], {**also, path: value})
+            cases.append(scenario_case(f"{context}:{path}={label}", table, *names))
+    for path in ("delay.delays_s", "delay.times_s"):
+        table = mutate(CONTEXTS["steps"], {path: [0.0, 1e300]})
+        cases.append(scenario_case(f"steps:{path}=1e300", table, path.rsplit(".")[-1]))
+    return cases
+
+
+@_params(_range_cases())
+def test_scenario_value_outside_its_physical_range(case, capsys, monkeypatch):
+    run_case(case, capsys, monkeypatch)
+
+
+#: Delays no shorter than the run (issue 20): the actuator (or the controller's estimate)
+#: would reach only commands from before the start. Each is within the 10 s range, so the
+#: run-length check is the one that answers; the line names the key and duration_s.
+RUN_LENGTH_CASES = [
+    scenario_case(f"longer than the run: {case_id}", mutate(QUARTER, changes), *names)
+    for case_id, changes, names in (
+        ("constant = duration", {"delay": {"type": "constant", "delay_s": 0.05}},
+         ("[delay]", "delay_s", "duration_s")),
+        ("constant 5 s", {"delay": {"type": "constant", "delay_s": 5.0}},
+         ("[delay]", "delay_s", "duration_s")),
+        ("sinusoidal max", {"delay": {"type": "sinusoidal", "mean_s": 0.03,
+                                      "amplitude_s": 0.02, "frequency_hz": 0.5}},
+         ("[delay]", "mean_s + |amplitude_s|", "duration_s")),
+        ("steps max", {"delay": {"type": "steps", "times_s": [0.0, 0.02],
+                                 "delays_s": [0.01, 0.06]}},
+         ("[delay]", "delays_s[1]", "duration_s")),
+        ("one corner", {"vehicle.model": "full_car", "delay": {
+            "fl": CONSTANT_DELAY, "fr": CONSTANT_DELAY, "rl": {"type": "none"},
+            "rr": {"type": "constant", "delay_s": 0.1}}},
+         ("[delay.rr]", "delay_s", "duration_s")),
+        ("estimate table 2 s", {"controller.name": "smc",
+                                "controller.delay_estimate": {"type": "constant", "delay_s": 2.0}},
+         ("[controller] delay_estimate", "delay_s", "duration_s")),
+        # the issue's case: an SMC estimate of 2 s and a plant without delay
+        ("smc delay_estimate_s 2 s", {"controller.name": "smc",
+                                      "controller.options.smc.delay_estimate_s": 2.0},
+         ("delay_estimate_s", "duration_s")),
+    )
+]  # fmt: skip
+
+
+@_params(RUN_LENGTH_CASES)
+def test_a_delay_no_shorter_than_the_run_is_refused(case, capsys, monkeypatch):
+    run_case(case, capsys, monkeypatch)
+
+
+def test_every_range_key_has_a_case_and_the_bounds_themselves_are_allowed():
+    from qcar_mj.errors import InputError
+    from qcar_mj.physical_ranges import RANGES, check_range
+
+    scenario_keys = {k for k in RANGES if "." in k}
+    vehicle_keys = {k for k in RANGES if "." not in k} - {"x_m", "y_m"}  # description cases
+    tested = {key for _, _, key, _, _, _ in RANGED} | {"delay.delays_s", "delay.times_s"}
+    assert scenario_keys | vehicle_keys <= tested, sorted((scenario_keys | vehicle_keys) - tested)
+    for key, allowed in RANGES.items():
+        assert allowed.low < allowed.high, key
+        assert check_range(key, allowed.low) == allowed.low
+        assert check_range(key, allowed.high) == allowed.high
+        for outside in (math.nextafter(allowed.low, -INF), math.nextafter(allowed.high, INF)):
+            with pytest.raises(InputError, match=re.escape(f"{key} = {outside!r}")):
+                check_range(key, outside)
+
+
+# --------------------------------------------------------------------------------------
 # Group 2b: the tables: their types, unknown and misspelt keys, missing keys, values that
 # contradict each other, controller options, metrics windows and delay estimates.
 
@@ -1663,6 +1811,26 @@ def _description_cases() -> list[Case]:
                 outside=(out,) if out.startswith("/") else (),
             )
         )
+    # physical ranges (issue 20, `qcar_mj.physical_ranges`): a value of the right sign that
+    # no car has is refused at parse time, naming the key and the range's upper bound
+    for path, value, names in (
+        ("chassis.m_s", 1e300, ("m_s", "100000")),
+        ("chassis.m_s_max", 1e9, ("m_s_max", "100000")),
+        ("corners.fl.k_s1", 1e300, ("k_s1", "1e+08")),
+        ("corners.fl.k_n1", 1e300, ("k_n1", "1e+10")),
+        ("corners.fl.m_u", 1e5, ("m_u", "10000")),
+        ("corners.fl.b_c", 1e7, ("b_c", "1e+06")),
+        ("corners.fl.x_m", 1e3, ("x_m", "100")),
+        ("sim.timestep_s", 10.0, ("timestep_s", "1 s")),
+    ):
+        add(f"{path}={value:g} (beyond its range)", q, {path: value}, *names)
+    for path, value, names in (
+        ("chassis.i_roll", 1e300, ("i_roll", "1e+07")),
+        ("corners.rl.y_m", -1e3, ("y_m", "-100")),
+        ("corners.fr.b_f", 1e300, ("b_f", "1e+06")),
+        ("anti_roll_bars.f.k_N_m_per_rad", 1e300, ("k_arb_f", "1e+08")),
+    ):
+        add(f"full {path}={value:g} (beyond its range)", f, {path: value}, *names)
     return cases
 
 

@@ -83,6 +83,7 @@ from qcar_mj.controllers.laws import (
 )
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import ConstantDelay, DelayProfile
+from qcar_mj.physical_ranges import check_range
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
 
 __all__ = [
@@ -378,6 +379,7 @@ def build(nominal: VehicleParams, delay_estimate: DelayProfile | Sequence[DelayP
             raise InputError(
                 f"controller 'smc': option 'delay_estimate_s' must be >= 0 s, got {estimate_s}"
             )
+        check_range("controller 'smc': option 'delay_estimate_s'", estimate_s, "delay.delay_s")
         delay_estimate = ConstantDelay(estimate_s)
     sign = option_number(name, "z4_zu_sign", options.get("z4_zu_sign", 1.0))
     return SlidingModeController(

@@ -49,6 +49,7 @@ from qcar_mj.inputs.delay_kernel import (
     delay_rows,
     delay_value,
 )
+from qcar_mj.physical_ranges import check_range
 
 __all__ = [
     "STAGE_TIME_TOL_S",
@@ -84,6 +85,12 @@ def _check_max_rate(owner: str, value: float) -> float:
             f"increasing), got {x!r}"
         )
     return x
+
+
+def _ranged(owner: str, name: str, value: float, key: str | None = None) -> float:
+    """``value`` within the physical range of ``delay.<key>`` (`qcar_mj.physical_ranges`,
+    our choice: 10 s at most for a delay), or `InputError` naming ``name``."""
+    return check_range(f"{owner}: {name}", value, f"delay.{key or name}")
 
 
 class DelayProfile(abc.ABC):
@@ -196,7 +203,8 @@ class ConstantDelay(DelayProfile):
     max_rate: float = field(default=0.0, init=False, repr=False, compare=False)
 
     def __init__(self, delay_s: float) -> None:
-        object.__setattr__(self, "value_s", nonnegative("ConstantDelay", "delay_s", delay_s))
+        value = nonnegative("ConstantDelay", "delay_s", delay_s)
+        object.__setattr__(self, "value_s", _ranged("ConstantDelay", "delay_s", value))
 
     @property
     def max_delay_s(self) -> float:
@@ -239,6 +247,9 @@ class SinusoidalDelay(DelayProfile):
                 f"{owner}: mean_s - |amplitude_s| = {mean - abs(amp)!r} s must be >= 0 "
                 "(the delay would become negative)"
             )
+        for name, value in (("mean_s", mean), ("amplitude_s", amp), ("frequency_hz", freq),
+                            ("phase_rad", phase)):  # fmt: skip
+            _ranged(owner, name, value)
         omega = 2.0 * math.pi * freq
         if omega * abs(amp) >= 1.0:
             raise InputError(
@@ -300,6 +311,9 @@ class StepDelay(DelayProfile):
             raise InputError(f"{owner}: times_s and delays_s must be sequences of numbers")
         times = tuple(finite(owner, f"times_s[{i}]", t) for i, t in enumerate(self.times_s))
         delays = tuple(nonnegative(owner, f"delays_s[{i}]", h) for i, h in enumerate(self.delays_s))
+        for name, values in (("times_s", times), ("delays_s", delays)):
+            for i, value in enumerate(values):
+                _ranged(owner, f"{name}[{i}]", value, name)
         if not times:
             raise InputError(f"{owner}: times_s must not be empty")
         if len(times) != len(delays):

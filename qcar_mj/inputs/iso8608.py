@@ -44,7 +44,7 @@ import numpy.typing as npt
 from qcar_mj.checks import nonnegative, positive
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.road_kernel import KIND_ISO_TABLE, RoadRow, smootherstep, smootherstep_times
-from qcar_mj.inputs.roads import TWO_PI, Road, as_times, set_derived
+from qcar_mj.inputs.roads import TWO_PI, Road, as_times, check_road_ranges, set_derived
 
 __all__ = [
     "ISO8608_CLASS_G_D_N0_M3",
@@ -223,6 +223,9 @@ class IsoRoad(Road):
         set_derived(self, "n_min_cycles_per_m", n_min)
         set_derived(self, "n_max_cycles_per_m", n_max)
         set_derived(self, "fade_in_s", nonnegative(owner, "fade_in_s", self.fade_in_s))
+        check_road_ranges(
+            self, ("speed_m_per_s", "n_min_cycles_per_m", "n_max_cycles_per_m", "fade_in_s")
+        )
 
         dn = (n_max - n_min) / self.n_components
         n_i = n_min + (np.arange(self.n_components) + 0.5) * dn

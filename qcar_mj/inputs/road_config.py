@@ -54,6 +54,7 @@ from qcar_mj.inputs.roads import (
     SmoothStepRoad,
 )
 from qcar_mj.inputs.tracks import Tracks
+from qcar_mj.physical_ranges import check_range
 
 __all__ = ["road_from_config", "tracks_from_config"]
 
@@ -183,7 +184,8 @@ def _roads_from_config(
                 )
             if key == "speed_km_per_h":
                 speed *= KM_PER_H_IN_M_PER_S
-            kwargs["speed_m_per_s"] = speed
+            kwargs["speed_m_per_s"] = _ranged_speed(f"road: key '{key}' for type '{road_type}'",
+                                                    key, speed)  # fmt: skip
         else:
             kwargs[key] = _config_value(road_type, key, kinds[key], value)
 
@@ -223,7 +225,14 @@ def _track_speed(table: Mapping[str, Any], where: str) -> float | None:
         math.isfinite(speed) and speed > 0
     ):
         raise InputError(f"{where}: '{key}' must be a number > 0, got {speed!r}")
-    return float(speed) * (KM_PER_H_IN_M_PER_S if key == "speed_km_per_h" else 1.0)
+    speed_m_per_s = float(speed) * (KM_PER_H_IN_M_PER_S if key == "speed_km_per_h" else 1.0)
+    return _ranged_speed(f"{where}: '{key}'", key, speed_m_per_s)
+
+
+def _ranged_speed(name: str, key: str, speed_m_per_s: float) -> float:
+    """A speed within its physical range (`qcar_mj.physical_ranges`), named as given."""
+    return check_range(name + (" (in m/s)" if key == "speed_km_per_h" else ""), speed_m_per_s,
+                       "road.speed_m_per_s")  # fmt: skip
 
 
 def tracks_from_config(

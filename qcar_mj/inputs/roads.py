@@ -59,6 +59,7 @@ from qcar_mj.inputs.road_kernel import (
     evaluate_times,
     road_rows,
 )
+from qcar_mj.physical_ranges import check_range
 
 __all__ = [
     "KM_PER_H_IN_M_PER_S",
@@ -69,6 +70,7 @@ __all__ = [
     "SineRoad",
     "SmoothStepRoad",
     "as_times",
+    "check_road_ranges",
     "set_derived",
 ]
 
@@ -95,6 +97,14 @@ TWO_PI = 2.0 * math.pi
 def set_derived(obj: object, name: str, value: object) -> None:
     """Assign a (normalised or derived) attribute of a frozen dataclass."""
     object.__setattr__(obj, name, value)
+
+
+def check_road_ranges(road: object, names: tuple[str, ...]) -> None:
+    """Each of the road's fields ``names`` within its physical range (``road.<name>`` of
+    `qcar_mj.physical_ranges`, our choice), or `InputError` naming it."""
+    owner = type(road).__name__
+    for name in names:
+        check_range(f"{owner}: {name}", float(getattr(road, name)), f"road.{name}")
 
 
 def as_times(t_s: npt.ArrayLike) -> np.ndarray:
@@ -218,6 +228,7 @@ class BumpRoad(Road):
         set_derived(self, "length_m", positive(owner, "length_m", self.length_m))
         set_derived(self, "speed_m_per_s", positive(owner, "speed_m_per_s", self.speed_m_per_s))
         set_derived(self, "start_s", finite(owner, "start_s", self.start_s))
+        check_road_ranges(self, ("height_m", "length_m", "speed_m_per_s", "start_s"))
         set_derived(self, "_omega_rad_per_s", TWO_PI * self.speed_m_per_s / self.length_m)
         set_derived(self, "_end_s", self.start_s + self.duration_s)
 
@@ -259,6 +270,7 @@ class SineRoad(Road):
         set_derived(self, "amplitude_m", nonnegative(owner, "amplitude_m", self.amplitude_m))
         set_derived(self, "frequency_hz", positive(owner, "frequency_hz", self.frequency_hz))
         set_derived(self, "phase_rad", finite(owner, "phase_rad", self.phase_rad))
+        check_road_ranges(self, ("amplitude_m", "frequency_hz", "phase_rad"))
         set_derived(self, "_omega_rad_per_s", TWO_PI * self.frequency_hz)
 
     def compiled_row(self, time_range_s: tuple[float, float]) -> RoadRow:
@@ -295,6 +307,7 @@ class SmoothStepRoad(Road):
         set_derived(self, "height_m", finite(owner, "height_m", self.height_m))
         set_derived(self, "start_s", finite(owner, "start_s", self.start_s))
         set_derived(self, "rise_time_s", nonnegative(owner, "rise_time_s", self.rise_time_s))
+        check_road_ranges(self, ("height_m", "start_s", "rise_time_s"))
         set_derived(self, "_end_s", self.start_s + self.rise_time_s)
 
     @property

@@ -10,6 +10,7 @@ import numpy as np
 
 from qcar_mj.checks import boolean, choice, finite, integer, positive, text
 from qcar_mj.errors import InputError
+from qcar_mj.physical_ranges import check_range
 from qcar_mj.vehicle.model import INTEGRATORS
 from qcar_mj.vehicle.params import DOF_UNITS
 
@@ -111,10 +112,13 @@ class SimSettings:
         if abs(periods - round(periods)) > 1e-6 * max(1.0, periods):
             raise InputError(
                 f"sim: duration_s = {self.duration_s} is not a whole number of control "
-                f"periods (1/{self.control_rate_hz} s)"
+                f"periods (1/control_rate_hz = 1/{self.control_rate_hz} s)"
             )
         if self.timestep_s is not None:
             self.check_steps(self.timestep_s)
+        for name in ("duration_s", "control_rate_hz", "timestep_s", "force_limit_N"):
+            if getattr(self, name) is not None:  # physical ranges (our choice)
+                check_range(f"sim: {name}", float(getattr(self, name)), f"sim.{name}")
 
     def check_steps(self, timestep_s: float) -> None:
         """Refuse a run of more than ``max_steps`` physics steps of ``timestep_s`` (s).
@@ -277,10 +281,19 @@ class InitialState:
                                  f"coordinates: {', '.join(dofs)})")  # fmt: skip
             raise InputError(f"{owner}: unknown key '{name}' (allowed: {', '.join(allowed)}; "
                              f"corners: {', '.join(corners)})")  # fmt: skip
-        values = {key: finite(owner, name, value) for key, (owner, name, value) in flat.items()}
+        values = {key: _initial_value(owner, name, value) for key, (owner, name, value)
+                  in flat.items()}  # fmt: skip
         q = [values.get(f"{d}_{DOF_UNITS[d]}", 0.0) for d in dofs]
         q_dot = [values.get(f"{d}_dot_{_rate_unit(DOF_UNITS[d])}", 0.0) for d in dofs]
         zu = [values.get(f"zu_{c}_m", values.get("zu_m", 0.0)) for c in corners]
         zu_dot = [values.get(f"zu_dot_{c}_m_per_s", values.get("zu_dot_m_per_s", 0.0))
                   for c in corners]  # fmt: skip
         return cls(q=tuple(q), q_dot=tuple(q_dot), zu=tuple(zu), zu_dot=tuple(zu_dot))
+
+
+def _initial_value(owner: str, name: str, value: object) -> float:
+    """A finite number of an ``[initial]`` key within the range of its unit (a
+    displacement, an angle, or their rates: `qcar_mj.physical_ranges`)."""
+    number = finite(owner, name, value)
+    unit = next(u for u in ("rad_per_s", "m_per_s", "rad", "m") if name.endswith(f"_{u}"))
+    return check_range(f"{owner}: {name}", number, f"initial.{unit}")

@@ -55,6 +55,7 @@ from typing import Any
 from qcar_mj.checks import check_keys, subtable
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.files import bundled_or_path, read_toml
+from qcar_mj.physical_ranges import check_range
 from qcar_mj.vehicle.params import (
     CORNER_KEYS,
     AntiRollBar,
@@ -206,8 +207,11 @@ def parse_description(
     )  # fmt: skip
     m_range = None
     if "m_s_min" in chassis or "m_s_max" in chassis:
-        lo = _plain_number("[chassis] m_s_min", chassis.get("m_s_min", params.m_s))
-        hi = _plain_number("[chassis] m_s_max", chassis.get("m_s_max", params.m_s))
+        lo, hi = (
+            check_range(f"[chassis] {key}", _plain_number(f"[chassis] {key}",
+                        chassis.get(key, params.m_s)), "m_s")
+            for key in ("m_s_min", "m_s_max")
+        )  # fmt: skip
         if not 0 < lo <= params.m_s <= hi:
             raise InputError(
                 f"[chassis] needs 0 < m_s_min <= m_s <= m_s_max, got {lo}, {params.m_s}, {hi}"
@@ -221,6 +225,7 @@ def parse_description(
     timestep = _plain_number("[sim] timestep_s", sim.get("timestep_s", 0.001))
     if not (math.isfinite(timestep) and timestep > 0):
         raise InputError(f"[sim] timestep_s must be a finite number > 0, got {timestep}")
+    check_range("[sim] timestep_s", timestep, "sim.timestep_s")
     integrator = sim.get("integrator", "rk4")
     if not isinstance(integrator, str) or integrator not in INTEGRATORS:
         raise InputError(f"[sim] integrator must be one of {', '.join(INTEGRATORS)}, "

@@ -19,6 +19,7 @@ import math
 from collections.abc import Mapping
 
 from qcar_mj.errors import InputError
+from qcar_mj.physical_ranges import check_range
 from qcar_mj.vehicle.laws import (
     DISTURBANCE_COULOMB,
     DISTURBANCE_NONE,
@@ -74,6 +75,7 @@ class SinusoidalDisturbance(DisturbanceBase):
             raise InputError(f"disturbance: amplitude_N must be >= 0, got {self.amplitude_N}")
         if self.frequency_hz < 0.0:
             raise InputError(f"disturbance: frequency_hz must be >= 0, got {self.frequency_hz}")
+        _check_ranges(self, ("amplitude_N", "frequency_hz", "phase_rad"))
 
     @property
     def bound_N(self) -> float:
@@ -103,6 +105,7 @@ class CoulombFriction(DisturbanceBase):
                 "disturbance: smoothing_velocity_m_per_s must be > 0, "
                 f"got {self.smoothing_velocity_m_per_s}"
             )
+        _check_ranges(self, ("force_N", "smoothing_velocity_m_per_s"))
 
     @property
     def bound_N(self) -> float:
@@ -158,3 +161,9 @@ def _check_finite(obj: object, names: tuple[str, ...]) -> None:
             or not math.isfinite(value)
         ):
             raise InputError(f"disturbance: {name} must be a finite number, got {value!r}")
+
+
+def _check_ranges(obj: object, names: tuple[str, ...]) -> None:
+    """Each field within its physical range (`qcar_mj.physical_ranges`, our choice)."""
+    for name in names:
+        check_range(f"disturbance: {name}", float(getattr(obj, name)), f"disturbance.{name}")

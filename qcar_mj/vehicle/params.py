@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from qcar_mj.errors import InputError
+from qcar_mj.physical_ranges import RANGES, check_range
 
 __all__ = [
     "CHASSIS_DOFS",
@@ -113,9 +114,6 @@ CHASSIS_UNITS: dict[str, str] = {
     "k_arb": "N m/rad",
 }
 
-_STRICTLY_POSITIVE = ("m_s", "m_u", "k_s1", "k_f")
-_NON_NEGATIVE = ("k_n1", "b_e", "b_c", "b_f")
-
 #: The chassis degrees of freedom, in joint-chain order (heave, then pitch, then roll).
 CHASSIS_DOFS = ("heave", "pitch", "roll")
 #: The vehicles qcar_mj models: quarter car, half car (pitch plane), full car.
@@ -133,6 +131,10 @@ TYRE_LINEAR, TYRE_UNILATERAL = "linear", "unilateral"
 TYRE_MODELS = (TYRE_LINEAR, TYRE_UNILATERAL)
 
 
+_STRICTLY_POSITIVE = ("m_s", "m_u", "k_s1", "k_f", "i_pitch", "i_roll", "i_yaw")
+_NON_NEGATIVE = ("k_n1", "b_e", "b_c", "b_f", "k_arb")
+
+
 def _number(name: str, value: object, unit: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise InputError(f"parameter '{name}' must be a number in {unit}, got {value!r}")
@@ -144,13 +146,19 @@ def _number(name: str, value: object, unit: str) -> float:
 def _check_coefficients(obj: object, label: str = "") -> None:
     """Normalise and check the eq. (1) fields of ``obj`` (a frozen dataclass)."""
     for key in ("m_u", *CORNER_COEFFICIENTS, *(("m_s",) if hasattr(obj, "m_s") else ())):
-        name = key + label
-        value = _number(name, getattr(obj, key), UNITS[key])
-        if key in _STRICTLY_POSITIVE and value <= 0.0:
-            raise InputError(f"parameter '{name}' must be > 0 {UNITS[key]}, got {value!r}")
-        if key in _NON_NEGATIVE and value < 0.0:
-            raise InputError(f"parameter '{name}' must be >= 0 {UNITS[key]}, got {value!r}")
-        object.__setattr__(obj, key, value)
+        object.__setattr__(obj, key, _ranged(key, getattr(obj, key), key, label))
+
+
+def _ranged(name: str, value: object, key: str, label: str = "") -> float:
+    """A number of the right sign (a mass, stiffness or inertia > 0, a damping >= 0)
+    within the physical range of ``key`` (`qcar_mj.physical_ranges`, our choice)."""
+    unit = RANGES[key].unit
+    number = _number(name + label, value, unit)
+    if key in _STRICTLY_POSITIVE and number <= 0.0:
+        raise InputError(f"parameter '{name + label}' must be > 0 {unit}, got {number!r}")
+    if key in _NON_NEGATIVE and number < 0.0:
+        raise InputError(f"parameter '{name + label}' must be >= 0 {unit}, got {number!r}")
+    return check_range(f"parameter '{name}'{label}", number, key)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,7 +257,7 @@ class CornerParams:
         _check_coefficients(self, f" of corner '{self.name}'")
         for key in ("x_m", "y_m"):
             object.__setattr__(
-                self, key, _number(f"{key} of corner '{self.name}'", getattr(self, key), "m")
+                self, key, _ranged(key, getattr(self, key), key, f" of corner '{self.name}'")
             )
 
     def coefficients(self) -> dict[str, float]:
@@ -272,10 +280,7 @@ class AntiRollBar:
     k_N_m_per_rad: float = 0.0
 
     def __post_init__(self) -> None:
-        name = f"k_arb_{self.axle}"
-        value = _number(name, self.k_N_m_per_rad, "N m/rad")
-        if value < 0.0:
-            raise InputError(f"parameter '{name}' must be >= 0 N m/rad, got {value!r}")
+        value = _ranged(f"k_arb_{self.axle}", self.k_N_m_per_rad, "k_arb")
         object.__setattr__(self, "k_N_m_per_rad", value)
 
 
@@ -319,15 +324,8 @@ class VehicleParams:
         object.__setattr__(self, "corners", tuple(self.corners))
         object.__setattr__(self, "dofs", tuple(self.dofs))
         object.__setattr__(self, "anti_roll_bars", tuple(self.anti_roll_bars))
-        m_s = _number("m_s", self.m_s, "kg")
-        if m_s <= 0.0:
-            raise InputError(f"parameter 'm_s' must be > 0 kg, got {m_s!r}")
-        object.__setattr__(self, "m_s", m_s)
-        for key in ("i_pitch", "i_roll", "i_yaw"):
-            value = _number(key, getattr(self, key), "kg m^2")
-            if value <= 0.0:
-                raise InputError(f"parameter '{key}' must be > 0 kg m^2, got {value!r}")
-            object.__setattr__(self, key, value)
+        for key in ("m_s", "i_pitch", "i_roll", "i_yaw"):
+            object.__setattr__(self, key, _ranged(key, getattr(self, key), key))
         inertias = {"i_roll": self.i_roll, "i_pitch": self.i_pitch, "i_yaw": self.i_yaw}
         for key, value in inertias.items():
             others = sum(v for k, v in inertias.items() if k != key)
