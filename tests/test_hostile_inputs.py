@@ -1585,6 +1585,13 @@ MJCF_FILES = {
     "numeric_text.xml": _mjcf("quarter_car", _set("numeric", "fl_k_s1", data="stiff")),
     "numeric_negative.xml": _mjcf("quarter_car", _set("numeric", "fl_k_s1", data="-18000")),
     "numeric_missing.xml": _mjcf("quarter_car", _drop("fl_b_f")),
+    "numeric_huge.xml": _mjcf("quarter_car", _set("numeric", "fl_k_s1", data="1e300")),
+    "numeric_beyond_range.xml": _mjcf("quarter_car", _set("numeric", "fl_k_f", data="1e10")),
+    "chassis_mass_huge.xml": _mjcf("quarter_car", _set("inertial", None, mass="1e300")),
+    "anti_roll_two_values.xml": _mjcf(
+        "full_car", _set("numeric", "anti_roll_f_k", size="2", data="0 5")
+    ),
+    "anti_roll_extra.xml": _mjcf("full_car", _set("numeric", "anti_roll_f_k", data="0 5")),
     "no_actuator.xml": _mjcf("quarter_car", _drop("actuator_fl")),
     "no_chassis.xml": _mjcf("quarter_car", _set("body", "chassis", name="body")),
     "gravity_on.xml": _mjcf("quarter_car", _set("option", None, gravity="0 0 -9.81")),
@@ -1606,6 +1613,20 @@ MJCF_FILES = {
 }
 
 
+#: What else the line must name for a file of `MJCF_FILES` (issue 20): the numeric at
+#: fault, or the parameter and the upper bound of its physical range.
+MJCF_NAMES: dict[str, tuple[Any, ...]] = {
+    "numeric_extra_sized.xml": ("fl_k_s1",),
+    "numeric_extra.xml": ("fl_k_s1", "size"),
+    "numeric_missing.xml": ("fl_b_f",),
+    "numeric_huge.xml": ("k_s1", "1e+08"),
+    "numeric_beyond_range.xml": ("k_f", "1e+09"),
+    "chassis_mass_huge.xml": (("m_s", "m_u"), "kg"),
+    "anti_roll_two_values.xml": ("anti_roll_f_k",),
+    "anti_roll_extra.xml": ("anti_roll_f_k", "size"),
+}
+
+
 def _model_cases() -> list[Case]:
     cases = []
     for name, content in MJCF_FILES.items():
@@ -1614,6 +1635,7 @@ def _model_cases() -> list[Case]:
                 f"model {name}",
                 mutate(QUARTER, {"vehicle.model": name}),
                 name,
+                *MJCF_NAMES.get(name, ()),
                 files=((name, content),),
             )
         )

@@ -15,6 +15,7 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
@@ -193,7 +194,8 @@ def load_vehicle(
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except ValueError as exc:
-        raise InputError(f"{path}: MuJoCo could not read it: {one_line(exc)}") from None
+        overflow = _numeric_overflow(path) if "too much data" in str(exc) else None
+        raise InputError(overflow or f"{path}: MuJoCo could not read it: {one_line(exc)}") from None
     try:
         model = _compile(spec, path)
         params = read_params(model, path)  # the corners, chassis dofs and parameters
@@ -259,6 +261,42 @@ def _require(model: mujoco.MjModel, path: Path, obj_type: int, name: str) -> int
         kind = mujoco.mjtObj(obj_type).name.removeprefix("mjOBJ_").lower()
         raise InputError(f"{path}: no {kind} named '{name}' (see the corner convention)")
     return index
+
+
+def _scalar_numeric(model: mujoco.MjModel, path: Path, name: str) -> int:
+    """The address in ``numeric_data`` of the one-value ``<numeric>`` called ``name``.
+
+    Raises
+    ------
+    InputError
+        no such numeric, or one that holds another count of values than one.
+    """
+    numeric_id = _require(model, path, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    if model.numeric_size[numeric_id] != 1:
+        raise InputError(
+            f"{path}: numeric '{name}' must hold exactly one value, "
+            f"has {int(model.numeric_size[numeric_id])}"
+        )
+    return int(model.numeric_adr[numeric_id])
+
+
+def _numeric_overflow(path: Path) -> str | None:
+    """The first ``<numeric>`` of the file whose ``data`` holds more values than its
+    ``size`` (MuJoCo says only "attribute 'data' has too much data" and a line), named,
+    or None (also for a file that is not XML: MuJoCo's own message then stands)."""
+    try:
+        root = ElementTree.parse(path).getroot()
+    except (ElementTree.ParseError, OSError):
+        return None
+    for numeric in root.iter("numeric"):
+        size, data = numeric.get("size"), (numeric.get("data") or "").split()
+        if size is not None and size.strip().isdigit() and len(data) > int(size):
+            return (
+                f"{path}: numeric '{numeric.get('name', '?')}' has {len(data)} values in data "
+                f"but size=\"{size.strip()}\" (allowed: at most size values; every numeric "
+                'qcar_mj reads holds one, size="1" and one number)'
+            )
+    return None
 
 
 def _chassis_dofs(model: mujoco.MjModel, path: Path, chassis: int) -> tuple[str, ...]:
@@ -343,13 +381,7 @@ def _index(model: mujoco.MjModel, path: Path) -> Vehicle:
             )
         numeric_adr = {}
         for key in CORNER_COEFFICIENTS:
-            numeric_id = _require(model, path, mujoco.mjtObj.mjOBJ_NUMERIC, f"{corner}_{key}")
-            if model.numeric_size[numeric_id] != 1:
-                raise InputError(
-                    f"{path}: numeric '{corner}_{key}' must hold exactly one value, "
-                    f"has {int(model.numeric_size[numeric_id])}"
-                )
-            numeric_adr[key] = int(model.numeric_adr[numeric_id])
+            numeric_adr[key] = _scalar_numeric(model, path, f"{corner}_{key}")
         corners.append(
             Corner(
                 name=corner,
@@ -441,8 +473,7 @@ def _read_params(
                 f"{expected[CHASSIS_JOINTS['roll']]:g} (the track) on chassis_roll"
                 + (", x_right - x_left on chassis_pitch" if "pitch" in dofs else "")
             )
-        k_id = _require(model, path, mujoco.mjtObj.mjOBJ_NUMERIC, f"anti_roll_{axle}_k")
-        k = float(model.numeric_data[model.numeric_adr[k_id]])
+        k = float(model.numeric_data[_scalar_numeric(model, path, f"anti_roll_{axle}_k")])
         bars.append(AntiRollBar(axle, left[0], right[0], k))
     mass = float(model.body_mass[chassis])
     inertia = model.body_inertia[chassis]
