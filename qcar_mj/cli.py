@@ -21,12 +21,13 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from qcar_mj import progress
 from qcar_mj.controllers.catalog import CONTROLLER_NAMES, LISTINGS
-from qcar_mj.errors import InputError, OutputError, SimulationError, ViewerError
+from qcar_mj.errors import InputError, OutputError, QcarWarning, SimulationError, ViewerError
 from qcar_mj.inputs.files import read_toml, shown
 from qcar_mj.outputs import MAX_NAME_BYTES, check_folder, check_output
 
@@ -850,6 +851,24 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         yield
 
 
+@contextlib.contextmanager
+def _our_warnings_as_lines() -> Iterator[None]:
+    """A `QcarWarning` raised while the command runs is one line ``qcar-mj: warning:
+    ...`` on stderr (no source path); other warnings are shown as Python shows them."""
+    with warnings.catch_warnings():
+        shown_by_python = warnings.showwarning
+
+        def show(message, category, filename, lineno, file=None, line=None) -> None:
+            if issubclass(category, QcarWarning):
+                print(f"qcar-mj: warning: {message}", file=sys.stderr)
+            else:
+                shown_by_python(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        warnings.simplefilter("always", QcarWarning)  # each is warned once by its owner
+        yield
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``qcar-mj`` with ``argv`` (default ``sys.argv[1:]``); the exit status (module
     docstring)."""
@@ -864,7 +883,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     # every command reports what it does on stderr at least every 5 s (`qcar_mj.progress`)
     quiet = getattr(args, "quiet", False)
     command = " ".join(a for a in (args.command, getattr(args, "model_command", None)) if a)
-    with _sigterm_as_interrupt(), progress.reporting(quiet=quiet) as reporter:
+    with (
+        _sigterm_as_interrupt(),
+        _our_warnings_as_lines(),
+        progress.reporting(quiet=quiet) as reporter,
+    ):
         try:
             _check_exaggerate(getattr(args, "exaggerate", None))  # before any work starts
             with reporter.task(f"qcar-mj {command}", announce=False):

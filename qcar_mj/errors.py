@@ -12,6 +12,7 @@ __all__ = [
     "CallbackConflictError",
     "InputError",
     "OutputError",
+    "QcarWarning",
     "SimulationError",
     "ViewerError",
 ]
@@ -28,6 +29,12 @@ class CallbackConflictError(RuntimeError):
 
 class ViewerError(RuntimeError):
     """The Rerun viewer is not installed or could not be started."""
+
+
+class QcarWarning(UserWarning):
+    """Something the user should know that does not stop the work (no Rerun viewer could
+    be reached, ...): the command line prints it as one line ``qcar-mj: warning: ...``,
+    without Python's source path; from Python it is an ordinary warning."""
 
 
 class OutputError(RuntimeError):

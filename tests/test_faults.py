@@ -288,6 +288,7 @@ def test_spawn_streams_the_run_to_the_viewer(tmp_path, monkeypatch):
     from qcar_mj.recording import viewer
 
     spawned = {}
+    monkeypatch.setenv("DISPLAY", ":0")  # a display, so that the viewer is started
     monkeypatch.setattr(viewer, "viewer_executable", lambda: "/bin/true")
     monkeypatch.setattr(viewer.rr, "spawn", lambda **kw: spawned.update(kw))
     live = tmp_path / "live.rrd"  # the viewer's connection, as a file the test can read

@@ -40,6 +40,7 @@ import re
 import resource
 import signal
 import subprocess
+import sys
 import tempfile
 import threading
 import tomllib
@@ -2095,6 +2096,67 @@ def test_a_delay_estimate_longer_than_the_plants_delay_is_accepted(plant_delay, 
     }
     Path("s.toml").write_text(toml_dumps(mutate(QUARTER, changes)), encoding="utf-8")
     out, _ = _accepted(["run", "s.toml", "--json"], capsys)
+    assert json.loads(out)["status"] == "completed"
+
+
+def _one_warning_line(err: str) -> str:
+    """The only line of stderr (with -q), which must be a warning of ours: no Python
+    warning with its source path, no traceback."""
+    lines = err.splitlines()
+    assert len(lines) == 1, f"LINES: {lines}"
+    assert lines[0].startswith("qcar-mj: warning: "), lines[0]
+    assert "Warning" not in lines[0] and ".py:" not in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a display is X11/Wayland")
+@pytest.mark.parametrize("rrd", [True, False], ids=["with --rrd", "no file"])
+def test_spawn_without_a_display_is_one_line_and_keeps_the_results(rrd, capsys, monkeypatch):
+    """Issue 20: no viewer can open a window, so none is started; one line of ours says
+    so and the run's results (stdout, --save, --rrd) are kept: exit 0."""
+    from qcar_mj.recording import viewer
+
+    for key in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
+        monkeypatch.delenv(key, raising=False)
+    monkeypatch.setattr(viewer, "viewer_executable", lambda: "/bin/true")  # installed
+
+    def spawn(**kwargs):
+        raise AssertionError("VIEWER STARTED without a display")
+
+    monkeypatch.setattr(viewer.rr, "spawn", spawn)
+    Path("s.toml").write_text(toml_dumps(QUARTER), encoding="utf-8")
+    files = ["--rrd", "r.rrd"] if rrd else []
+    out, err = _accepted(["run", "s.toml", "--spawn", *files, "--save", "r.npz", "--json", "-q"],
+                         capsys)  # fmt: skip
+    line = _one_warning_line(err)
+    assert "no Rerun viewer could be reached" in line and "DISPLAY" in line, line
+    assert "results are kept" in line, line
+    assert json.loads(out)["status"] == "completed"
+    assert Path("r.npz").stat().st_size > 0
+    assert Path("r.rrd").is_file() == rrd
+    assert sorted(p.name for p in Path.cwd().iterdir() if p.name not in IGNORED_OUTPUTS) == (
+        sorted(["s.toml", "r.npz", *(["r.rrd"] if rrd else [])])
+    )
+
+
+def test_a_viewer_that_stops_answering_is_one_line_and_the_run_goes_on(capsys, monkeypatch):
+    """Issue 20: a viewer that was started but does not take the data (Rerun's flush
+    times out) gives one line of ours, not Python's UserWarning with a source path."""
+    from qcar_mj.recording import sinks, viewer
+
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.setattr(viewer, "viewer_executable", lambda: "/bin/true")
+    monkeypatch.setattr(viewer.rr, "spawn", lambda **kwargs: None)
+    monkeypatch.setattr(sinks.rr, "GrpcSink", lambda *a, **k: sinks.rr.FileSink(os.devnull))
+
+    def flush(self, *args, **kwargs):
+        raise RuntimeError("Flush timed out - not all log messages were sent")
+
+    monkeypatch.setattr(sinks.rr.RecordingStream, "flush", flush)
+    Path("s.toml").write_text(toml_dumps(QUARTER), encoding="utf-8")
+    out, err = _accepted(["run", "s.toml", "--spawn", "--json", "-q"], capsys)
+    line = _one_warning_line(err)
+    assert "stopped receiving data" in line and "Flush timed out" in line, line
     assert json.loads(out)["status"] == "completed"
 
 

@@ -733,6 +733,7 @@ def test_spawn_streams_to_the_viewer_it_started(monkeypatch):
     # --spawn used to start a viewer and send nothing to it: the stream must be the one
     # handed to rr.spawn.
     seen = {}
+    monkeypatch.setenv("DISPLAY", ":0")  # a display, so that the viewer is started
     monkeypatch.setattr(viewer, "viewer_executable", lambda: "/bin/true")
     monkeypatch.setattr(viewer.rr, "spawn", lambda **kw: seen.update(kw))
     monkeypatch.setattr(sinks.rr, "GrpcSink", lambda *a, **k: sinks.rr.FileSink("live.rrd"))

@@ -7,15 +7,18 @@ under the target's name. Where named pipes exist Rerun writes into the pipe of a
 elsewhere Rerun writes the file itself. A live viewer (``spawn=True``) is started by
 `qcar_mj.recording.viewer.spawn_viewer` and fed over gRPC.
 
+A viewer that could open no window (no display: `qcar_mj.recording.viewer.no_display`)
+is not started: a `QcarWarning` says so and the run goes on with the file only, or
+with no sink at all (the data then goes to the null device, not into memory).
 Every flush has a timeout: `LIVE_FLUSH_TIMEOUT_S` with a live viewer, which, once it
-stops answering, is warned about once and no longer waited for; `FILE_FLUSH_TIMEOUT_S`
-for the file. A file that cannot be written (a full disk, a file system gone, a flush
-that timed out) sets `RecordingSinks.failure`: the recording then stops sending, the
-run goes on, the partial temporary file is removed at the close, and the owner reports
-the failure (`qcar_mj.recording.stream.Recording.close` raises `OutputError`). A process
-killed hard (SIGKILL, power loss) keeps the data flushed so far under the temporary name,
-without an RRD footer: the viewer opens it, and ``rerun rrd verify --check-footers
-false`` accepts it.
+stops answering, is warned about once (a `QcarWarning`) and no longer waited for;
+`FILE_FLUSH_TIMEOUT_S` for the file. A file that cannot be written (a full disk, a file
+system gone, a flush that timed out) sets `RecordingSinks.failure`: the recording then
+stops sending, the run goes on, the partial temporary file is removed at the close, and
+the owner reports the failure (`qcar_mj.recording.stream.Recording.close` raises
+`OutputError`). A process killed hard (SIGKILL, power loss) keeps the data flushed so
+far under the temporary name, without an RRD footer: the viewer opens it, and ``rerun
+rrd verify --check-footers false`` accepts it.
 """
 
 from __future__ import annotations
@@ -29,10 +32,10 @@ from typing import Any
 
 import rerun as rr
 
-from qcar_mj.errors import OutputError
+from qcar_mj.errors import OutputError, QcarWarning
 from qcar_mj.outputs import temporary_path
+from qcar_mj.recording import viewer
 from qcar_mj.recording.file_pump import FilePump, pipes_available
-from qcar_mj.recording.viewer import spawn_viewer
 
 __all__ = [
     "FILE_FLUSH_TIMEOUT_S",
@@ -92,8 +95,13 @@ class RecordingSinks:
         self._pump: FilePump | None = None
         sinks = []
         if spawn:
-            spawn_viewer(stream)
-            sinks.append(rr.GrpcSink())
+            reason = viewer.no_display() if viewer.viewer_executable() is not None else None
+            if reason is None:
+                viewer.spawn_viewer(stream)  # a viewer not installed: ViewerError
+                sinks.append(rr.GrpcSink())
+            else:
+                self.live = False
+                _no_live_view(f"no Rerun viewer could be reached ({reason})")
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
             # written under a temporary name, renamed at `close` (`qcar_mj.outputs`)
@@ -108,6 +116,8 @@ class RecordingSinks:
                 sinks.append(rr.FileSink(self._pump.pipe))
             else:
                 sinks.append(rr.FileSink(self._writing))
+        if not sinks:  # no viewer and no file: the data goes nowhere (not into memory)
+            sinks.append(rr.FileSink(os.devnull))
         stream.set_sinks(*sinks, default_blueprint=default_blueprint)
 
     def flush(self) -> None:
@@ -127,7 +137,7 @@ class RecordingSinks:
         except RuntimeError as exc:
             if self.live and "File-writer" not in str(exc):
                 self._live_lost = True
-                warnings.warn(f"the Rerun viewer is not receiving data: {exc}", stacklevel=3)
+                _no_live_view(f"the Rerun viewer stopped receiving data ({exc})")
             else:
                 self._writing_failed(str(exc))
 
@@ -170,3 +180,13 @@ class RecordingSinks:
                 if shutil.disk_usage(self.path.parent).free < FULL_DISK_BYTES:
                     reason = "no space left on the device"
         self.failure = f"recording {self.path} not written: {reason}"
+
+
+def _no_live_view(reason: str) -> None:
+    """Warn once (a `QcarWarning`: one line of the command line's) that the live view is
+    gone and the run goes on."""
+    warnings.warn(
+        f"{reason}: the run goes on without the live view and its results are kept",
+        QcarWarning,
+        stacklevel=3,
+    )

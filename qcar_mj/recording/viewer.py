@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -16,6 +17,7 @@ __all__ = [
     "MAX_RRD_BYTES",
     "RRD_MAGIC",
     "check_recording_file",
+    "no_display",
     "spawn_viewer",
     "view",
     "viewer_executable",
@@ -102,6 +104,21 @@ def spawn_viewer(recording: rr.RecordingStream) -> None:
         rr.spawn(connect=False, executable_path=executable, recording=recording)
     except Exception as exc:
         raise ViewerError(f"could not start the Rerun viewer {executable}: {exc}") from exc
+
+
+def no_display() -> str | None:
+    """Why a viewer started here could open no window, or None where it may.
+
+    On Linux and the BSDs a window needs X11 (``DISPLAY``) or Wayland
+    (``WAYLAND_DISPLAY``, ``WAYLAND_SOCKET``); without any of them the viewer exits at
+    once ("neither WAYLAND_DISPLAY nor WAYLAND_SOCKET nor DISPLAY is set") and every
+    flush to it times out. Elsewhere (macOS, Windows) there is always a desktop.
+    """
+    if not (sys.platform.startswith("linux") or "bsd" in sys.platform):
+        return None
+    if any(os.environ.get(key) for key in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")):
+        return None
+    return "no display: DISPLAY, WAYLAND_DISPLAY and WAYLAND_SOCKET are unset"
 
 
 def viewer_executable() -> str | None:
