@@ -6,7 +6,8 @@ made the controllers' linear models singular (a ``LinAlgError`` deep in a design
 vehicle description, a model file's values, a scenario's ``[vehicle]`` overrides and
 ``[controller] nominal``) and of a scenario (``[road]``, ``[delay]``,
 ``[vehicle.disturbance]``, ``[sim]``, ``[initial]``) has a range here, key → (low, high,
-unit, why); `check_range` refuses a value outside it with one line naming the key, the
+unit, why), and so has each length of a vehicle description's ``[drawing]``;
+`check_range` refuses a value outside it with one line naming the key, the
 value and the range. The checks run when the value is parsed (the dataclasses' own
 checks: `qcar_mj.vehicle.params`, `qcar_mj.sim.settings`, `qcar_mj.inputs.roads`,
 `qcar_mj.inputs.delay`, `qcar_mj.vehicle.disturbance`), so before any design or run.
@@ -97,6 +98,10 @@ RANGES: dict[str, PhysicalRange] = {
     "x_m": PhysicalRange(-100.0, 100.0, "m", _POSITION),
     "y_m": PhysicalRange(-100.0, 100.0, "m", _POSITION),
     "k_arb": PhysicalRange(0.0, 1e8, "N m/rad", _ARB),
+    # a vehicle description's [drawing] (every length of it; not in the dynamics)
+    "drawing.length_m": PhysicalRange(
+        1e-3, 100.0, "m", "1 mm to 100 m: a model car's wheel to a road train's length"
+    ),
     # [vehicle.disturbance] (qcar_mj.vehicle.disturbance)
     "disturbance.amplitude_N": PhysicalRange(0.0, 1e7, "N", _FORCE),
     "disturbance.frequency_hz": PhysicalRange(0.0, 1e3, "Hz", _FREQUENCY),

@@ -57,7 +57,9 @@ road (`qcar_mj.analysis.free_decay`). Tables and keys::
     zu_m = 0.0                       # zu_m, zu_dot_m_per_s (every wheel) or zu_fl_m,
     zu_dot_fl_m_per_s = 0.0          # zu_dot_fl_m_per_s, or [initial.fl] zu_m = ...
 
-Every unknown table or key, and every bad value, is an `InputError` naming it.
+Every unknown table or key, and every bad value, is an `InputError` naming it; so is a
+number outside its physical range (`qcar_mj.physical_ranges`, our choice), and a delay or
+a delay estimate whose largest value is not shorter than the run (``[sim] duration_s``).
 """
 
 from __future__ import annotations

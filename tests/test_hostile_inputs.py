@@ -942,6 +942,7 @@ def test_every_range_key_has_a_case_and_the_bounds_themselves_are_allowed():
     scenario_keys = {k for k in RANGES if "." in k}
     vehicle_keys = {k for k in RANGES if "." not in k} - {"x_m", "y_m"}  # description cases
     tested = {key for _, _, key, _, _, _ in RANGED} | {"delay.delays_s", "delay.times_s"}
+    tested |= {"drawing.length_m"}  # the description cases (test_vehicle_description)
     assert scenario_keys | vehicle_keys <= tested, sorted((scenario_keys | vehicle_keys) - tested)
     for key, allowed in RANGES.items():
         assert allowed.low < allowed.high, key
@@ -1845,6 +1846,7 @@ def _description_cases() -> list[Case]:
         ("corners.fl.b_c", 1e7, ("b_c", "1e+06")),
         ("corners.fl.x_m", 1e3, ("x_m", "100")),
         ("sim.timestep_s", 10.0, ("timestep_s", "1 s")),
+        ("drawing.wheel_radius_m", 1e3, ("wheel_radius_m", "100 m")),
     ):
         add(f"{path}={value:g} (beyond its range)", q, {path: value}, *names)
     for path, value, names in (

@@ -1,5 +1,6 @@
 """What the README states that the code decides: the controllers' table is the
-registry's, and the Python API example runs as written."""
+registry's, the allowed ranges are `qcar_mj.physical_ranges`', and the Python API example
+runs as written."""
 
 import re
 import subprocess
@@ -39,3 +40,19 @@ def test_the_python_api_example_runs_as_written(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     assert "smc      kept stability" in done.stdout and "hinf     growing" in done.stdout
     assert "ITAE" in done.stdout and "u_applied" in done.stdout
+
+
+def test_the_ranges_tables_are_the_physical_ranges():
+    from qcar_mj.physical_ranges import RANGES
+
+    text = README.read_text(encoding="utf-8")
+    start = "<!-- ranges table: from qcar_mj/physical_ranges.py (tests/test_readme.py) -->"
+    table = text.split(start)[1].split("<!-- end of the ranges table -->")[0]
+    rows = table.strip().splitlines()[2:]
+    expected = [f"| `{k}` | {r.low:g} | {r.high:g} | {r.unit} | {r.why} |"
+                for k, r in RANGES.items()]  # fmt: skip
+    assert rows == expected, "\n".join(expected)
+    parameters = _section("Parameters")
+    for key in ("m_s", "m_u", "k_s1", "k_n1", "b_e", "b_c", "k_f", "b_f"):
+        row = next(line for line in parameters.splitlines() if line.startswith(f"| `{key}` |"))
+        assert row.endswith(f" {RANGES[key].text()} |"), row

@@ -98,6 +98,7 @@ class Drawing:
             value = getattr(self, field.name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
                 raise InputError(f"[drawing] {field.name} must be a number > 0, got {value!r}")
+            check_range(f"[drawing] {field.name}", float(value), "drawing.length_m")
             object.__setattr__(self, field.name, float(value))
 
 

@@ -36,6 +36,8 @@ key        unit    meaning
 and of the chassis: ``i_pitch``, ``i_roll``, ``i_yaw`` (kg m^2, principal inertias about
 y, x, z through the centre of mass) and, per axle with an anti-roll bar, ``k_arb``
 (N m/rad, the bar's torsional stiffness against the twist (d_left - d_right) / track).
+Every value must lie in its physical range (`qcar_mj.physical_ranges`, our choice: a
+1:10 model car to a 100 t truck), wherever it comes from.
 
 The tyre model (``tyre``, one for every corner; `TYRE_MODELS`): ``"linear"`` (the
 paper's, the default) or ``"unilateral"`` (the wheel can leave the road; see
