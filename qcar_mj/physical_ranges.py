@@ -22,7 +22,8 @@ why: the divergence bounds ``[sim] max_displacement_m``, ``max_velocity_m_per_s`
 ``max_force_N`` (detector thresholds, not properties of a car: any positive value is a
 valid choice), ``[sim] max_samples``/``max_steps`` (limits of the run's size with their
 own check), the integer ISO 8608 keys (``seed``, ``n_components``: own checks) and the
-controllers' options (`qcar_mj.controllers`: design weights with their own checks).
+controllers' design weights without a physical meaning (the SMC's gains ``k1`` … ``k4``,
+``boundary_layer``, ``z4_zu_sign``, an explicit ``gain``, ``pade_order``).
 """
 
 from __future__ import annotations
@@ -140,6 +141,27 @@ RANGES: dict[str, PhysicalRange] = {
     "delay.phase_rad": PhysicalRange(-1e3, 1e3, "rad", _PHASE),
     "delay.times_s": PhysicalRange(-1e6, 1e6, "s", _TIME),
     "delay.delays_s": PhysicalRange(0.0, 10.0, "s", _DELAY),
+    # [controller.options.<name>] with a physical meaning: the design limits of hinf,
+    # hinf-delay and lqr (qcar_mj.controllers.linear_model.LIMIT_OPTIONS), skyhook's
+    # gains (as a damper's) and damping ratio, the H-infinity designs' suboptimality
+    "options.acceleration_limit_m_per_s2": PhysicalRange(
+        1e-2, 1e3, "m/s^2", "1 milli-g to 100 g (ISO 2631 comfort is about 1 m/s^2)"
+    ),
+    "options.travel_limit_m": PhysicalRange(
+        1e-3, 10.0, "m", "1 mm to 10 m of suspension stroke (a car's is about 0.1 m)"
+    ),
+    "options.tyre_deflection_limit_m": PhysicalRange(
+        1e-4, 1.0, "m", "0.1 mm to 1 m of tyre deflection (a car's is about 1 cm)"
+    ),
+    "options.force_ref_N": PhysicalRange(1.0, 1e7, "N", "1 N to the weight of 1000 t"),
+    "options.c_sky_N_s_per_m": PhysicalRange(0.0, 1e6, "N s/m", _DAMPER),
+    "options.c_ground_N_s_per_m": PhysicalRange(0.0, 1e6, "N s/m", _DAMPER),
+    "options.damping_ratio": PhysicalRange(
+        0.0, 10.0, "1", "0 to 10, far past critical damping (1)"
+    ),
+    "options.suboptimality": PhysicalRange(
+        1.0, 100.0, "1", "gamma up to 100 gamma_opt: beyond it the design is no H-infinity one"
+    ),
     # [initial] (qcar_mj.sim.settings.InitialState): by the unit of the key
     "initial.m": PhysicalRange(-1.0, 1.0, "m", _DISPLACEMENT),
     "initial.rad": PhysicalRange(-1.0, 1.0, "rad", _ANGLE),

@@ -865,6 +865,12 @@ _ranged("sinusoidal", "delay.frequency_hz", "delay.frequency_hz", shows_range=Fa
 _ranged("sinusoidal", "delay.phase_rad", "delay.phase_rad")
 _ranged("smc", "controller.options.smc.delay_estimate_s", "delay.delay_s", "delay_estimate_s",
         **{"delay": DELETE})  # fmt: skip
+for _k in _LIMITS:  # the design limits, shared by hinf, hinf-delay and lqr
+    _ranged("hinf", f"controller.options.hinf.{_k}", f"options.{_k}")
+    _ranged("lqr", f"controller.options.lqr.{_k}", f"options.{_k}")
+_ranged("hinf", "controller.options.hinf.suboptimality", "options.suboptimality")
+for _k in ("c_sky_N_s_per_m", "damping_ratio", "c_ground_N_s_per_m"):
+    _ranged("skyhook", f"controller.options.skyhook.{_k}", f"options.{_k}")
 for _k, _unit in (("heave_m", "m"), ("heave_dot_m_per_s", "m_per_s"), ("zu_fl_m", "m")):
     _ranged("quarter", f"initial.{_k}", f"initial.{_unit}")
 _ranged("half", "initial.pitch_rad", "initial.rad")

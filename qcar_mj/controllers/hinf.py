@@ -87,6 +87,7 @@ from qcar_mj.controllers.linear_model import (
     output_scales,
 )
 from qcar_mj.errors import InputError
+from qcar_mj.physical_ranges import check_range
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
 __all__ = [
@@ -459,8 +460,16 @@ def build(nominal: VehicleParams, delay_estimate: object,
         return HInfinityController.from_gain(_gain_option(nominal, options["gain"]), nominal)
     return HInfinityController(
         nominal, limits_from_options("hinf", options),
-        option_number("hinf", "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY)),
+        _suboptimality("hinf", options),
     )  # fmt: skip
+
+
+def _suboptimality(name: str, options: Mapping[str, Any]) -> float:
+    """The option ``suboptimality`` (γ / γ_opt) within its range (`qcar_mj.physical_ranges`,
+    our choice; the design itself needs it > 1)."""
+    ratio = option_number(name, "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY))
+    return check_range(f"controller '{name}': option 'suboptimality'", ratio,
+                       "options.suboptimality")  # fmt: skip
 
 
 ENTRY = ControllerEntry(

@@ -97,6 +97,7 @@ from qcar_mj.controllers.linear_model import (
     state_from_measurement,
 )
 from qcar_mj.errors import InputError
+from qcar_mj.physical_ranges import check_range
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
 __all__ = [
@@ -450,6 +451,7 @@ def build(nominal: VehicleParams, delay_estimate: object,
     ratio = option_number(name, "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY))
     if not ratio > 1.0:
         raise InputError(f"controller '{name}': option 'suboptimality' must be > 1, got {ratio}")
+    check_range(f"controller '{name}': option 'suboptimality'", ratio, "options.suboptimality")
     return DelayAwareHInfinityController(nominal, h_max, limits_from_options(name, options),
                                          ratio, order)  # fmt: skip
 

@@ -79,6 +79,7 @@ from qcar_mj.controllers.base import CommandHistory, Measurement
 from qcar_mj.controllers.entry import Option, option_number
 from qcar_mj.controllers.laws import LAW_FEEDBACK, LAW_FLOAT_WIDTH, LawParams, vehicle_law
 from qcar_mj.errors import InputError
+from qcar_mj.physical_ranges import check_range
 from qcar_mj.vehicle.params import DOF_UNITS, QuarterCarParams, VehicleParams, as_vehicle
 
 __all__ = [
@@ -563,7 +564,8 @@ def limits_from_options(name: str, options: Mapping[str, Any]) -> DesignLimits |
             value = option_number(name, key, options[key])
             if value <= 0.0:
                 raise InputError(f"controller '{name}': option '{key}' must be > 0, got {value}")
-            given[field] = value
+            given[field] = check_range(f"controller '{name}': option '{key}'", value,
+                                       f"options.{key}")  # fmt: skip
     if not given:
         return None
     try:

@@ -32,6 +32,7 @@ from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.entry import ControllerEntry, Option, option_number
 from qcar_mj.controllers.laws import LAW_SKYHOOK, LawParams, vehicle_law
 from qcar_mj.errors import InputError
+from qcar_mj.physical_ranges import check_range
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams, as_vehicle
 
 __all__ = [
@@ -143,19 +144,26 @@ def build(nominal: VehicleParams, delay_estimate: object,
           options: Mapping[str, Any]) -> SkyhookController:  # fmt: skip
     """The ``skyhook`` of a scenario: c_sky given or derived at the damping ratio."""
     name = "skyhook"
-    ground = option_number(name, "c_ground_N_s_per_m", options.get("c_ground_N_s_per_m", 0.0))
+    ground = _ranged(name, "c_ground_N_s_per_m", options.get("c_ground_N_s_per_m", 0.0))
     if "c_sky_N_s_per_m" in options:
         if "damping_ratio" in options:
             raise InputError(
                 "controller 'skyhook': give 'c_sky_N_s_per_m' or 'damping_ratio', not both"
             )
-        return SkyhookController(option_number(name, "c_sky_N_s_per_m",
-                                               options["c_sky_N_s_per_m"]), ground)
+        return SkyhookController(_ranged(name, "c_sky_N_s_per_m", options["c_sky_N_s_per_m"]),
+                                 ground)  # fmt: skip
     ratio = option_number(name, "damping_ratio", options.get("damping_ratio",
                                                              SKYHOOK_DAMPING_RATIO))
     if ratio < 0.0:
         raise InputError(f"controller 'skyhook': option 'damping_ratio' must be >= 0, got {ratio}")
+    ratio = _ranged(name, "damping_ratio", ratio)
     return SkyhookController.from_params(nominal, ratio, ground)
+
+
+def _ranged(name: str, key: str, value: Any) -> float:
+    """An option ``key`` within its physical range (`qcar_mj.physical_ranges`, our choice)."""
+    number = option_number(name, key, value)
+    return check_range(f"controller '{name}': option '{key}'", number, f"options.{key}")
 
 
 ENTRY = ControllerEntry(
