@@ -293,7 +293,7 @@ def _numeric_overflow(path: Path) -> str | None:
         if size is not None and size.strip().isdigit() and len(data) > int(size):
             return (
                 f"{path}: numeric '{numeric.get('name', '?')}' has {len(data)} values in data "
-                f"but size=\"{size.strip()}\" (allowed: at most size values; every numeric "
+                f'but size="{size.strip()}" (allowed: at most size values; every numeric '
                 'qcar_mj reads holds one, size="1" and one number)'
             )
     return None
