@@ -87,6 +87,7 @@ from qcar_mj.controllers.linear_model import (
     output_scales,
 )
 from qcar_mj.errors import InputError
+from qcar_mj.physical_ranges import RANGES, check_range
 from qcar_mj.vehicle.params import QuarterCarParams, VehicleParams
 
 __all__ = [
@@ -115,9 +116,10 @@ __all__ = [
 #: Design γ over the optimum: a 5 % suboptimal central controller, the usual choice to
 #: keep the gain finite and well conditioned (the central gain diverges at γ_opt).
 GAMMA_SUBOPTIMALITY = 1.05
-#: Largest design γ over the optimum (our choice): at 1000 γ_opt the design is already
-#: the γ = ∞ (H2) one to within rounding, and 1e300 overflowed γ² in the Riccati step.
-MAX_SUBOPTIMALITY = 1e3
+#: Largest design γ over the optimum (our choice, `qcar_mj.physical_ranges`): far beyond
+#: it the design is the γ = ∞ (H2) one to within rounding, and 1e300 overflowed γ² in the
+#: Riccati step.
+MAX_SUBOPTIMALITY = RANGES["options.suboptimality"].high
 #: Most doublings of an upper bound before a bisection gives up (2^200 ≈ 1.6e60 times
 #: the start): a bound that doubling does not reach is a numerical failure (the
 #: Hamiltonian test at the imaginary axis), and without this limit it reached inf and
@@ -259,14 +261,13 @@ def _doubled_until(holds: Callable[[float], bool], start: float, what: str) -> f
 
 def suboptimality_option(name: str, options: Mapping[str, Any]) -> float:
     """The ``suboptimality`` option of controller ``name`` (default
-    `GAMMA_SUBOPTIMALITY`), checked to lie in (1, `MAX_SUBOPTIMALITY`]."""
+    `GAMMA_SUBOPTIMALITY`), checked to lie in (1, `MAX_SUBOPTIMALITY`] (the lower bound
+    open: the design needs γ > γ_opt)."""
     ratio = option_number(name, "suboptimality", options.get("suboptimality", GAMMA_SUBOPTIMALITY))
-    if not 1.0 < ratio <= MAX_SUBOPTIMALITY:
-        raise InputError(
-            f"controller '{name}': option 'suboptimality' must be > 1 and <= "
-            f"{MAX_SUBOPTIMALITY:g}, got {ratio!r}"
-        )
-    return ratio
+    if not ratio > 1.0:
+        raise InputError(f"controller '{name}': option 'suboptimality' must be > 1, got {ratio!r}")
+    return check_range(f"controller '{name}': option 'suboptimality'", ratio,
+                       "options.suboptimality")  # fmt: skip
 
 
 def solve_hinf_riccati(
