@@ -246,11 +246,15 @@ def simulate(
                          f"signals, its law writes {N_SMC_INTERNALS}")  # fmt: skip
     step = _python_step(controller, record, history, period, n_corners, internal_names,
                         errors) if law is None else None  # fmt: skip
+
+    def floats(name: str, empty: tuple[int, int]) -> np.ndarray:
+        return np.zeros(empty) if law is None else np.ascontiguousarray(getattr(law, name), float)
+
     driver_law = loop.DriverLaw(
         kind=LAW_PYTHON if law is None else law.kind,
-        corner=np.ascontiguousarray(law.corner) if law is not None else np.zeros((n_corners, 1)),
-        gain=np.ascontiguousarray(law.gain) if law is not None else np.zeros((n_corners, 0)),
-        j_pinv=np.ascontiguousarray(law.j_pinv) if law is not None else np.zeros((0, n_corners)),
+        corner=floats("corner", (n_corners, 1)),
+        gain=floats("gain", (n_corners, 0)),
+        j_pinv=floats("j_pinv", (0, n_corners)),
         estimate_rows=np.arange(n_corners, 2 * n_corners, dtype=np.int64),
         python_address=0 if step is None else step.address,
     )  # fmt: skip
@@ -260,8 +264,11 @@ def simulate(
     _check_events_per_period(static_events, period)
     dist_kind, dist_params = disturbance.row()
     limit = settings.force_limit_N
-    bounds = loop.Bounds(settings.max_displacement_m, settings.max_velocity_m_per_s,
-                         settings.max_force_N, math.nan if limit is None else limit)  # fmt: skip
+    # floats whatever the file wrote (an integer ``force_limit_N = 1`` typed the driver's
+    # arguments anew: 24 s of compiling, measured)
+    bounds = loop.Bounds(float(settings.max_displacement_m), float(settings.max_velocity_m_per_s),
+                         float(settings.max_force_N),
+                         math.nan if limit is None else float(limit))  # fmt: skip
     driver_roads = loop.DriverRoads(road_table.table, np.array(road_index, dtype=np.int64),
                                     np.zeros((max(1, len(distinct)), 2)))  # fmt: skip
 
