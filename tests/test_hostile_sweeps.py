@@ -11,7 +11,9 @@ addition that what was there is left byte for byte.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
+import io
 import json
 import os
 from pathlib import Path
@@ -22,6 +24,7 @@ import pyarrow.parquet as pq
 import pytest
 from test_hostile_inputs import _guard, expect_rejected, invoke, mutate, toml_dumps  # noqa: F401
 
+from qcar_mj.cli import main
 from qcar_mj.studies.sweeps import executor as executor_module
 from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
 from qcar_mj.studies.sweeps.lock import LOCK
@@ -535,6 +538,28 @@ VALID = [
         3,
     ),
 ]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _batch_compiled(tmp_path_factory):
+    """Run a few of the valid sweeps once before the cases, outside their timeouts: on a
+    cold numba cache the first batch compiles the batch engine, which the per-case
+    timeout (there to catch hangs) must not count."""
+    root = tmp_path_factory.mktemp("batch-compile")
+    previous = Path.cwd()
+    os.chdir(root)
+    try:
+        for label, changes, _ in VALID:
+            if label not in ("tyre laws", "full-bump defaults", "half car grid"):
+                continue
+            path = _write(mutate(SWEEP, changes))
+            out, err = io.StringIO(), io.StringIO()
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                code = main(["sweep", path, "--out", label.replace(" ", "-"),
+                             "--executor", "serial", "--json", "--quiet"])  # fmt: skip
+            assert code == 0, f"{label}: exit {code}; {err.getvalue()[-500:]}"
+    finally:
+        os.chdir(previous)
 
 
 @pytest.mark.parametrize(("label", "changes", "runs"), VALID, ids=[c[0] for c in VALID])
