@@ -16,6 +16,7 @@ from qcar_mj.controllers.delay_margin import (
     loop_transfer,
     loop_transfer_matrix,
     pade_delay,
+    resolvents,
 )
 from qcar_mj.controllers.hinf import (
     HInfinityController,
@@ -240,6 +241,30 @@ def test_mimo_delay_margin_of_coupled_first_order_loops():
     assert np.any(delayed_closed_loop_poles(A, B, K, 1.03 * tau, order=8).real > 0.0)
     eigenvalues = np.linalg.eigvals(loop_transfer_matrix(A, B, K, margin.critical_rad_s)[0])
     assert np.abs(eigenvalues).max() == pytest.approx(1.0, rel=1e-9)
+
+
+@pytest.mark.parametrize(("n", "m"), [(4, 1), (8, 2), (14, 4)])
+def test_resolvents_are_a_loop_of_solves_bit_for_bit(n, m):
+    """The stacked solve of `resolvents` (what every delay margin's 20 001-point grid
+    uses) gives exactly the numbers of one `numpy.linalg.solve` per ω, and so do the loop
+    transfers built on it; the comparison sees a one-ulp change."""
+    rng = np.random.default_rng(n)
+    A, B, K = rng.normal(size=(n, n)), rng.normal(size=(n, m)), rng.normal(size=(m, n))
+    omega = np.exp(np.linspace(math.log(1e-3), math.log(1e6), 2001))
+    eye = np.eye(n)
+    looped = np.stack([np.linalg.solve(1j * w * eye - A, B) for w in omega])
+    stacked = resolvents(A, B, omega)
+    assert stacked.shape == (omega.size, n, m)
+    assert np.array_equal(stacked, looped)
+    nudged = looped.copy()
+    nudged[1000, 0, 0] = (
+        np.nextafter(nudged[1000, 0, 0].real, np.inf) + 1j * nudged[1000, 0, 0].imag
+    )
+    assert not np.array_equal(stacked, nudged)
+    transfers = np.stack([-K @ x for x in looped])
+    assert np.array_equal(loop_transfer_matrix(A, B, K, omega), transfers)
+    if m == 1:
+        assert np.array_equal(loop_transfer(A, B, K, omega), transfers[:, 0, 0])
 
 
 @pytest.mark.parametrize("order", [1, 3, 6])

@@ -56,6 +56,7 @@ __all__ = [
     "loop_transfer",
     "loop_transfer_matrix",
     "pade_delay",
+    "resolvents",
 ]
 
 #: Frequency grid for the crossover search (rad/s): wide enough for any suspension
@@ -114,17 +115,30 @@ def _as_loop(A, B, K) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return A, B, K
 
 
+def resolvents(A: np.ndarray, B: np.ndarray, omega_rad_s: np.ndarray) -> np.ndarray:
+    """(jωI - A)^-1 B at each ω (rad/s) of ``omega_rad_s`` (1-D), shape (len(ω), n, m);
+    A (n, n), B (n, m), real.
+
+    One stacked `numpy.linalg.solve`: LAPACK's zgesv on each ω's matrix, as a loop of
+    solves would call it (the same numbers bit for bit, tested), without a Python call
+    per ω (20 001 of them per delay margin: 0.33 s of the 0.36 s of an H∞ design).
+    """
+    eye = np.eye(A.shape[0])
+    matrices = (1j * omega_rad_s)[:, None, None] * eye - A
+    return np.linalg.solve(matrices, np.broadcast_to(B, (omega_rad_s.size, *B.shape)))
+
+
 def loop_transfer(A: np.ndarray, B: np.ndarray, K: np.ndarray, omega_rad_s) -> np.ndarray:
     """L(jω) = -K (jωI - A)^-1 B at each ω (rad/s) of a one-input loop; A (n, n),
     B (n, 1), K (n,) or (1, n). Shape (len(ω),)."""
     A = np.asarray(A, dtype=float)
-    b = np.asarray(B, dtype=float).reshape(-1)
-    k = np.asarray(K, dtype=float).reshape(-1)
+    b = np.asarray(B, dtype=float).reshape(-1, 1)
+    k = -np.asarray(K, dtype=float).reshape(-1)
     omega = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
-    eye = np.eye(A.shape[0])
+    resolved = resolvents(A, b, omega)[..., 0]
     out = np.empty(omega.shape, dtype=complex)
-    for i, w in enumerate(omega):
-        out[i] = -k @ np.linalg.solve(1j * w * eye - A, b)
+    for i in range(omega.size):
+        out[i] = k @ resolved[i]
     return out
 
 
@@ -133,10 +147,11 @@ def loop_transfer_matrix(A: np.ndarray, B: np.ndarray, K: np.ndarray, omega_rad_
     Shape (len(ω), m, m)."""
     A, B, K = _as_loop(A, B, K)
     omega = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
-    eye = np.eye(A.shape[0])
+    resolved = resolvents(A, B, omega)
+    K = -K
     out = np.empty((omega.size, B.shape[1], B.shape[1]), dtype=complex)
-    for i, w in enumerate(omega):
-        out[i] = -K @ np.linalg.solve(1j * w * eye - A, B)
+    for i in range(omega.size):
+        out[i] = K @ resolved[i]
     return out
 
 
@@ -181,10 +196,12 @@ class DynamicStateFeedback:
         omega = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
         k = self.A_c.shape[0]
         out = np.empty((omega.size, *self.D_c.shape), dtype=complex)
-        eye = np.eye(k)
-        for i, w in enumerate(omega):
-            dynamic = self.C_c @ np.linalg.solve(1j * w * eye - self.A_c, self.B_c) if k else 0.0
-            out[i] = dynamic + self.D_c
+        if not k:
+            out[:] = 0.0 + self.D_c
+            return out
+        resolved = resolvents(self.A_c, self.B_c, omega)
+        for i in range(omega.size):
+            out[i] = self.C_c @ resolved[i] + self.D_c
         return out
 
 
@@ -210,15 +227,13 @@ def dynamic_delay_margin(
     """
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     B = B.reshape(-1, 1) if B.ndim == 1 else B
-    eye = np.eye(A.shape[0])
     stable = is_hurwitz(closed_loop_matrix(A, B, controller))
 
     def eigenvalues(omega_rad_s) -> np.ndarray:
         omega = np.atleast_1d(np.asarray(omega_rad_s, dtype=float))
         gains = controller.transfer(omega)
-        loops = np.stack(
-            [-g @ np.linalg.solve(1j * w * eye - A, B) for g, w in zip(gains, omega, strict=True)]
-        )
+        resolved = resolvents(A, B, omega)
+        loops = np.stack([-g @ r for g, r in zip(gains, resolved, strict=True)])
         return np.linalg.eigvals(loops)
 
     return _margin_of_loop(eigenvalues, stable)
