@@ -950,3 +950,27 @@ def test_quarter_car_bit_identical_on_a_mujoco_run():
         new = metrics.compute_metrics(trajectory, plant, window)
         assert _bits(new.as_dict()) == _bits(_old_quarter_car_metrics(trajectory, plant, window))
     assert outcome.metrics.rms_control == outcome.metrics.as_dict()["rms_control"]
+
+
+def test_weighted_signal_is_filtered_once_per_record_and_window_independent(monkeypatch):
+    """A record's weighted signal is kept by its exact bytes: asked again (another metrics
+    window of the same run) it is not filtered again and equals the first bit for bit; a
+    record differing in one sample is filtered anew; the caller's copy is its own."""
+    t = np.linspace(0.0, 2.0, 2001)
+    acc = np.sin(2.0 * math.pi * 4.0 * t)
+    monkeypatch.setattr(iso2631, "_RECENT", {})
+    calls = []
+    filtered = iso2631._filtered
+    monkeypatch.setattr(iso2631, "_filtered", lambda *a: calls.append(1) or filtered(*a))
+    first = iso2631.weighted_signal(iso2631.W_K, t, acc)
+    first[0] = 99.0  # the caller's copy
+    again = iso2631.weighted_signal(iso2631.W_K, t, acc.copy())
+    assert len(calls) == 1
+    assert np.array_equal(again, filtered(iso2631.W_K, t, acc))
+    other = acc.copy()
+    other[1000] = np.nextafter(other[1000], np.inf)
+    iso2631.weighted_signal(iso2631.W_K, t, other)
+    assert len(calls) == 2
+    expected = iso2631.rms(t, filtered(iso2631.W_K, t, acc), t_end_s=1.0)
+    assert iso2631.wk_weighted_rms(t, acc, t_end_s=1.0) == expected
+    assert len(calls) == 2

@@ -274,6 +274,23 @@ def weighted_signal(weighting: FrequencyWeighting, t: np.ndarray, x: np.ndarray)
     window_samples(t, a, None, None)  # validates shapes and ordering
     if t.size < 2:
         return np.zeros_like(a)
+    key = (weighting, t.tobytes(), a.tobytes())
+    if key not in _RECENT:
+        if len(_RECENT) >= RECENT_SIGNALS:
+            del _RECENT[next(iter(_RECENT))]  # the oldest
+        _RECENT[key] = _filtered(weighting, t, a)
+    return _RECENT[key].copy()
+
+
+#: How many weighted signals are kept, by their inputs' exact bytes: the metrics of one
+#: record over two windows (`qcar_mj.studies.reproduce`'s 10 s and 5 s) filter it once
+#: (lsim is a Python loop, ~0.4 s for 10 s at 1 kHz; our choice of size).
+RECENT_SIGNALS = 8
+_RECENT: dict[tuple, np.ndarray] = {}
+
+
+def _filtered(weighting: FrequencyWeighting, t: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """`weighted_signal`'s filter run (``t``, ``a`` checked, two samples or more)."""
     system = weighting_system(weighting)
     if _is_uniform(t):
         _, a_w, _ = signal.lsim(system, a, t - t[0], interp=True)
