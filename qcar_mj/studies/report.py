@@ -31,7 +31,6 @@ from qcar_mj.studies.reproduce import (
     UNCHANGED_RELATIVE_TOLERANCE,
     Reproduction,
     delay_effect,
-    hinf_variant_table,
     window_bounds,
 )
 from qcar_mj.studies.tyre import unilateral_tyre_report
@@ -324,7 +323,7 @@ def _range_lines(reproduction: Reproduction) -> list[str]:
     the sliding-mode controller (%) and each controller's spread under uncertainty."""
     runs = reproduction.ranges
     scenarios = [s for s in reproduction.scenarios if not s.endswith(UNCERTAIN_SUFFIX)]
-    table = hinf_variant_table(runs, scenarios)
+    table = reproduction.hinf_variant_rows()
     lines = [
         "## Verdict ranges",
         "",

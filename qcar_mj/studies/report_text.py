@@ -27,7 +27,6 @@ from qcar_mj.studies.reproduce import (
     Claim,
     Reproduction,
     delay_effect,
-    hinf_variant_table,
     short_tables,
     window_bounds,
 )
@@ -332,7 +331,7 @@ def ranges_json(reproduction: Reproduction) -> dict:
     effect = delay_effect(runs)
     return {
         "settings": dataclasses.asdict(runs.settings),
-        "hinf_variants": hinf_variant_table(runs, scenarios),
+        "hinf_variants": reproduction.hinf_variant_rows(),
         "delay_effect": {"noise_floor": effect["noise_floor"],
                          "constant_delay": {f"{h:g}": v for h, v in
                                             effect["constant_delay"].items()}},

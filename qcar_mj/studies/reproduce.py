@@ -160,6 +160,17 @@ class Reproduction:
     #: the last scenario (paper-3) with each controller under the linear and the
     #: unilateral tyre (`qcar_mj.studies.tyre`); empty when not run
     tyre_comparisons: tuple[TyreComparison, ...] = ()
+    #: `hinf_variant_table` of ``ranges``, made once (its margin table costs ~16 s of CPU)
+    #: and read by the claims, the JSON and the report; empty when the ranges were not run
+    hinf_table: tuple[dict, ...] = ()
+
+    def hinf_variant_rows(self) -> list[dict]:
+        """`hinf_table`, or made from ``ranges`` when this reproduction was built without
+        it (empty without ranges)."""
+        if self.hinf_table or self.ranges is None:
+            return list(self.hinf_table)
+        scenarios = [s for s in self.scenarios if not s.endswith(UNCERTAIN_SUFFIX)]
+        return hinf_variant_table(self.ranges, scenarios)
 
     @property
     def scenarios(self) -> tuple[str, ...]:
@@ -497,12 +508,13 @@ def reproduce(
         flipped.update({(s, "smc"): o for s, o in smc_variants["z4_zu_sign -1"].items()})
         z4_claims = check_claims(flipped, scenarios, variant_audits["z4_zu_sign -1"], hinf_names)
 
-    range_runs, set_b_claims = None, ()
+    range_runs, set_b_claims, hinf_table = None, (), ()
     if ranges_dir is not None:
         settings = range_settings or RangeSettings(duration_s=window_s)
         range_runs = rng.run_ranges(ranges_dir, scenarios, CONTROLLERS, settings)
+        hinf_table = tuple(hinf_variant_table(range_runs, scenarios))
         claims = attach_ranges(claims, range_runs, scenarios, outcomes, smc_variants,
-                               variant_audits, short_claims)  # fmt: skip
+                               variant_audits, short_claims, hinf_table)  # fmt: skip
         if range_runs.set_b:
             rows = {(s, r["controller"]): RunResult.from_row(r, SWEEP_METRICS)
                     for s, rs in range_runs.set_b.items() for r in rs}  # fmt: skip
@@ -524,6 +536,7 @@ def reproduce(
         short_metrics=short_metrics, short_claims=short_claims, variants=smc_variants,
         variant_audits=variant_audits, z4_claims=z4_claims, ranges=range_runs,
         set_b_claims=set_b_claims, hinf_variants=hinf_names, notes=notes,
+        hinf_table=hinf_table,
     )  # fmt: skip
 
 
@@ -635,9 +648,10 @@ def uncertainty_verdict(runs: RangeRuns, scenarios: Sequence[str]) -> tuple[Clai
 
 
 def attach_ranges(claims, runs, scenarios, outcomes, smc_variants, variant_audits,
-                  short_claims) -> tuple[Claim, ...]:  # fmt: skip
-    """Each claim with the range of its verdict over the choices that matter."""
-    table = hinf_variant_table(runs, scenarios)
+                  short_claims, table=None) -> tuple[Claim, ...]:  # fmt: skip
+    """Each claim with the range of its verdict over the choices that matter (``table``:
+    `hinf_variant_table` of ``runs``, made here when None)."""
+    table = hinf_variant_table(runs, scenarios) if table is None else list(table)
     short = {c.key: c for c in short_claims}
     out = []
     for claim in claims:
