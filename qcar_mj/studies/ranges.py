@@ -2,8 +2,8 @@
 
 The claims of the paper are checked once on the documented design (`reproduce`). Several
 verdicts depend on choices the paper does not make for us; this module reruns them over
-those choices with the batch engine (`qcar_mj.studies.sweeps`, in parallel) and gives
-each claim the range of its verdict:
+those choices with the batch engine (`qcar_mj.studies.sweeps`, in this process: see
+`RangeSettings.executor`) and gives each claim the range of its verdict:
 
 - the H∞ design: γ / γ_opt in `HINF_GAMMA_RATIOS`, the design model's tyre damping b_f
   in `HINF_DESIGN_B_F`, with the plant's sprung mass in `HINF_PLANT_M_S` (every
@@ -112,8 +112,14 @@ class RangeSettings:
     uncertain_scales: tuple[float, ...] = UNCERTAIN_SCALES
     constant_delays_s: tuple[float, ...] = CONSTANT_DELAYS_S
     parameter_set_b: bool = True
+    #: the batches' size is the sweeps' own for this many workers (default one per core)
     workers: int | None = None
-    executor: str = "process"
+    #: ``"serial"``: the batches run in this process, which has the batch engine loaded
+    #: once. A process pool per sweep (13 sweeps, ~680 runs, ~10 s of stepping in all)
+    #: cost more than it saved on 2 cores: each worker loads numba's cached code, builds
+    #: the compiled callbacks and imports pandas (5-8 s wall per pool, measured); our
+    #: choice, the same rows bit for bit whatever the executor.
+    executor: str = "serial"
 
 
 #: The smallest grids (a smoke test of the machinery, ``qcar-mj reproduce --quick``).
