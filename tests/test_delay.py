@@ -756,3 +756,24 @@ def test_split_steps_are_fourth_order():
     assert err[0.001, True] < 1e-7 * scale
     assert err[0.002, True] / err[0.001, True] > 12.0  # ~16 for fourth order
     assert err[0.001, False] > 1e3 * err[0.001, True]  # without splitting: first order
+
+
+@pytest.mark.parametrize("profile", [
+    NoDelay(), ConstantDelay(0.02),
+    SinusoidalDelay(mean_s=0.015, amplitude_s=0.010, frequency_hz=5.0, phase_rad=0.3),
+    StepDelay(times_s=[0.0, 0.1, 0.2], delays_s=[0.012, 0.034, 0.005]),
+    CallableDelay(lambda t: 0.01 + 0.005 * math.sin(t), max_delay_s=0.015, max_rate=0.005,
+                  rate_fn=lambda t: 0.005 * math.cos(t)),
+], ids=["none", "constant", "sine", "steps", "callable"])  # fmt: skip
+def test_arrays_of_delays_and_rates_are_the_scalar_methods_bit_for_bit(profile):
+    """`delay_s_array` and `rate_array` (one compiled call for the Lyapunov audit's 10 001
+    instants) give exactly `delay_s` and `rate` at each instant, breakpoints included; the
+    comparison sees a one-ulp change."""
+    t = np.concatenate([np.linspace(0.0, 0.3, 301), [0.1, 0.2, np.nextafter(0.1, 0.0)]])
+    delays = profile.delay_s_array(t)
+    rates = profile.rate_array(t.reshape(2, -1)).reshape(-1)
+    assert np.array_equal(delays, [profile.delay_s(float(s)) for s in t])
+    assert np.array_equal(rates, [profile.rate(float(s)) for s in t])
+    nudged = delays.copy()
+    nudged[150] = np.nextafter(nudged[150], 1.0)
+    assert not np.array_equal(nudged, [profile.delay_s(float(s)) for s in t])

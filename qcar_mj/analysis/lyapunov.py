@@ -557,9 +557,9 @@ def audit(
     tyre_damper = p.b_f * (tr.zu_dot - tr.zr_dot)
     f_l = tr.disturbance
     u_h = tr.u_applied
-    h_dot = np.array([delay.rate(float(t)) for t in t_all])
-    h_hat = np.array([delay_estimate.delay_s(float(t)) for t in t_all])
-    h_hat_dot = np.array([delay_estimate.rate(float(t)) for t in t_all])
+    h_dot = delay.rate_array(t_all)
+    h_hat = delay_estimate.delay_s_array(t_all)
+    h_hat_dot = delay_estimate.rate_array(t_all)
     u_held_hat = _held(t_all, tr.u_limited, t_all - h_hat)
     zu_int_dot = tr.u_limited - (1.0 - h_hat_dot) * u_held_hat
 

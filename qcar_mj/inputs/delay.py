@@ -33,6 +33,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from qcar_mj.checks import finite, nonnegative
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay_kernel import (
@@ -48,6 +50,7 @@ from qcar_mj.inputs.delay_kernel import (
     delay_rate,
     delay_rows,
     delay_value,
+    delay_values,
 )
 
 __all__ = [
@@ -147,6 +150,21 @@ class DelayProfile(abc.ABC):
     def rate(self, t_s: float) -> float:
         """Rate dh/dt (dimensionless) at ``t_s`` (s); 0 at a breakpoint of a step profile."""
         return delay_rate(float(t_s), 0, self._compiled_table())
+
+    def delay_s_array(self, t_s: Sequence[float] | np.ndarray) -> np.ndarray:
+        """`delay_s` (s) at each instant of ``t_s`` (s): one compiled call for a compiled
+        profile (the same kernel, the same numbers), else one call per instant."""
+        return self._at_each(t_s, 0, type(self).delay_s is DelayProfile.delay_s, self.delay_s)
+
+    def rate_array(self, t_s: Sequence[float] | np.ndarray) -> np.ndarray:
+        """`rate` (dimensionless) at each instant of ``t_s`` (s), as `delay_s_array`."""
+        return self._at_each(t_s, 2, type(self).rate is DelayProfile.rate, self.rate)
+
+    def _at_each(self, t_s, which: int, kernel: bool, method) -> np.ndarray:
+        t = np.ascontiguousarray(t_s, dtype=float)
+        if kernel and self.compiled_row() is not None:
+            return delay_values(t.reshape(-1), 0, self._compiled_table(), which).reshape(t.shape)
+        return np.array([method(float(v)) for v in t.reshape(-1)]).reshape(t.shape)
 
     @abc.abstractmethod
     def describe(self) -> dict[str, Any]:

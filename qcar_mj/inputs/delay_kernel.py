@@ -54,6 +54,7 @@ __all__ = [
     "delay_rate",
     "delay_rows",
     "delay_value",
+    "delay_values",
 ]
 
 DELAY_NONE, DELAY_CONSTANT, DELAY_SINUSOIDAL, DELAY_STEPS, DELAY_PYTHON = range(5)
@@ -177,6 +178,19 @@ def delay_rate(t: float, e: int, table: DelayTable) -> float:
     if kind == DELAY_PYTHON:
         return call_python(table.ints[e, 3], t, 2)
     return 0.0
+
+
+@numba.njit(cache=True)
+def delay_values(ts: np.ndarray, e: int, table: DelayTable, which: int) -> np.ndarray:
+    """`delay_value` (``which`` 0: h(t); 1: h(t⁻)) or `delay_rate` (2) of row ``e`` at
+    each instant of ``ts`` (s), shape of ``ts``: the same kernels, one call for an array."""
+    out = np.empty(ts.size)
+    for i in range(ts.size):
+        if which == 2:
+            out[i] = delay_rate(ts[i], e, table)
+        else:
+            out[i] = delay_value(ts[i], e, table, which == 1)
+    return out
 
 
 @numba.njit(cache=True)
