@@ -64,6 +64,7 @@ from scipy.linalg import schur, solve_continuous_are
 
 from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.delay_margin import DelayMargin, delay_margin, is_hurwitz
+from qcar_mj.controllers.design_cache import remembered
 from qcar_mj.controllers.entry import (
     ControllerEntry,
     Option,
@@ -331,6 +332,7 @@ def optimal_gamma(
     return hi
 
 
+@remembered
 def design_hinf(
     nominal: VehicleParams | QuarterCarParams,
     limits: DesignLimits | None = None,

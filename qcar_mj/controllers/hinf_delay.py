@@ -75,6 +75,7 @@ from qcar_mj.controllers.delay_margin import (
     dynamic_delay_margin,
     pade_delay,
 )
+from qcar_mj.controllers.design_cache import remembered
 from qcar_mj.controllers.entry import ControllerEntry, Option, option_number
 from qcar_mj.controllers.hinf import (
     GAMMA_SUBOPTIMALITY,
@@ -272,6 +273,7 @@ def _from_delay_free(design: HInfinityDesign) -> DelayAwareHInfinityDesign:
     )  # fmt: skip
 
 
+@remembered
 def design_hinf_delay(
     nominal: VehicleParams | QuarterCarParams,
     h_max_s: float,

@@ -29,6 +29,7 @@ from scipy.linalg import solve_continuous_are
 
 from qcar_mj.controllers.catalog import described
 from qcar_mj.controllers.delay_margin import DelayMargin, delay_margin
+from qcar_mj.controllers.design_cache import remembered
 from qcar_mj.controllers.entry import ControllerEntry
 from qcar_mj.controllers.linear_model import (
     DesignLimits,
@@ -112,6 +113,7 @@ def lqr_cost(
     return C_e.T @ C_e, C_e.T @ D_e, D_e.T @ D_e
 
 
+@remembered
 def design_lqr(
     nominal: VehicleParams | QuarterCarParams, limits: DesignLimits | None = None
 ) -> LQRDesign:
