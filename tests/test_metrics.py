@@ -953,7 +953,7 @@ def test_quarter_car_bit_identical_on_a_mujoco_run():
 
 
 def test_weighted_signal_is_filtered_once_per_record_and_window_independent(monkeypatch):
-    """A record's weighted signal is kept by its exact bytes: asked again (another metrics
+    """A record's weighted signal is kept by a digest of its bytes: asked again (another metrics
     window of the same run) it is not filtered again and equals the first bit for bit; a
     record differing in one sample is filtered anew; the caller's copy is its own."""
     t = np.linspace(0.0, 2.0, 2001)

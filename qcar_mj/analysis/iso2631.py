@@ -44,6 +44,7 @@ the standard itself. A vehicle without pitch or roll has no such term.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 
 import numpy as np
@@ -274,7 +275,7 @@ def weighted_signal(weighting: FrequencyWeighting, t: np.ndarray, x: np.ndarray)
     window_samples(t, a, None, None)  # validates shapes and ordering
     if t.size < 2:
         return np.zeros_like(a)
-    key = (weighting, t.tobytes(), a.tobytes())
+    key = (weighting, t.size, _digest(t), _digest(a))
     if key not in _RECENT:
         if len(_RECENT) >= RECENT_SIGNALS:
             del _RECENT[next(iter(_RECENT))]  # the oldest
@@ -282,11 +283,17 @@ def weighted_signal(weighting: FrequencyWeighting, t: np.ndarray, x: np.ndarray)
     return _RECENT[key].copy()
 
 
-#: How many weighted signals are kept, by their inputs' exact bytes: the metrics of one
-#: record over two windows (`qcar_mj.studies.reproduce`'s 10 s and 5 s) filter it once
-#: (lsim is a Python loop, ~0.4 s for 10 s at 1 kHz; our choice of size).
-RECENT_SIGNALS = 8
+#: How many weighted signals are kept, by a 256-bit digest of their inputs' bytes: the
+#: metrics of one record over two windows (`qcar_mj.studies.reproduce` takes its 45 runs'
+#: 10 s metrics, then their 5 s ones) filter it once (lsim is a Python loop, ~0.1-0.4 s
+#: for 10 s at 1 kHz). Our choice: 64 (80 kB each for 10 s at 1 kHz).
+RECENT_SIGNALS = 64
 _RECENT: dict[tuple, np.ndarray] = {}
+
+
+def _digest(values: np.ndarray) -> bytes:
+    """BLAKE2b-256 of the array's bytes (C order, float64)."""
+    return hashlib.blake2b(np.ascontiguousarray(values).tobytes(), digest_size=32).digest()
 
 
 def _filtered(weighting: FrequencyWeighting, t: np.ndarray, a: np.ndarray) -> np.ndarray:
