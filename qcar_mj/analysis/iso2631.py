@@ -44,6 +44,7 @@ the standard itself. A vehicle without pitch or roll has no such term.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 
 import numpy as np
@@ -274,6 +275,29 @@ def weighted_signal(weighting: FrequencyWeighting, t: np.ndarray, x: np.ndarray)
     window_samples(t, a, None, None)  # validates shapes and ordering
     if t.size < 2:
         return np.zeros_like(a)
+    key = (weighting, t.size, _digest(t), _digest(a))
+    if key not in _RECENT:
+        if len(_RECENT) >= RECENT_SIGNALS:
+            del _RECENT[next(iter(_RECENT))]  # the oldest
+        _RECENT[key] = _filtered(weighting, t, a)
+    return _RECENT[key].copy()
+
+
+#: How many weighted signals are kept, by a 256-bit digest of their inputs' bytes: the
+#: metrics of one record over two windows (`qcar_mj.studies.reproduce` takes its 45 runs'
+#: 10 s metrics, then their 5 s ones) filter it once (lsim is a Python loop, ~0.1-0.4 s
+#: for 10 s at 1 kHz). Our choice: 64 (80 kB each for 10 s at 1 kHz).
+RECENT_SIGNALS = 64
+_RECENT: dict[tuple, np.ndarray] = {}
+
+
+def _digest(values: np.ndarray) -> bytes:
+    """BLAKE2b-256 of the array's bytes (C order, float64)."""
+    return hashlib.blake2b(np.ascontiguousarray(values).tobytes(), digest_size=32).digest()
+
+
+def _filtered(weighting: FrequencyWeighting, t: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """`weighted_signal`'s filter run (``t``, ``a`` checked, two samples or more)."""
     system = weighting_system(weighting)
     if _is_uniform(t):
         _, a_w, _ = signal.lsim(system, a, t - t[0], interp=True)
