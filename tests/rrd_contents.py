@@ -188,6 +188,26 @@ def read_blueprint(path: Path) -> Blueprint:
     return Blueprint(root=root, views=views, containers=containers)
 
 
+#: The viewer (Rerun 0.41, egui_plot) labels y grid lines at multiples of 10^k at full
+#: contrast when they are this far apart on screen (px; fainter from 20 px, none below:
+#: seen at 1600 x 1000), and a label within half its text height of the plot's edge is
+#: clipped or left out.
+VIEWER_LABEL_SPACING_PX = 30.0
+VIEWER_LABEL_HALF_HEIGHT_PX = 7.0
+
+
+def labelled_ticks(y_range: tuple[float, float], height_px: float) -> list[float]:
+    """The y values the viewer writes on an axis showing ``y_range`` on ``height_px``:
+    the multiples of the smallest 10^k at least `VIEWER_LABEL_SPACING_PX` apart, not
+    within `VIEWER_LABEL_HALF_HEIGHT_PX` of an edge (a model of what was seen)."""
+    lo, hi = y_range
+    per_px = (hi - lo) / height_px
+    step = 10.0 ** np.ceil(np.log10(VIEWER_LABEL_SPACING_PX * per_px))
+    edge = VIEWER_LABEL_HALF_HEIGHT_PX * per_px
+    first, last = np.ceil((lo + edge) / step), np.floor((hi - edge) / step)
+    return [float(k * step) + 0.0 for k in np.arange(first, last + 1)]
+
+
 def all_queries(path: Path) -> list[str]:
     return [q for v in read_blueprint(path).views.values() for q in v.queries]
 

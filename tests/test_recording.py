@@ -21,6 +21,7 @@ import pytest
 from rerun.chunk import RrdReader
 from rrd_contents import (
     all_queries,
+    labelled_ticks,
     chunks,
     document,
     read_blueprint,
@@ -251,6 +252,11 @@ def test_the_single_run_layout(trajectory, full_car):
             "+ /runs/bump/probe/suspension_deflection"
         ]
         assert {"Run status", "Metrics", "Run context"} <= set(views)
+        # every plot's y axis shows two round values or more (issue #18: a lone "0")
+        plots = [v for v in views.values() if v.kind == "TimeSeries"]
+        assert len(plots) >= 5
+        for v in plots:
+            assert len(labelled_ticks(v.y_range, lay.plot_height_px(4))) >= 2, v.name
     assert "Body pitch θ and roll φ (rad)" in views  # the full car's
     assert "Controller internals (m/s)" not in views  # passive: no internals
     assert lay.DELAY.view_name not in views  # no delay: no delay panel
@@ -443,13 +449,13 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
     shared = views["bump: Suspension deflection (mm)"]
     assert shared.queries == [f"+ /runs/bump/{c}/suspension_deflection"
                               for c in ("smc", "passive")]  # fmt: skip
-    # the y range comes from the stable runs, rounded out to 1, 2 or 5 x 10^k
+    # the y range comes from the stable runs, and the viewer labels it
     stable = np.concatenate([SERIES_SOURCES[lay.SUSPENSION](r).ravel() for r in
                              (trajectory, passive)]) * 1e3  # fmt: skip
     lo, hi = shared.y_range
     assert lo <= stable.min() and hi >= stable.max()
     assert hi < 2.5 * stable.max() and lo > 2.5 * stable.min()
-    assert {f"{abs(x):.0e}"[0] for x in (lo, hi) if x} <= {"1", "2", "5"}
+    assert len(labelled_ticks(shared.y_range, lay.plot_height_px(2))) >= 2
     # the unstable runs: the four figures on their own, rounded-out scale
     unstable = {name: v for name, v in views.items() if name.endswith(lay.UNSTABLE_VIEW)}
     assert len(unstable) == len(lay.PAPER_FIGURE_SERIES)
@@ -459,9 +465,9 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
                            for c in ("hinf", "lqr")])  # fmt: skip
     lo, hi = own.y_range
     assert lo <= data.min() < 0.0 < data.max() <= hi
-    assert {f"{abs(x):.0e}"[0] for x in (lo, hi) if x} <= {"1", "2", "5"}
-    legends = [views[f"bump: {s.view_name}"].legend_visible for s in lay.PAPER_FIGURE_SERIES]
-    assert legends == [True, False, False, False]  # same runs, same colours in each plot
+    assert len(labelled_ticks(own.y_range, lay.plot_height_px(1, 3 / 8) - lay.TAB_BAR_PX)) >= 2
+    # every plot has its legend (a maximised plot must be decodable on its own)
+    assert all(v.legend_visible for v in views.values() if v.kind == "TimeSeries")
     assert views["bump: the cars"].kind == "3D"
 
 
@@ -528,13 +534,25 @@ def test_every_status_names_its_run(trajectory, passive):
                            f"{len(passive)} samples, t = 0 .. {passive.t[-1]:.6g} s", "ERROR")
 
 
-def test_nice_bounds_round_outwards():
-    assert [ranges.nice_ceiling(v) for v in (0.0, 0.7, 1.0, 1.3, 3.0, 7.0, 42.0)] == [
-        0.0, 1.0, 1.0, 2.0, 5.0, 10.0, 50.0,
-    ]  # fmt: skip
-    # lower bounds: -nice_ceiling(-lo)
-    nice = ranges.nice_ceiling
-    assert -nice(0.7) == -1.0 and -nice(-0.3) == 0.2 and -nice(-0.0) == 0.0
+def test_labelled_ranges_hold_the_data_and_show_two_round_values():
+    height = lay.plot_height_px(lay.MAX_PLOTS_PER_COLUMN)  # a single run's plot, ~190 px
+    # the single run's suspension deflection of issue #18: ±60 mm showed a lone "0"
+    assert labelled_ticks((-60.0, 60.0), height) == [0.0]  # the check can fail
+    lo, hi = ranges.labelled_range(-60.0, 60.0, height)
+    assert lo <= -60.0 and hi >= 60.0
+    assert labelled_ticks((lo, hi), height) == [-100.0, 0.0]
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        scale = 10.0 ** rng.uniform(-9, 5)
+        a, b = np.sort(rng.uniform(-1, 1, 2)) * scale
+        for px in (140.0, 190.0, 400.0):
+            lo, hi = ranges.labelled_range(a, b, px)
+            assert lo <= a and hi >= b
+            assert len(labelled_ticks((lo, hi), px)) >= 2, (a, b, px, lo, hi)
+            assert hi - lo <= 4.5 * (b - a)  # the data fill a quarter of the plot or more
+    assert ranges.labelled_range(0.0, 0.0, 190.0) == pytest.approx((-1.16, 1.16))  # constant
+    with pytest.raises(ValueError, match="bad data range"):
+        ranges.labelled_range(1.0, 0.0, 190.0)
 
 
 # -- validation ---------------------------------------------------------------------------

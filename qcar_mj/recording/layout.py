@@ -36,6 +36,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from qcar_mj.errors import InputError
+from qcar_mj.recording.ranges import labelled_range, union
 
 __all__ = [
     "ACCELERATION",
@@ -61,6 +62,7 @@ __all__ = [
     "SPRUNG",
     "SUMMARY_ROOT",
     "SUSPENSION",
+    "TAB_BAR_PX",
     "TIMELINE",
     "TYRE",
     "UNSPRUNG",
@@ -70,12 +72,16 @@ __all__ = [
     "VALIDATION_CORNERS",
     "VALIDATION_POSITIONS",
     "VALIDATION_ROOT",
+    "VIEWPORT_CHROME_PX",
+    "VIEW_CHROME_PX",
+    "WINDOW_HEIGHT_PX",
     "Extent",
     "RunLayout",
     "Series",
     "controller_colour",
     "entity_part",
     "palette",
+    "plot_height_px",
     "run_entity_path",
     "series_name",
     "sim_time_ns",
@@ -97,6 +103,14 @@ RUNS_ROOT = "runs"
 SUMMARY_ROOT = "summary"
 #: Most plots stacked in one column (issue #8: readable at the stored size).
 MAX_PLOTS_PER_COLUMN = 4
+#: The window height a reviewer opens a recording in (px): the y ranges are chosen so
+#: that the viewer labels every axis at this size (`plot_height_px`, `ranges`).
+WINDOW_HEIGHT_PX = 1000
+#: Our estimates, measured on screenshots at 1600 × 1000: the viewer's top bar and
+#: collapsed time panel, a view's title bar and x-axis labels, a tab bar (px).
+VIEWPORT_CHROME_PX = 70
+VIEW_CHROME_PX = 45
+TAB_BAR_PX = 25
 
 
 @dataclasses.dataclass(frozen=True)
@@ -318,11 +332,20 @@ def _time_panel() -> rrb.TimePanel:
     return rrb.TimePanel(timeline=TIMELINE, state="collapsed")
 
 
-def _readable(y_range: tuple[float, float] | None) -> tuple[float, float] | None:
-    """A y range the viewer can label, or None (the viewer's own) for an empty one."""
-    if y_range is None or not y_range[0] < y_range[1]:
+def plot_height_px(rows: float, share: float = 1.0) -> float:
+    """The height (px) of the plot area of one of ``rows`` views stacked in ``share`` of
+    the window's height (`WINDOW_HEIGHT_PX`, less the chrome estimates)."""
+    return (WINDOW_HEIGHT_PX - VIEWPORT_CHROME_PX) * share / rows - VIEW_CHROME_PX
+
+
+def _readable(
+    data_range: tuple[float, float] | None, height_px: float
+) -> tuple[float, float] | None:
+    """The y range of a plot ``height_px`` high showing ``data_range``, which the viewer
+    labels (`ranges.labelled_range`); None (the viewer's own) when there is no data."""
+    if data_range is None:
         return None
-    return y_range
+    return labelled_range(data_range[0], data_range[1], height_px)
 
 
 def _columns(views: Sequence[rrb.View]) -> list[rrb.Vertical]:
@@ -358,35 +381,50 @@ def _documents(name: str, entity: str) -> rrb.TextDocumentView:
     return rrb.TextDocumentView(name=name, origin=f"/{entity}", contents=[f"+ /{entity}"])
 
 
-def single_run_blueprint(run_path: str, layout: RunLayout, extent: Extent) -> rrb.Blueprint:
-    """Everything about one run (module docstring)."""
+def single_run_blueprint(
+    run_path: str,
+    layout: RunLayout,
+    extent: Extent,
+    y_ranges: Mapping[str, tuple[float, float]] | None = None,
+) -> rrb.Blueprint:
+    """Everything about one run (module docstring).
+
+    ``y_ranges``: series entity (under the run's root, e.g. ``controller/m``) -> its data
+    range; a plot's y range holds those of its entities and is labelled
+    (`ranges.labelled_range`). Without (a run still streaming), the viewer's own.
+    """
     root = f"{RUNS_ROOT}/{run_path}"
-    plots = [
-        _plot(SUSPENSION.view_name, [f"{root}/{SUSPENSION.entity}"]),
-        _plot(TYRE.view_name, [f"{root}/{TYRE.entity}"]),
-        _plot(ACCELERATION.view_name, [f"{root}/{ACCELERATION.entity}"]),
+    y_ranges = y_ranges or {}
+    specs: list[tuple[str, list[str]]] = [
+        (SUSPENSION.view_name, [SUSPENSION.entity]),
+        (TYRE.view_name, [TYRE.entity]),
+        (ACCELERATION.view_name, [ACCELERATION.entity]),
     ]
     if layout.has_chassis_angles:  # several corners: one quantity per view
-        plots += [
-            _plot(ANGLES.view_name, [f"{root}/{ANGLES.entity}"]),
-            _plot(FORCE_APPLIED.view_name, [f"{root}/{FORCE_APPLIED.entity}"]),
-            _plot(FORCE_COMMAND.view_name, [f"{root}/{FORCE_COMMAND.entity}"]),
+        specs += [
+            (ANGLES.view_name, [ANGLES.entity]),
+            (FORCE_APPLIED.view_name, [FORCE_APPLIED.entity]),
+            (FORCE_COMMAND.view_name, [FORCE_COMMAND.entity]),
         ]
     else:
-        plots += [
-            _plot(
-                "Road, body and wheel (mm)",
-                [f"{root}/{s.entity}" for s in (ROAD, SPRUNG, UNSPRUNG)],
-            ),
-            _plot(
-                "Actuator force (N)", [f"{root}/{s.entity}" for s in (FORCE_COMMAND, FORCE_APPLIED)]
-            ),
+        specs += [
+            ("Road, body and wheel (mm)", [s.entity for s in (ROAD, SPRUNG, UNSPRUNG)]),
+            ("Actuator force (N)", [s.entity for s in (FORCE_COMMAND, FORCE_APPLIED)]),
         ]
     if layout.has_delay:  # a panel without data is left out
-        plots.append(_plot(DELAY.view_name, [f"{root}/{DELAY.entity}"]))
-    plots += [
-        _plot(f"Controller internals ({unit})", [f"{root}/{CONTROLLER_ROOT}/{unit_slug(unit)}"])
-        for unit in layout.controller_units[: 2 * MAX_PLOTS_PER_COLUMN - len(plots)]
+        specs.append((DELAY.view_name, [DELAY.entity]))
+    specs += [
+        (f"Controller internals ({unit})", [f"{CONTROLLER_ROOT}/{unit_slug(unit)}"])
+        for unit in layout.controller_units[: 2 * MAX_PLOTS_PER_COLUMN - len(specs)]
+    ]
+    rows = min(len(specs), MAX_PLOTS_PER_COLUMN)
+    plots = [
+        _plot(
+            name,
+            [f"{root}/{e}" for e in entities],
+            _readable(union(y_ranges.get(e) for e in entities), plot_height_px(rows)),
+        )
+        for name, entities in specs
     ]
     texts = rrb.Tabs(
         rrb.TextLogView(name="Run status", origin=f"/{root}", contents=[f"+ /{root}/status"]),
@@ -447,16 +485,15 @@ def study_blueprint(
     for group, paths in groups.items():
         stable = [p for p in paths if runs[p].stable]
         unstable = [p for p in paths if not runs[p].stable]
-        # Two by two, so each plot is tall enough for its legend; every plot has the
-        # same runs in the same colours, so only the first one shows the legend.
+        # Two by two, so each plot is tall enough for its legend; each has its legend
+        # (a reviewer maximising one plot must still be able to decode it).
         plots: list[rrb.View] = [
             _plot(
                 f"{group}: {series.view_name}",
                 [f"{RUNS_ROOT}/{p}/{series.entity}" for p in stable],
-                _readable(y_ranges.get((group, series.entity))),
-                legend=i == 0,
+                _readable(y_ranges.get((group, series.entity)), plot_height_px(2)),
             )
-            for i, series in enumerate(PAPER_FIGURE_SERIES)
+            for series in PAPER_FIGURE_SERIES
         ]
         texts: list[rrb.View] = [
             _documents(
@@ -480,7 +517,10 @@ def study_blueprint(
                         _plot(
                             f"{group}: {series.view_name}, {UNSTABLE_VIEW}",
                             [f"{RUNS_ROOT}/{p}/{series.entity}" for p in unstable],
-                            _readable(unstable_y_ranges.get((group, series.entity))),
+                            _readable(
+                                unstable_y_ranges.get((group, series.entity)),
+                                plot_height_px(1, 3 / 8) - TAB_BAR_PX,
+                            ),
                         )
                         for series in PAPER_FIGURE_SERIES
                     )
@@ -502,10 +542,18 @@ def study_blueprint(
 
 
 def validation_blueprint(
-    runs: Mapping[str, RunLayout], extent: Extent, active_tab: int = 0
+    runs: Mapping[str, RunLayout],
+    extent: Extent,
+    active_tab: int = 0,
+    y_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
 ) -> rrb.Blueprint:
-    """The summary tab and one plot per case (module docstring)."""
+    """The summary tab and one plot per case (module docstring).
+
+    ``y_ranges``: (run entity path, series entity) -> its data range, from which each
+    case's plot gets a labelled y range (`ranges.labelled_range`).
+    """
     paths = list(runs)
+    y_ranges = y_ranges or {}
     # Side by side: the table is narrow and tall, the cars' grid nearly square.
     summary = rrb.Horizontal(
         _documents("Validation: MuJoCo against the SciPy references", f"{SUMMARY_ROOT}/validation"),
@@ -513,36 +561,32 @@ def validation_blueprint(
         name="Summary",
         column_shares=[2, 3],
     )
-    plots = [
-        _plot(
-            f"{runs[p].name or p}: {VALIDATION_POSITIONS.view_name}",
-            [f"{RUNS_ROOT}/{p}/{VALIDATION_POSITIONS.entity}"],
-        )
-        for p in paths
-        if runs[p].has_validation
-    ]
-    cases = rrb.Grid(*plots, grid_columns=3, name="Cases: position differences")
-    tabs: list[rrb.Container] = [summary, cases]
-    angles = [
-        _plot(
-            f"{runs[p].name or p}: {VALIDATION_ANGLES.view_name}",
-            [f"{RUNS_ROOT}/{p}/{VALIDATION_ANGLES.entity}"],
-        )
-        for p in paths
-        if runs[p].has_validation_angles
-    ]
-    if angles:
-        tabs.append(rrb.Grid(*angles, grid_columns=3, name="Cases: body angle differences"))
-    corners = [
-        _plot(
-            f"{runs[p].name or p}: {VALIDATION_CORNERS.view_name}",
-            [f"{RUNS_ROOT}/{p}/{VALIDATION_CORNERS.entity}"],
-        )
-        for p in paths
-        if runs[p].has_validation_corners
-    ]
-    if corners:
-        tabs.append(rrb.Grid(*corners, grid_columns=3, name="Cases: per-corner differences"))
+
+    def grid(series: Series, has: str, name: str) -> rrb.Grid | None:
+        cases = [p for p in paths if getattr(runs[p], has)]
+        if not cases:
+            return None
+        rows = -(-len(cases) // 3)
+        height = plot_height_px(rows) - TAB_BAR_PX / rows
+        plots = [
+            _plot(
+                f"{runs[p].name or p}: {series.view_name}",
+                [f"{RUNS_ROOT}/{p}/{series.entity}"],
+                _readable(y_ranges.get((p, series.entity)), height),
+            )
+            for p in cases
+        ]
+        return rrb.Grid(*plots, grid_columns=3, name=name)
+
+    tabs: list[rrb.Container] = [summary]
+    for series, has, name in (
+        (VALIDATION_POSITIONS, "has_validation", "Cases: position differences"),
+        (VALIDATION_ANGLES, "has_validation_angles", "Cases: body angle differences"),
+        (VALIDATION_CORNERS, "has_validation_corners", "Cases: per-corner differences"),
+    ):
+        tab = grid(series, has, name)
+        if tab is not None or series is VALIDATION_POSITIONS:
+            tabs.append(tab if tab is not None else rrb.Grid(name=name))
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),
         _time_panel(),

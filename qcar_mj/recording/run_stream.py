@@ -127,8 +127,8 @@ class RunStream:
     run_path, metadata, scenario_text, roads, send_interval_s
         as in `Recording.stream`.
     ranges
-        where a study tracks the data ranges of the series it sends (its shared
-        y ranges, `qcar_mj.recording.ranges`); None in the other layouts.
+        where the data ranges of the series sent are tracked (the blueprints'
+        y ranges, `qcar_mj.recording.ranges`); None tracks none.
     """
 
     def __init__(
@@ -279,8 +279,7 @@ class RunStream:
                     indexes=index,
                     columns=rr.Scalars.columns(scalars=table),
                 )
-                if self._ranges is not None:
-                    self._ranges.widen(self.run_path, series.entity, table)
+                self._widen(series.entity, table)
             if len(b.dofs) > 1:
                 stream.send_columns(
                     f"{root}/{HEAVE.entity}",
@@ -292,13 +291,14 @@ class RunStream:
                     indexes=index,
                     columns=rr.Scalars.columns(scalars=b.q[:, 1:]),
                 )
+                self._widen(ANGLES.entity, b.q[:, 1:])
             for unit, names in self._internal_groups.items():
                 table = np.hstack([b.internals[name] for name in names])
+                entity = f"{CONTROLLER_ROOT}/{unit_slug(unit)}"
                 stream.send_columns(
-                    f"{root}/{CONTROLLER_ROOT}/{unit_slug(unit)}",
-                    indexes=index,
-                    columns=rr.Scalars.columns(scalars=table),
+                    f"{root}/{entity}", indexes=index, columns=rr.Scalars.columns(scalars=table)
                 )
+                self._widen(entity, table)
         # 3D frames at the scene's own rate
         frame_dt = 1.0 / rec.scene.frame_rate_hz
         pick = []
@@ -324,6 +324,11 @@ class RunStream:
         send_scene(
             stream, root, [time_column(f.t)], rec.scene, self._corners, frames, self._road_drawing
         )
+
+    def _widen(self, entity: str, values: np.ndarray) -> None:
+        """Track the data range of a series sent (the blueprints' y ranges)."""
+        if self._ranges is not None:
+            self._ranges.widen(self.run_path, entity, values)
 
     def record_metrics(self, metrics: Mapping[str, Any]) -> None:
         """`Recording.record_metrics` for this run."""
@@ -531,6 +536,7 @@ class RunStream:
         else:
             colours = palette(len(corners))
         return rr.SeriesLines(names=names, colors=colours)
+
 
 def failure_message(exc: BaseException) -> str:
     """What stopped a run, from the exception that stopped it."""

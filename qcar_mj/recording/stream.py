@@ -150,8 +150,8 @@ class Recording:
         self._streams: dict[str, RunStream] = {}
         self._open_streams: list[RunStream] = []
         self._metrics: dict[str, dict[str, Mapping[str, Any]]] = {}
-        #: the data ranges of the series sent: only a study's blueprint reads them
-        self._ranges = DataRanges() if layout == "study" else None
+        #: the data ranges of the series sent: the blueprints' y ranges (`ranges`)
+        self._ranges = DataRanges()
         self._groups_sent: set[str] | None = None
         self._blueprint_sent: tuple | None = None
         #: the corners of the largest vehicle seen: the 3D views are sized for it
@@ -327,12 +327,10 @@ class Recording:
 
         def send(series: Series, names: list[str], table: np.ndarray) -> None:
             entity = f"{root}/{series.entity}"
-            stream.log(
-                entity, rr.SeriesLines(names=names, colors=palette(len(names))), static=True
-            )
-            stream.send_columns(
-                entity, indexes=index, columns=rr.Scalars.columns(scalars=series.factor * table)
-            )
+            stream.log(entity, rr.SeriesLines(names=names, colors=palette(len(names))), static=True)
+            values = series.factor * table
+            stream.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=values))
+            self._ranges.widen(run_path, series.entity, values)
 
         if len(signed_names) == len(signed):  # one corner: its signed differences
             send(VALIDATION_POSITIONS, signed_names, np.column_stack(signed))
@@ -350,14 +348,13 @@ class Recording:
                 ),
                 static=True,
             )
+            values = VALIDATION_ANGLES.factor * np.column_stack([differences[a] for a in angles])
             stream.send_columns(
                 f"{root}/{VALIDATION_ANGLES.entity}",
                 indexes=index,
-                columns=rr.Scalars.columns(
-                    scalars=VALIDATION_ANGLES.factor
-                    * np.column_stack([differences[a] for a in angles])
-                ),
+                columns=rr.Scalars.columns(scalars=values),
             )
+            self._ranges.widen(run_path, VALIDATION_ANGLES.entity, values)
             layout.has_validation_angles = True
         layout.has_validation = True
         self._sinks.flush()
@@ -385,8 +382,11 @@ class Recording:
         self.rerun_stream.log(
             f"{RUNS_ROOT}/{layout.entity_path}/metrics",
             rr.TextDocument(
-                metrics_markdown(f"Metrics of `{run_path}`{window_phrase([metrics])}",
-                                 {column: metrics}, metric_unit),
+                metrics_markdown(
+                    f"Metrics of `{run_path}`{window_phrase([metrics])}",
+                    {column: metrics},
+                    metric_unit,
+                ),
                 media_type=rr.MediaType.MARKDOWN,
             ),
             static=True,
@@ -480,15 +480,25 @@ class Recording:
         stream = self._streams.get(run_path)
         return stream.corner_names if stream is not None else ("",)
 
-    def _group_y_ranges(
-        self, stable: bool = True
-    ) -> dict[tuple[str, str], tuple[float, float]]:
+    def _group_y_ranges(self, stable: bool = True) -> dict[tuple[str, str], tuple[float, float]]:
         """(group, series) -> the y range of a study's group over its stable runs (the
         shared plots), or with ``stable=False`` over its unstable runs (their own views);
         none in the other layouts."""
-        if self._ranges is None:
+        if self.layout != "study":
             return {}
         return self._ranges.group_y_ranges(self._runs, stable=stable)
+
+    def _run_y_ranges(self) -> dict[tuple[str, str], tuple[float, float]]:
+        """(run entity path, series entity) -> data range, once no run is streaming (a
+        live viewer scales the axes of a run still streaming itself); a study's are
+        its groups' (`_group_y_ranges`)."""
+        if self.layout == "study" or self._open_streams:
+            return {}
+        return {
+            (r.entity_path, entity): span
+            for path, r in self._runs.items()
+            for entity, span in self._ranges.run_ranges(path).items()
+        }
 
     def _blueprint(self) -> Any:
         runs = {r.entity_path: r for r in self._runs.values()}
@@ -503,11 +513,13 @@ class Recording:
             extents = {group: extent(n) for group, n in sizes.items()}
             return lay.study_blueprint(runs, self._group_y_ranges(), extents, self.active_tab,
                                        self._group_y_ranges(stable=False))  # fmt: skip
+        y_ranges = self._run_y_ranges()
         if self.layout == "validation":
-            return lay.validation_blueprint(runs, extent(len(runs)), self.active_tab)
+            return lay.validation_blueprint(runs, extent(len(runs)), self.active_tab, y_ranges)
         path = next(iter(runs), "run")
         layout = runs.get(path, RunLayout(label=path))
-        return lay.single_run_blueprint(path, layout, extent(1))
+        own = {entity: span for (run, entity), span in y_ranges.items() if run == path}
+        return lay.single_run_blueprint(path, layout, extent(1), own)
 
     # -- what the runs tell the recording (`RunHost`) -------------------------------------
 
@@ -529,6 +541,7 @@ class Recording:
             self._widest,
             tuple(sorted(self._group_y_ranges().items())) if self.layout == "study" else (),
             tuple(sorted(self._group_y_ranges(False).items())) if self.layout == "study" else (),
+            tuple(sorted(self._run_y_ranges().items())),
         )
         if key == self._blueprint_sent:
             return
