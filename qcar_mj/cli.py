@@ -135,18 +135,18 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             cases, progress=case_done, on_default_run=record if recording is not None else None
         )
         cases_task.close()
-        if recording is not None:
+        from qcar_mj.reference.frequency_cases import frequency_cases
+
+        with progress.task("the frequency-domain cases (sine gains, spectral RMS)"):
+            frequency = frequency_cases()  # after the trajectory cases
+        if recording is not None:  # every number printed below, in the recording too
             from qcar_mj.recording.content import validation_markdown
 
-            recording.record_document("validation", validation_markdown(results))
+            recording.record_document("validation", validation_markdown(results, frequency))
     except BaseException as exc:
         _close_recording(recording, f"{type(exc).__name__}: {exc}")
         raise
     _close_recording(recording, None, failures)
-    from qcar_mj.reference.frequency_cases import frequency_cases
-
-    with progress.task("the frequency-domain cases (sine gains, spectral RMS)"):
-        frequency = frequency_cases()  # after the trajectory cases
     for case in frequency:
         if not args.json:
             progress.line(f"  {'ok  ' if case.passed else 'FAIL'} {case.name:<33} "

@@ -233,6 +233,8 @@ def test_exaggerated_motion_scales_every_displacement(trajectory):
     np.testing.assert_array_equal([r[0][2] for r in rows], expected.astype(np.float32))
     # the plots keep true values
     assert_series_equal(columns, "/runs/run", trajectory, (lay.UNSPRUNG,))
+    # and the label says the drawing is not to scale
+    assert columns["/runs/run/scene/label"]["static"]["Points3D:labels"] == ["run (motion ×10)"]
 
 
 def test_the_single_run_layout(trajectory, full_car):
@@ -419,10 +421,13 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
         rec.record_trajectory(passive, "sine/passive", label="passive", group="sine")
         rec.record_document("tables", "# Tables")
     columns = read_columns(Path("study.rrd"))
-    # only the paper's four figures, no internals: a study of 30 runs must load quickly
+    # the paper's four figures, the road and delay behind them, the internals: no more (a
+    # study of 30 runs must load quickly)
     entities = {e for e in columns if e.startswith("/runs/bump/smc/")}
     assert {e.rsplit("/", 1)[-1] for e in entities if "/scene" not in e} == {
-        *(s.entity for s in lay.PAPER_FIGURE_SERIES), "status", "context", "metrics"}  # fmt: skip
+        *(s.entity for s in lay.STUDY_SERIES), "status", "context", "metrics",
+        *(lay.unit_slug(u) for u in set(trajectory.metadata["internal_units"].values()))
+    }  # fmt: skip
     assert_series_equal(columns, "/runs/bump/smc", trajectory.take(slice(0, None, 5)),
                         lay.PAPER_FIGURE_SERIES)  # fmt: skip
     assert series_names(columns, "/runs/bump/smc/suspension_deflection") == [
@@ -444,7 +449,22 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
     assert document(columns, "/summary/tables") == "# Tables"
 
     blueprint = read_blueprint(Path("study.rrd"))
-    assert blueprint.tabs() == ["Summary", "bump", "sine"]
+    assert blueprint.tabs() == ["Summary", "bump", "bump: evidence", "sine", "sine: evidence"]
+    # the evidence: the first and last seconds, the road, each run's internals on its own
+    evidence = {v.name: v for v in blueprint.views_under(blueprint.tab("bump: evidence"))}
+    window = lay.ZOOM_WINDOW_S
+    first = evidence[f"bump: {lay.SUSPENSION.view_name}, first {window:g} s"]
+    last = evidence[f"bump: {lay.SUSPENSION.view_name}, last {window:g} s"]
+    assert first.queries == last.queries == [f"+ /runs/bump/{c}/suspension_deflection"
+                                             for c in ("smc", "passive")]  # fmt: skip
+    assert evidence[f"bump: {lay.ROAD.view_name}"].queries == [
+        f"+ /runs/bump/{c}/road" for c in ("smc", "passive")]  # fmt: skip
+    for unit in set(trajectory.metadata["internal_units"].values()):
+        names = [n for n, u in trajectory.metadata["internal_units"].items() if u == unit]
+        own = evidence[f"bump: smc {', '.join(names)} ({unit})"]
+        assert own.queries == [f"+ /runs/bump/smc/controller/{lay.unit_slug(unit)}"]
+        assert len(labelled_ticks(own.y_range, lay.plot_height_px(3) - lay.TAB_BAR_PX)) >= 2
+    assert not any("delay" in name for name in evidence)  # no delay: no delay view
     views = {v.name: v for v in blueprint.views_under(blueprint.tab("bump"))}
     shared = views["bump: Suspension deflection (mm)"]
     assert shared.queries == [f"+ /runs/bump/{c}/suspension_deflection"
@@ -468,7 +488,11 @@ def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
     assert len(labelled_ticks(own.y_range, lay.plot_height_px(1, 3 / 8) - lay.TAB_BAR_PX)) >= 2
     # every plot has its legend (a maximised plot must be decodable on its own)
     assert all(v.legend_visible for v in views.values() if v.kind == "TimeSeries")
-    assert views["bump: the cars"].kind == "3D"
+    # the cars two to a 3D view (in lane order), named with their marks
+    cars = {name: v for name, v in views.items() if v.kind == "3D"}
+    assert list(cars) == ["bump: cars smc & passive", "bump: cars hinf (unstable) & lqr (unstable)"]
+    assert cars["bump: cars smc & passive"].queries == [
+        "+ /runs/bump/smc/scene/**", "+ /runs/bump/passive/scene/**"]  # fmt: skip
 
 
 def test_a_shared_plot_never_holds_an_unstable_run(trajectory, passive):
@@ -824,3 +848,7 @@ def test_lanes_stand_in_rows_and_the_extent_holds_them():
     centre_x, _, width, height = geometry.lanes_extent_m(12, (("", 0.0, 0.0),))
     assert centre_x == 6.0 and width == 12.0 + 2 * geometry.chassis_margin_x_m
     assert height == 2 * 2.0 + geometry.chassis_height_m + geometry.wheel_radius_m
+    # the lanes of one view from lane `first` on: a pair in the second row
+    centre_x, centre_z, width, height = geometry.lanes_extent_m(2, (("", 0.0, 0.0),), first=6)
+    assert (centre_x, width) == (10.0, 4.0 + 2 * geometry.chassis_margin_x_m)
+    assert centre_z == -2.0 + 0.55 and height == geometry.chassis_height_m + geometry.wheel_radius_m

@@ -231,7 +231,11 @@ def _check_the_study_recording(rrd, result) -> None:
     # (--quick's 2 s windows end before H∞'s growth shows: the WARN and ERROR levels are
     # checked on constructed runs, test_a_run_status_level_follows_its_stability)
     blueprint = read_blueprint(rrd)
-    assert blueprint.tabs() == ["Summary", *scenarios]
+    assert blueprint.tabs() == ["Summary", *(t for s in scenarios for t in (s, f"{s}: evidence"))]
     for scenario in scenarios:
         names = {v.name for v in blueprint.views_under(blueprint.tab(scenario))}
         assert f"{scenario}: Suspension deflection (mm)" in names
+        # the evidence of the Lyapunov and limit-cycle claims: the SMC's V(t) and switches
+        evidence = {v.name for v in blueprint.views_under(blueprint.tab(f"{scenario}: evidence"))}
+        assert any(n.startswith(f"{scenario}: smc V (") for n in evidence), evidence
+        assert any("alpha1, alpha2" in n for n in evidence), evidence

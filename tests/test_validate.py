@@ -95,6 +95,29 @@ def test_the_validation_passes_with_the_stated_targets(validation):
     assert by_name["k2"]["max_error_roll"] <= DECOUPLING_TOLERANCE_M  # the roll stays 0
 
 
+def test_the_recording_holds_every_number_printed_and_the_thresholds(validation):
+    from rrd_contents import document, read_columns
+
+    _, report, rrd = validation
+    text = document(read_columns(rrd), "/summary/validation")
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines()
+            if line.startswith("| ")}  # fmt: skip
+    for case in report["cases"]:
+        row = rows[case["name"]]
+        if case.get("max_error_zs") is not None:  # a trajectory case: errors, order, tolerance
+            assert f"| {case['max_error_zs']:.2e} | {case['max_error_zu']:.2e} |" in row
+            for dof in ("heave", "pitch", "roll"):
+                if dof in case["dofs"] and len(case["dofs"]) > 1:
+                    assert f"{case[f'max_error_{dof}']:.2e}" in row, (case["name"], dof)
+            if case["order"] is not None:
+                assert f"{case['order']:.2f} (≥ {case['min_order']})" in row
+            assert f"| {case['tolerance_m']:g} | yes |" in row
+        else:  # the linearisation and frequency-domain cases: relative errors, tolerance
+            assert f"| {case['max_relative_error']:.2e} |" in row
+            assert f"| {case['tolerance']:g} |" in row and "| yes |" in row
+    assert "errors at 4 / 2 / 1 ms" in text
+
+
 def _trajectory_cases(report: dict) -> list[dict]:
     """The cases that compare trajectories (the linearisation and frequency-domain ones
     have no z errors)."""

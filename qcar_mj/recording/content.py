@@ -124,24 +124,37 @@ def metrics_markdown(
     return "\n".join(lines) + "\n"
 
 
-def validation_markdown(results: Sequence[Any]) -> str:
-    """The validation table of `qcar_mj.reference.validate.CaseResult` s, and each case."""
+def validation_markdown(results: Sequence[Any], frequency: Sequence[Any] = ()) -> str:
+    """Every number ``qcar-mj validate`` prints, with the thresholds the cases pass by:
+    the table of the `qcar_mj.reference.validate.CaseResult` s and linearisation results
+    (`qcar_mj.reference.validate.format_table`), the frequency-domain cases
+    (`qcar_mj.reference.frequency_cases`), and what each case tests."""
+    from qcar_mj.reference.validate import format_table
+
     lines = [
         "# MuJoCo against the SciPy references",
         "",
-        "Largest |MuJoCo − reference| at the default timestep (m) and the observed order "
-        "of convergence over the timesteps.",
+        "Largest |MuJoCo − reference| at the default timestep over the samples (m; for "
+        "several corners the largest over them, the chassis coordinates beside), the "
+        "observed order of convergence over the timesteps (≥ its minimum), the larger z "
+        "error at each timestep. A case passes when its larger z error at the default "
+        "timestep is within its tolerance and its order is at least the minimum.",
         "",
-        "| case | z_s (m) | z_u (m) | order | passed |",
-        "|---|---:|---:|---:|---|",
+        format_table(results),
     ]
-    for r in results:
-        order = "—" if r.order is None else f"{r.order:.2f}"
-        if r.max_error_zs is None:  # a linearisation case: no trajectory
-            errors = f"A relative {r.max_relative_error:.2e} | — "
-        else:
-            errors = f"{r.max_error_zs:.2e} | {r.max_error_zu:.2e} "
-        lines.append(f"| {r.name} | {errors}| {order} | {'yes' if r.passed else '**NO**'} |")
+    if frequency:
+        lines += [
+            "",
+            "## Frequency-domain cases",
+            "",
+            "| case | max relative error | tolerance | passed | s |",
+            "|---|---|---|---|---|",
+            *(
+                f"| {c.name} | {c.max_relative_error:.2e} | {c.tolerance:g} | "
+                f"{'yes' if c.passed else '**NO**'} | {c.elapsed_s:.1f} |"
+                for c in frequency
+            ),
+        ]
     lines += ["", "## The cases", ""]
     lines += [f"- **{r.name}**: {r.description}" for r in results]
     return "\n".join(lines) + "\n"

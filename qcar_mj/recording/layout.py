@@ -60,6 +60,8 @@ __all__ = [
     "RUN_COLOURS",
     "SERIES",
     "SPRUNG",
+    "STUDY_CARS_PER_VIEW",
+    "STUDY_SERIES",
     "SUMMARY_ROOT",
     "SUSPENSION",
     "TAB_BAR_PX",
@@ -69,17 +71,20 @@ __all__ = [
     "UNSTABLE_MARK",
     "UNSTABLE_VIEW",
     "VALIDATION_ANGLES",
+    "VALIDATION_CARS_PER_VIEW",
     "VALIDATION_CORNERS",
     "VALIDATION_POSITIONS",
     "VALIDATION_ROOT",
     "VIEWPORT_CHROME_PX",
     "VIEW_CHROME_PX",
     "WINDOW_HEIGHT_PX",
+    "ZOOM_WINDOW_S",
     "Extent",
     "RunLayout",
     "Series",
     "controller_colour",
     "entity_part",
+    "marked_label",
     "palette",
     "plot_height_px",
     "run_entity_path",
@@ -103,6 +108,12 @@ RUNS_ROOT = "runs"
 SUMMARY_ROOT = "summary"
 #: Most plots stacked in one column (issue #8: readable at the stored size).
 MAX_PLOTS_PER_COLUMN = 4
+#: Cars in one 3D view of a study and of the validation (our choice, issue #18: six
+#: small cars side by side could not be read); further cars are in further views, in
+#: tabs. Both divide `scene.SceneGeometry.lanes_per_row` (6): a view's cars stand in
+#: one row.
+STUDY_CARS_PER_VIEW = 2
+VALIDATION_CARS_PER_VIEW = 3
 #: The window height a reviewer opens a recording in (px): the y ranges are chosen so
 #: that the viewer labels every axis at this size (`plot_height_px`, `ranges`).
 WINDOW_HEIGHT_PX = 1000
@@ -172,6 +183,12 @@ SERIES = (
 )
 #: The paper's figures (2-5, 7-10, 11-14) in that order: what a study compares.
 PAPER_FIGURE_SERIES = (SUSPENSION, TYRE, ACCELERATION, FORCE_APPLIED)
+#: What each run of a study records: the paper's figures, and the inputs behind them (the
+#: road, the delay h(t)) for its evidence tab; the controller's internals besides.
+STUDY_SERIES = (*PAPER_FIGURE_SERIES, ROAD, DELAY)
+#: The windows (s) of a study's zoomed views (our choice): the bump and the transient
+#: from the start, the steady state (a limit cycle, or its absence) at the end.
+ZOOM_WINDOW_S = 2.0
 #: Controller internals go to ``controller/<unit slug>``, one entity per unit.
 CONTROLLER_ROOT = "controller"
 #: MuJoCo − SciPy differences of a validation case go to ``validation/<kind>``.
@@ -260,6 +277,12 @@ def series_name(symbol: str, corner: str, label: str, unit: str) -> str:
     return f"{' '.join(parts)} ({unit})"
 
 
+def marked_label(label: str, stable: bool) -> str:
+    """How a run's label names it: marked `UNSTABLE_MARK` if it lost stability (an empty
+    label stays empty)."""
+    return label if stable or not label else f"{label} {UNSTABLE_MARK}"
+
+
 def controller_colour(name: str) -> tuple[int, int, int]:
     """The colour (RGB) of a controller, the same in every view of every recording: its
     entry of `RUN_COLOURS`, else one of `EXTRA_COLOURS` chosen by the name alone (CRC-32),
@@ -294,6 +317,10 @@ class RunLayout:
     group: str = ""
     has_chassis_angles: bool = False
     controller_units: tuple[str, ...] = ()
+    #: the controller's internal signals by unit: ((unit, (name, ...)), ...)
+    controller_signals: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    #: the last sample time sent (s)
+    t_end_s: float = 0.0
     has_validation_angles: bool = False
     has_validation: bool = False
     has_validation_corners: bool = False
@@ -313,16 +340,25 @@ def _plot(
     contents: Sequence[str],
     y_range: tuple[float, float] | None = None,
     legend: bool = True,
+    window_s: tuple[float, float] | None = None,
 ) -> rrb.TimeSeriesView:
     """A time-series view; the legend in the top right corner: the responses of the
     paper's scenarios have settled near 0, in the middle, by then (the bump and its
-    transient are on the left), and the y ranges are about symmetric."""
+    transient are on the left), and the y ranges are about symmetric. ``window_s``:
+    show only the samples of that time window (s), on an x axis of that window."""
+    time_ranges = axis_x = None
+    if window_s is not None:
+        start, end = (rrb.TimeRangeBoundary.absolute(seconds=t) for t in window_s)
+        time_ranges = rrb.VisibleTimeRange(TIMELINE, start=start, end=end)
+        axis_x = rrb.TimeAxis(view_range=rrb.TimeRange(start=start, end=end))
     return rrb.TimeSeriesView(
         name=name,
         origin="/",
         contents=[f"+ /{path}" for path in contents] or ["- /**"],
         axis_y=rrb.ScalarAxis(range=y_range, zoom_lock=False) if y_range is not None else None,
         plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop, visible=legend),
+        axis_x=axis_x,
+        time_ranges=time_ranges,
     )
 
 
@@ -375,6 +411,28 @@ def _scene(name: str, paths: Sequence[str], extent: Extent) -> rrb.Spatial3DView
             eye_up=(0.0, 0.0, 1.0),
         ),
     )
+
+
+def _scenes(
+    prefix: str,
+    paths: Sequence[str],
+    labels: Sequence[str],
+    extents: Sequence[Extent],
+    per_view: int,
+) -> rrb.View | rrb.Tabs:
+    """The cars of ``paths`` (named by ``labels``) ``per_view`` to a 3D view, in tabs
+    when there are several views; ``extents``: one per view."""
+    views = [
+        _scene(
+            f"{prefix}{' & '.join(labels[i : i + per_view])}",
+            paths[i : i + per_view],
+            extent,
+        )
+        for i, extent in zip(range(0, len(paths), per_view), extents, strict=False)
+    ]
+    if not views:
+        return _scene(prefix.strip(), [], (0.0, 0.0, 1.0, 1.0))
+    return views[0] if len(views) == 1 else rrb.Tabs(*views)
 
 
 def _documents(name: str, entity: str) -> rrb.TextDocumentView:
@@ -445,7 +503,7 @@ def single_run_blueprint(
 def study_blueprint(
     runs: Mapping[str, RunLayout],
     y_ranges: Mapping[tuple[str, str], tuple[float, float]],
-    extents: Mapping[str, Extent],
+    extents: Mapping[str, Sequence[Extent]],
     active_tab: int = 0,
     unstable_y_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
 ) -> rrb.Blueprint:
@@ -462,7 +520,8 @@ def study_blueprint(
     y_ranges
         (group, series entity) -> y range from the stable runs of the group.
     extents
-        group -> where its cars stand in its 3D view.
+        group -> where its cars stand in each of its 3D views (`STUDY_CARS_PER_VIEW`
+        cars each, in lane order).
     active_tab
         the tab shown first (0: the summary).
     unstable_y_ranges
@@ -507,7 +566,13 @@ def study_blueprint(
             ),
         ]
         side: list[rrb.View | rrb.Container] = [
-            _scene(f"{group}: the cars", paths, extents[group]),
+            _scenes(
+                f"{group}: cars ",
+                paths,
+                [marked_label(runs[p].label, runs[p].stable) for p in paths],
+                extents[group],
+                STUDY_CARS_PER_VIEW,
+            ),
             rrb.Tabs(*texts),
         ]
         if unstable:
@@ -534,6 +599,7 @@ def study_blueprint(
                 column_shares=[2, 3],
             )
         )
+        tabs.append(_evidence_tab(group, paths, runs, y_ranges, unstable_y_ranges))
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),
         _time_panel(),
@@ -541,9 +607,78 @@ def study_blueprint(
     )
 
 
+def _evidence_tab(
+    group: str,
+    paths: Sequence[str],
+    runs: Mapping[str, RunLayout],
+    y_ranges: Mapping[tuple[str, str], tuple[float, float]],
+    unstable_y_ranges: Mapping[tuple[str, str], tuple[float, float]],
+) -> rrb.Grid:
+    """A scenario's tab "<group>: evidence": the suspension deflection of the stable runs
+    in the first and the last `ZOOM_WINDOW_S`, the road and the delay h(t) under the
+    stable runs (the scenario's, the same for all; the delay only if there is one), and
+    the controllers' internal signals, one view per run and unit (the SMC's V(t), its
+    switches α and the variables z1..z4; a run that lost stability's views are its own,
+    named `UNSTABLE_VIEW`)."""
+    stable = [p for p in paths if runs[p].stable]
+    end_s = max((runs[p].t_end_s for p in paths), default=0.0)
+
+    specs: list[tuple[str, list[str], tuple[float, float] | None, tuple[float, float] | None]]
+    specs = [
+        (
+            f"{group}: {SUSPENSION.view_name}, first {ZOOM_WINDOW_S:g} s",
+            [f"{RUNS_ROOT}/{p}/{SUSPENSION.entity}" for p in stable],
+            y_ranges.get((group, SUSPENSION.entity)),
+            (0.0, ZOOM_WINDOW_S),
+        ),
+        (  # the viewer's own y range: that of the samples in the window
+            f"{group}: {SUSPENSION.view_name}, last {ZOOM_WINDOW_S:g} s",
+            [f"{RUNS_ROOT}/{p}/{SUSPENSION.entity}" for p in stable],
+            None,
+            (max(0.0, end_s - ZOOM_WINDOW_S), end_s),
+        ),
+        (
+            f"{group}: {ROAD.view_name}",
+            [f"{RUNS_ROOT}/{p}/{ROAD.entity}" for p in stable],
+            y_ranges.get((group, ROAD.entity)),
+            None,
+        ),
+    ]
+    if any(runs[p].has_delay for p in paths):
+        specs.append(
+            (
+                f"{group}: {DELAY.view_name} h(t)",
+                [f"{RUNS_ROOT}/{p}/{DELAY.entity}" for p in stable],
+                y_ranges.get((group, DELAY.entity)),
+                None,
+            )
+        )
+    for p in paths:
+        for unit, names in runs[p].controller_signals:
+            entity = f"{CONTROLLER_ROOT}/{unit_slug(unit)}"
+            span = (y_ranges if runs[p].stable else unstable_y_ranges).get((group, entity))
+            apart = "" if runs[p].stable else f", {UNSTABLE_VIEW}"
+            specs.append(
+                (
+                    f"{group}: {runs[p].label} {', '.join(names)} ({unit}){apart}",
+                    [f"{RUNS_ROOT}/{p}/{entity}"],
+                    span,
+                    None,
+                )
+            )
+    columns = 2 if len(specs) <= 4 else 3
+    rows = -(-len(specs) // columns)
+    height = plot_height_px(rows) - TAB_BAR_PX / rows
+    plots = [
+        _plot(name, contents, _readable(span, height), window_s=window)
+        for name, contents, span, window in specs
+    ]
+    return rrb.Grid(*plots, grid_columns=columns, name=f"{group}: evidence")
+
+
 def validation_blueprint(
     runs: Mapping[str, RunLayout],
-    extent: Extent,
+    extents: Sequence[Extent],
     active_tab: int = 0,
     y_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
 ) -> rrb.Blueprint:
@@ -557,7 +692,13 @@ def validation_blueprint(
     # Side by side: the table is narrow and tall, the cars' grid nearly square.
     summary = rrb.Horizontal(
         _documents("Validation: MuJoCo against the SciPy references", f"{SUMMARY_ROOT}/validation"),
-        _scene("The cases' cars (labelled by case letter)", paths, extent),
+        _scenes(
+            "Cases ",
+            paths,
+            [runs[p].label for p in paths],
+            extents,
+            VALIDATION_CARS_PER_VIEW,
+        ),
         name="Summary",
         column_shares=[2, 3],
     )

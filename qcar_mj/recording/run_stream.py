@@ -40,11 +40,11 @@ from qcar_mj.recording.layout import (
     HEAVE,
     QUANTITY_COLOURS,
     RUNS_ROOT,
-    UNSTABLE_MARK,
     RunLayout,
     Series,
     controller_colour,
     entity_part,
+    marked_label,
     palette,
     series_name,
     time_column,
@@ -59,6 +59,7 @@ from qcar_mj.recording.scene import (
     send_scene,
 )
 from qcar_mj.recording.sinks import RecordingSinks
+from qcar_mj.recording.thinning import bucket_width_s, envelope_indices
 from qcar_mj.sim.simulate import SimulationError, SimulationInterrupted
 
 __all__ = [
@@ -170,6 +171,8 @@ class RunStream:
         #: samples (a validation case's controller is named in its metadata)
         self.colour: tuple[int, int, int] = controller_colour(layout.label)
         self._dofs: tuple[str, ...] = ()
+        #: the bucket width (s) of a long run logged thinned, else None
+        self._bucket_s: float | None = None
 
     def __enter__(self) -> RunStream:
         return self
@@ -252,10 +255,10 @@ class RunStream:
         """Every time series and 3D animation of ``block``, one call per entity."""
         rec, stream, root = self.recording, self._sinks.stream, self.root
         kept = self._thin(block)
+        self.layout.t_end_s = float(block.t[-1])
         if not self.layout.has_delay and np.any(block.delay != 0.0):
             self.layout.has_delay = True  # the single run's delay panel is drawn
         if len(kept):
-            index = [time_column(kept.t)]
             b = kept
             values = {
                 lay.SUSPENSION: b.zs - b.zu,
@@ -271,34 +274,15 @@ class RunStream:
                 lay.DELAY: b.delay,
             }
             for series, si in values.items():
-                if series not in rec.series:
-                    continue
-                table = si * series.factor if series.factor != 1.0 else si
-                stream.send_columns(
-                    f"{root}/{series.entity}",
-                    indexes=index,
-                    columns=rr.Scalars.columns(scalars=table),
-                )
-                self._widen(series.entity, table)
+                if series in rec.series:
+                    table = si * series.factor if series.factor != 1.0 else si
+                    self._send_series(series.entity, b.t, table)
             if len(b.dofs) > 1:
-                stream.send_columns(
-                    f"{root}/{HEAVE.entity}",
-                    indexes=index,
-                    columns=rr.Scalars.columns(scalars=HEAVE.factor * b.q[:, :1]),
-                )
-                stream.send_columns(
-                    f"{root}/{ANGLES.entity}",
-                    indexes=index,
-                    columns=rr.Scalars.columns(scalars=b.q[:, 1:]),
-                )
-                self._widen(ANGLES.entity, b.q[:, 1:])
+                self._send_series(HEAVE.entity, b.t, HEAVE.factor * b.q[:, :1])
+                self._send_series(ANGLES.entity, b.t, b.q[:, 1:])
             for unit, names in self._internal_groups.items():
                 table = np.hstack([b.internals[name] for name in names])
-                entity = f"{CONTROLLER_ROOT}/{unit_slug(unit)}"
-                stream.send_columns(
-                    f"{root}/{entity}", indexes=index, columns=rr.Scalars.columns(scalars=table)
-                )
-                self._widen(entity, table)
+                self._send_series(f"{CONTROLLER_ROOT}/{unit_slug(unit)}", b.t, table)
         # 3D frames at the scene's own rate
         frame_dt = 1.0 / rec.scene.frame_rate_hz
         pick = []
@@ -325,10 +309,20 @@ class RunStream:
             stream, root, [time_column(f.t)], rec.scene, self._corners, frames, self._road_drawing
         )
 
-    def _widen(self, entity: str, values: np.ndarray) -> None:
-        """Track the data range of a series sent (the blueprints' y ranges)."""
+    def _send_series(self, entity: str, t_s: np.ndarray, table: np.ndarray) -> None:
+        """One series entity's samples at ``t_s`` (s), in one call; a long run's thinned
+        to its min/max envelope (`qcar_mj.recording.thinning`). Its data range is
+        tracked for the blueprints' y ranges."""
+        if self._bucket_s is not None:
+            keep = envelope_indices(t_s, table, self._bucket_s)
+            t_s, table = t_s[keep], table[keep]
+        self._sinks.stream.send_columns(
+            f"{self.root}/{entity}",
+            indexes=[time_column(t_s)],
+            columns=rr.Scalars.columns(scalars=table),
+        )
         if self._ranges is not None:
-            self._ranges.widen(self.run_path, entity, values)
+            self._ranges.widen(self.run_path, entity, table)
 
     def record_metrics(self, metrics: Mapping[str, Any]) -> None:
         """`Recording.record_metrics` for this run."""
@@ -400,11 +394,11 @@ class RunStream:
         " / " (``paper-2 / hinf``: scenario and controller), marked `UNSTABLE_MARK` once
         it lost stability."""
         name = " / ".join(self.run_path.split("/"))
-        return name if self.layout.stable else f"{name} {UNSTABLE_MARK}"
+        return marked_label(name, self.layout.stable)
 
     def _display_label(self, label: str) -> str:
         """``label`` as a shared view names the run (marked once it lost stability)."""
-        return label if self.layout.stable or not label else f"{label} {UNSTABLE_MARK}"
+        return marked_label(label, self.layout.stable)
 
     def set_stable(self, stable: bool) -> None:
         """Whether the run kept stability (its ``layout.stable``): a run that lost it is
@@ -438,6 +432,10 @@ class RunStream:
         self._internal_names = tuple(block.internals)
         self._t_first_s = float(block.t[0])
         metadata = self._metadata if self._metadata is not None else block.metadata
+        settings = metadata.get("settings", {})
+        rate = min(float(settings.get("control_rate_hz", math.inf)),
+                   rec.sample_rate_hz or math.inf)  # fmt: skip
+        self._bucket_s = bucket_width_s(float(settings.get("duration_s", math.nan)), rate)
         positions = metadata.get("geometry", {})
         several = block.n_corners > 1
         self.corner_names = block.corners if several else ("",)
@@ -463,11 +461,12 @@ class RunStream:
             self.layout.has_chassis_angles = True
         units = dict(metadata.get("internal_units", {}))
         groups: dict[str, list[str]] = {}
-        for name in self._internal_names if rec.layout != "study" else ():
+        for name in self._internal_names:
             groups.setdefault(units.get(name, "no unit given"), []).append(name)
         self._internal_groups = groups
         self._log_names()
         self.layout.controller_units = tuple(groups)
+        self.layout.controller_signals = tuple((u, tuple(n)) for u, n in groups.items())
         rec.fit_scene(self._corners)
         stream.log(
             f"{root}/context",

@@ -62,8 +62,11 @@ SPRING_WIDTH_UI_POINTS = 2.5
 DAMPER_WIDTH_UI_POINTS = 6.0
 ROAD_WIDTH_UI_POINTS = 3.0
 FORCE_WIDTH_UI_POINTS = 4.0
-#: How far above the body's top the run's label stands (m).
-LABEL_HEIGHT_M = 0.15
+#: How far above the body's top the run's label stands (m): seen from the views' raised
+#: camera, a label nearer the body is drawn over its top face, the label's text in the
+#: body's own colour (issue #18: "hinf" blue on blue); this high it stands on the dark
+#: background.
+LABEL_HEIGHT_M = 0.45
 #: Windings and half width (m) of the drawn suspension spring.
 SPRING_COILS = 8
 SPRING_HALF_WIDTH_M = 0.06
@@ -148,16 +151,18 @@ class SceneGeometry:
         return (column * self.lane_spacing_m, 0.0, -row * self.row_spacing_m)
 
     def lanes_extent_m(
-        self, n: int, corners: Sequence[tuple[str, float, float]]
+        self, n: int, corners: Sequence[tuple[str, float, float]], first: int = 0
     ) -> tuple[float, float, float, float]:
-        """(centre x, centre z, width, height) of ``n`` cars' lanes in one view (m)."""
-        columns = min(max(n, 1), self.lanes_per_row)
-        rows = -(-max(n, 1) // self.lanes_per_row)
+        """(centre x, centre z, width, height) of the ``n`` cars' lanes from lane
+        ``first`` on, in one view (m)."""
+        positions = [self.lane_position_m(lane) for lane in range(first, first + max(n, 1))]
+        xs = [p[0] for p in positions]
+        zs = [p[2] for p in positions]
         car = 2.0 * self.half_size_m(corners)[0]
-        width = (columns - 1) * self.lane_spacing_m + car
-        height = (rows - 1) * self.row_spacing_m + self.chassis_height_m + self.wheel_radius_m
-        centre_z = -(rows - 1) * self.row_spacing_m / 2 + 0.55
-        return ((columns - 1) * self.lane_spacing_m / 2, centre_z, width, height)
+        width = max(xs) - min(xs) + car
+        height = max(zs) - min(zs) + self.chassis_height_m + self.wheel_radius_m
+        centre_z = (max(zs) + min(zs)) / 2 + 0.55
+        return ((max(xs) + min(xs)) / 2, centre_z, width, height)
 
 
 def unit_spring() -> np.ndarray:
@@ -307,9 +312,12 @@ def log_scene_label(
     hides behind the spring of a quarter car). The viewer draws a label's text in the
     point's colour over its own dark label background: ``colour`` (RGB) is the run's
     controller colour, so the label and the run's series match; None leaves it to the
-    viewer (which then picks a colour of its own, different from view to view).
+    viewer (which then picks a colour of its own, different from view to view). Motion
+    drawn exaggerated (``geometry.motion_scale`` other than 1) is stated after the label.
     """
     half_size_m = geometry.half_size_m(corners)
+    if geometry.motion_scale != 1.0:  # the drawing is not to scale: say so where it is seen
+        label = f"{label} (motion ×{geometry.motion_scale:g})"
     stream.log(
         f"{root}/scene/label",
         rr.Points3D(

@@ -199,9 +199,10 @@ class Recording:
 
     @property
     def series(self) -> tuple[Series, ...]:
-        """What each run records: everything, or in a study the paper's four figures
-        (a study's views show only those, and 30 runs of everything load slowly)."""
-        return lay.PAPER_FIGURE_SERIES if self.layout == "study" else SERIES
+        """What each run records: everything, or in a study the paper's four figures and
+        the road and delay behind them (`layout.STUDY_SERIES`: 30 runs of everything
+        load slowly)."""
+        return lay.STUDY_SERIES if self.layout == "study" else SERIES
 
     def stream(
         self,
@@ -376,7 +377,7 @@ class Recording:
         layout = self._layout(run_path)
         by_run = self._metrics.setdefault(layout.group, {})
         # a run that lost stability is marked in its table's column (mark it first)
-        column = layout.label if layout.stable else f"{layout.label} {lay.UNSTABLE_MARK}"
+        column = lay.marked_label(layout.label, layout.stable)
         by_run.pop(layout.label, None)
         by_run[column] = dict(metrics)
         self.rerun_stream.log(
@@ -503,38 +504,51 @@ class Recording:
     def _blueprint(self) -> Any:
         runs = {r.entity_path: r for r in self._runs.values()}
 
-        def extent(n: int) -> lay.Extent:
-            return self.scene.lanes_extent_m(n, self._widest)
+        def extents(n: int, per_view: int) -> list[lay.Extent]:
+            """Where the cars of each 3D view of ``n`` cars, ``per_view`` a view, stand."""
+            return [
+                self.scene.lanes_extent_m(min(per_view, n - first), self._widest, first)
+                for first in range(0, n, per_view)
+            ]
 
         if self.layout == "study":
             sizes: dict[str, int] = {}
             for r in runs.values():
                 sizes[r.group] = sizes.get(r.group, 0) + 1
-            extents = {group: extent(n) for group, n in sizes.items()}
-            return lay.study_blueprint(runs, self._group_y_ranges(), extents, self.active_tab,
+            views = {g: extents(n, lay.STUDY_CARS_PER_VIEW) for g, n in sizes.items()}
+            return lay.study_blueprint(runs, self._group_y_ranges(), views, self.active_tab,
                                        self._group_y_ranges(stable=False))  # fmt: skip
         y_ranges = self._run_y_ranges()
         if self.layout == "validation":
-            return lay.validation_blueprint(runs, extent(len(runs)), self.active_tab, y_ranges)
+            cars = extents(len(runs), lay.VALIDATION_CARS_PER_VIEW)
+            return lay.validation_blueprint(runs, cars, self.active_tab, y_ranges)
         path = next(iter(runs), "run")
         layout = runs.get(path, RunLayout(label=path))
         own = {entity: span for (run, entity), span in y_ranges.items() if run == path}
-        return lay.single_run_blueprint(path, layout, extent(1), own)
+        (car,) = extents(1, 1)
+        return lay.single_run_blueprint(path, layout, car, own)
 
     # -- what the runs tell the recording (`RunHost`) -------------------------------------
 
     def send_blueprint(self, force: bool = False) -> None:
         """Send the layout if it changed since it was last sent (and the file can still be
-        written); a study's only when a new tab opens, or with ``force`` (at the close)."""
+        written); a study's and the validation's to a file only with their first run
+        (a live viewer: a study's when a new tab opens, the validation's as it changes),
+        and with ``force`` (at the close)."""
         if self.failure is not None:
             return
-        # A study's blueprint grows with every run and weighs ~100 kB: it is sent when a
-        # new tab (scenario) opens and at the close, not after every run.
-        if self.layout == "study" and not force:
-            groups = {r.group for r in self._runs.values()}
-            if groups == self._groups_sent:
+        # Each blueprint sent weighs ~5 kB per view in the file (measured: 40 views,
+        # 220 kB; a study's ~480 views, MBs): to a file alone, a study's and the
+        # validation's are sent with their first run (a file cut short keeps a layout)
+        # and at the close; a live viewer gets a study's as each new tab (scenario) opens.
+        if self.layout in ("study", "validation") and not force:
+            if self._sinks.live and self.layout == "study":
+                groups = {r.group for r in self._runs.values()}
+                if groups == self._groups_sent:
+                    return
+                self._groups_sent = groups
+            elif not self._sinks.live and self._blueprint_sent is not None:
                 return
-            self._groups_sent = groups
         # Building one costs ~4 ms: a layout that has not changed is not sent again.
         key = (
             tuple(dataclasses.astuple(r) for r in self._runs.values()),

@@ -547,7 +547,8 @@ def run_validation(
 
 def format_table(results: Sequence[CaseResult | LinearisationResult]) -> str:
     """A Markdown table of the results: errors (z_s and z_u over all corners, each chassis
-    dof), observed order, the larger z error at each timestep, verdict and run time; then
+    dof), observed order (with its minimum), the larger z error at each timestep, the
+    tolerance on the z errors, verdict and run time; then
     one of the linearisation cases (relative differences of A, B and the eigenvalues)."""
     linear = [r for r in results if isinstance(r, LinearisationResult)]
     results = [r for r in results if not isinstance(r, LinearisationResult)]
@@ -565,9 +566,10 @@ def format_table(results: Sequence[CaseResult | LinearisationResult]) -> str:
 def _trajectory_table(results: Sequence[CaseResult]) -> str:
     lines = [
         "| case | max err z_s (m) | max err z_u (m) | heave (m) | pitch (rad) | roll (rad) "
-        "| order | errors at " + " / ".join(f"{1e3 * h:g}" for h in results[0].timesteps_s)
-        + " ms | passed | s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| order | errors at "
+        + " / ".join(f"{1e3 * h:g}" for h in results[0].timesteps_s)
+        + " ms | tolerance (m) | passed | s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
         order = "—" if r.order is None else f"{r.order:.2f}"
@@ -582,6 +584,6 @@ def _trajectory_table(results: Sequence[CaseResult]) -> str:
         )
         lines.append(
             f"| {r.name} | {r.max_error_zs:.2e} | {r.max_error_zu:.2e} | {chassis} | {order} | "
-            f"{worst} | {'yes' if r.passed else 'NO'} | {r.elapsed_s:.1f} |"
+            f"{worst} | {r.tolerance_m:g} | {'yes' if r.passed else 'NO'} | {r.elapsed_s:.1f} |"
         )
     return "\n".join(lines)
