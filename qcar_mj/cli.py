@@ -84,9 +84,10 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     _check_output(args.rrd, "--rrd", "recording file", ".rrd")
     started = time.perf_counter()
     cases = default_cases()
-    # 12 cases: three rows of four cars keep the summary's scene readable.
+    # rows of six lanes: each 3D view of the summary holds three cars of one row
+    # (layout.VALIDATION_CARS_PER_VIEW).
     recording = _open_recording(
-        args, "qcar-mj validate", layout="validation", scene=SceneGeometry(lanes_per_row=4)
+        args, "qcar-mj validate", layout="validation", scene=SceneGeometry()
     )
 
     def record(case, run, reference) -> None:

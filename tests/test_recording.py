@@ -601,7 +601,7 @@ def test_validation_differences_of_a_quarter_car(trajectory):
     ]  # fmt: skip
     assert "/runs/a_case/validation/corners" not in columns
     blueprint = read_blueprint(Path("val.rrd"))
-    assert blueprint.tabs() == ["Summary", "Cases: position differences"]
+    assert blueprint.tabs() == ["Summary", "Cars (by case letter)", "Cases: position differences"]
     view = blueprint.view("a_case: MuJoCo − SciPy, positions (nm)")
     assert view.queries == ["+ /runs/a_case/validation/positions"]
     with pytest.raises(ValueError, match="sampled"):
@@ -631,7 +631,8 @@ def test_validation_of_a_full_car_keeps_the_worst_corner_and_each_corner(full_ca
     np.testing.assert_allclose(angles, 3.0, rtol=1e-6)  # nrad
     blueprint = read_blueprint(Path("val.rrd"))
     assert blueprint.tabs() == [
-        "Summary", "Cases: position differences", "Cases: body angle differences",
+        "Summary", "Cars (by case letter)", "Cases: position differences",
+        "Cases: body angle differences",
         "Cases: per-corner differences",
     ]  # fmt: skip
 
@@ -852,3 +853,9 @@ def test_lanes_stand_in_rows_and_the_extent_holds_them():
     centre_x, centre_z, width, height = geometry.lanes_extent_m(2, (("", 0.0, 0.0),), first=6)
     assert (centre_x, width) == (10.0, 4.0 + 2 * geometry.chassis_margin_x_m)
     assert centre_z == -2.0 + 0.55 and height == geometry.chassis_height_m + geometry.wheel_radius_m
+
+
+def test_a_3d_view_s_cars_stand_in_one_row():
+    # each view frames consecutive lanes: they must not run over into the next row
+    lanes = SceneGeometry().lanes_per_row
+    assert lanes % lay.STUDY_CARS_PER_VIEW == 0 and lanes % lay.VALIDATION_CARS_PER_VIEW == 0

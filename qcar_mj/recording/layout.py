@@ -11,17 +11,22 @@ questions:
 - `single_run_blueprint` (``qcar-mj run --rrd``): everything about one run — the 3D
   scene, the status, context and metrics, and at most four plots per column.
 - `study_blueprint` (``qcar-mj reproduce``): a summary tab (our Tables 1–2 beside the
-  paper's, the claims and their verdicts, the Lyapunov audit), then one tab per scenario
-  in which the controllers are compared on the same axes: the paper's four figures
+  paper's, the claims and their verdicts, the Lyapunov audit), then per scenario a tab in
+  which the controllers are compared on the same axes — the paper's four figures
   (suspension and tyre deflection, sprung acceleration, actuator force), the y range set
-  from the runs that kept stability (rounded out to 1, 2 or 5 × 10^k) so that a
-  diverging run does not flatten the others; a run that lost stability is in none of
-  them but in views of its own (the same four figures, on the unstable runs' own
-  rounded-out scale), and is marked "(unstable)" wherever it is named.
+  from the runs that kept stability so that a diverging run does not flatten the others,
+  the cars `STUDY_CARS_PER_VIEW` to a 3D view — and an evidence tab (the first and last
+  `ZOOM_WINDOW_S`, the road, the delay, the controllers' internals: the SMC's V(t) and
+  switches). A run that lost stability is in none of the shared plots but in views of
+  its own (on the unstable runs' own scale), and is marked "(unstable)" wherever it is
+  named.
 - `validation_blueprint` (``qcar-mj validate --rrd``): a summary tab with the validation
-  table and the cars side by side, one plot per case of its position differences
-  MuJoCo − SciPy (for a car of several corners, the worst corner's |Δ|), then tabs of
-  the body-angle and per-corner signed differences of the half and full cars.
+  table and the cars, one plot per case of its position differences MuJoCo − SciPy (for
+  a car of several corners, the worst corner's |Δ|), then tabs of the body-angle and
+  per-corner signed differences of the half and full cars.
+
+Every plot's y range is one the viewer labels (`ranges.labelled_range`, for the plot's
+height at `WINDOW_HEIGHT_PX`: `plot_height_px`); every plot has its legend.
 """
 
 from __future__ import annotations
@@ -689,19 +694,20 @@ def validation_blueprint(
     """
     paths = list(runs)
     y_ranges = y_ranges or {}
-    # Side by side: the table is narrow and tall, the cars' grid nearly square.
+    # The table of every number validate prints needs the window's width: the cars are
+    # in a tab of their own.
     summary = rrb.Horizontal(
         _documents("Validation: MuJoCo against the SciPy references", f"{SUMMARY_ROOT}/validation"),
-        _scenes(
-            "Cases ",
-            paths,
-            [runs[p].label for p in paths],
-            extents,
-            VALIDATION_CARS_PER_VIEW,
-        ),
         name="Summary",
-        column_shares=[2, 3],
     )
+    cars = _scenes(
+        "Cases ",
+        paths,
+        [runs[p].label for p in paths],
+        extents,
+        VALIDATION_CARS_PER_VIEW,
+    )
+    cars_tab = rrb.Horizontal(cars, name="Cars (by case letter)")
 
     def grid(series: Series, has: str, name: str) -> rrb.Grid | None:
         cases = [p for p in paths if getattr(runs[p], has)]
@@ -719,7 +725,7 @@ def validation_blueprint(
         ]
         return rrb.Grid(*plots, grid_columns=3, name=name)
 
-    tabs: list[rrb.Container] = [summary]
+    tabs: list[rrb.Container] = [summary, cars_tab]
     for series, has, name in (
         (VALIDATION_POSITIONS, "has_validation", "Cases: position differences"),
         (VALIDATION_ANGLES, "has_validation_angles", "Cases: body angle differences"),
