@@ -121,9 +121,13 @@ class Blueprint:
     views: dict[str, View]
     containers: dict[str, Container]
 
+    def name_of(self, item: str) -> str | None:
+        """The name of a container or view ("container/<id>", "view/<id>")."""
+        return (self.containers.get(item) or self.views[item]).name
+
     def tabs(self) -> list[str]:
-        """Names of the root tabs."""
-        return [self.containers[c].name for c in self.containers[self.root].contents]
+        """Names of the root tabs (containers or views)."""
+        return [self.name_of(c) for c in self.containers[self.root].contents]
 
     def views_under(self, item: str) -> list[View]:
         """The views inside a container (or the view itself), depth first."""
@@ -132,9 +136,7 @@ class Blueprint:
         return [v for child in self.containers[item].contents for v in self.views_under(child)]
 
     def tab(self, name: str) -> str:
-        (item,) = [
-            c for c in self.containers[self.root].contents if self.containers[c].name == name
-        ]
+        (item,) = [c for c in self.containers[self.root].contents if self.name_of(c) == name]
         return item
 
     def view(self, name: str) -> View:

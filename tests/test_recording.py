@@ -601,7 +601,8 @@ def test_validation_differences_of_a_quarter_car(trajectory):
     ]  # fmt: skip
     assert "/runs/a_case/validation/corners" not in columns
     blueprint = read_blueprint(Path("val.rrd"))
-    assert blueprint.tabs() == ["Summary", "Cars (by case letter)", "Cases: position differences"]
+    assert blueprint.tabs() == [
+        lay.VALIDATION_SUMMARY, "Cars (by case letter)", "Cases: position differences"]  # fmt: skip
     view = blueprint.view("a_case: MuJoCo − SciPy, positions (nm)")
     assert view.queries == ["+ /runs/a_case/validation/positions"]
     with pytest.raises(ValueError, match="sampled"):
@@ -631,7 +632,7 @@ def test_validation_of_a_full_car_keeps_the_worst_corner_and_each_corner(full_ca
     np.testing.assert_allclose(angles, 3.0, rtol=1e-6)  # nrad
     blueprint = read_blueprint(Path("val.rrd"))
     assert blueprint.tabs() == [
-        "Summary", "Cars (by case letter)", "Cases: position differences",
+        lay.VALIDATION_SUMMARY, "Cars (by case letter)", "Cases: position differences",
         "Cases: body angle differences",
         "Cases: per-corner differences",
     ]  # fmt: skip

@@ -80,6 +80,7 @@ __all__ = [
     "VALIDATION_CORNERS",
     "VALIDATION_POSITIONS",
     "VALIDATION_ROOT",
+    "VALIDATION_SUMMARY",
     "VIEWPORT_CHROME_PX",
     "VIEW_CHROME_PX",
     "WINDOW_HEIGHT_PX",
@@ -221,6 +222,8 @@ RUN_COLOURS = {
     "hinf-delay": (70, 210, 210),
 }
 EXTRA_COLOURS = ((190, 110, 230), (240, 120, 190), (150, 150, 90), (70, 210, 210))
+#: The validation's first tab: the table of every number ``validate`` prints.
+VALIDATION_SUMMARY = "Summary: MuJoCo against the SciPy references"
 #: The title's end of a study's views of the runs that lost stability.
 UNSTABLE_VIEW = "unstable runs (own scale)"
 #: What the name of a run that lost stability (`Verdict.lost_stability`) carries in its
@@ -404,7 +407,9 @@ Extent = tuple[float, float, float, float]
 def _scene(name: str, paths: Sequence[str], extent: Extent) -> rrb.Spatial3DView:
     """The 3D view looking at the cars from the side (-y), across their lanes."""
     centre_x, centre_z, width, height = extent
-    distance = max(2.6, 0.8 * max(width, 2.2 * height))
+    # far enough for the cars' whole width in a view about as wide as it is high (issue #18:
+    # at 0.8 x the width, a pair's outer ends and a full car's wheels were cut off)
+    distance = max(2.6, 1.1 * max(width, 2.2 * height))
     return rrb.Spatial3DView(
         name=name,
         origin="/",
@@ -424,9 +429,10 @@ def _scenes(
     labels: Sequence[str],
     extents: Sequence[Extent],
     per_view: int,
+    tabs_name: str | None = None,
 ) -> rrb.View | rrb.Tabs:
     """The cars of ``paths`` (named by ``labels``) ``per_view`` to a 3D view, in tabs
-    when there are several views; ``extents``: one per view."""
+    (named ``tabs_name``) when there are several views; ``extents``: one per view."""
     views = [
         _scene(
             f"{prefix}{' & '.join(labels[i : i + per_view])}",
@@ -437,7 +443,7 @@ def _scenes(
     ]
     if not views:
         return _scene(prefix.strip(), [], (0.0, 0.0, 1.0, 1.0))
-    return views[0] if len(views) == 1 else rrb.Tabs(*views)
+    return views[0] if len(views) == 1 else rrb.Tabs(*views, name=tabs_name)
 
 
 def _documents(name: str, entity: str) -> rrb.TextDocumentView:
@@ -696,18 +702,19 @@ def validation_blueprint(
     y_ranges = y_ranges or {}
     # The table of every number validate prints needs the window's width: the cars are
     # in a tab of their own.
-    summary = rrb.Horizontal(
-        _documents("Validation: MuJoCo against the SciPy references", f"{SUMMARY_ROOT}/validation"),
-        name="Summary",
-    )
+    summary = _documents(VALIDATION_SUMMARY, f"{SUMMARY_ROOT}/validation")
     cars = _scenes(
         "Cases ",
         paths,
         [runs[p].label for p in paths],
         extents,
         VALIDATION_CARS_PER_VIEW,
+        tabs_name="Cars (by case letter)",
     )
-    cars_tab = rrb.Horizontal(cars, name="Cars (by case letter)")
+    # (no container of a single child: the viewer's JSON gives its contents as one text,
+    # which tools reading it take apart character by character)
+    name = "Cars (by case letter)"
+    cars_tab = cars if isinstance(cars, rrb.Tabs) else rrb.Horizontal(cars, name=name)
 
     def grid(series: Series, has: str, name: str) -> rrb.Grid | None:
         cases = [p for p in paths if getattr(runs[p], has)]
@@ -725,7 +732,7 @@ def validation_blueprint(
         ]
         return rrb.Grid(*plots, grid_columns=3, name=name)
 
-    tabs: list[rrb.Container] = [summary, cars_tab]
+    tabs: list[rrb.Container | rrb.View] = [summary, cars_tab]
     for series, has, name in (
         (VALIDATION_POSITIONS, "has_validation", "Cases: position differences"),
         (VALIDATION_ANGLES, "has_validation_angles", "Cases: body angle differences"),
