@@ -220,6 +220,9 @@ def _check_the_study_recording(rrd, result) -> None:
     assert f"| {ours:.3g} / 137 |" in tables  # ours beside the paper's 136.72
     assert "NOT held" in document(columns, "/summary/claims")
     assert "condition (14)" in document(columns, "/summary/lyapunov").lower()
+    # each audit and the claims name the tab that shows their evidence
+    assert "tab “paper-1: evidence”" in document(columns, "/summary/lyapunov")
+    assert "“<scenario>: evidence”" in document(columns, "/summary/claims")
     for scenario in scenarios:
         for controller in CONTROLLERS:
             text, level = status(columns, f"/runs/{scenario}/{controller}")[-1]

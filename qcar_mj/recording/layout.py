@@ -90,6 +90,7 @@ __all__ = [
     "Series",
     "controller_colour",
     "entity_part",
+    "evidence_tab",
     "marked_label",
     "palette",
     "plot_height_px",
@@ -283,6 +284,11 @@ def series_name(symbol: str, corner: str, label: str, unit: str) -> str:
     """A series name: symbol, corner, run label, unit — those that are given."""
     parts = [p for p in (symbol, corner, label) if p]
     return f"{' '.join(parts)} ({unit})"
+
+
+def evidence_tab(group: str) -> str:
+    """The name of a study's evidence tab of one scenario (`study_blueprint`)."""
+    return f"{group}: evidence"
 
 
 def marked_label(label: str, stable: bool) -> str:
@@ -684,7 +690,7 @@ def _evidence_tab(
         _plot(name, contents, _readable(span, height), window_s=window)
         for name, contents, span, window in specs
     ]
-    return rrb.Grid(*plots, grid_columns=columns, name=f"{group}: evidence")
+    return rrb.Grid(*plots, grid_columns=columns, name=evidence_tab(group))
 
 
 def validation_blueprint(

@@ -201,8 +201,18 @@ def ratio_table(reproduction: Reproduction) -> list[str]:
 
 
 def claims_markdown(claims: Sequence[Claim]) -> str:
-    """The claims as a list (the evidence is too long for table cells)."""
-    lines = ["# The paper's claims", ""]
+    """The claims as a list (the evidence is too long for table cells), and where the
+    recording shows them."""
+    from qcar_mj.recording.layout import evidence_tab  # only for the recording
+
+    lines = [
+        "# The paper's claims",
+        "",
+        "Seen in the recording: each scenario's tab (the paper's four figures, every "
+        f"controller on the same axes) and its tab “{evidence_tab('<scenario>')}” (the "
+        "first and last 2 s, the road, h(t), the SMC's V(t), switches α and z1..z4).",
+        "",
+    ]
     marks = {"held": "✔ held", "partly held": "◐ partly held"}
     for claim in claims:
         lines += [f"### {marks.get(claim.verdict, '✘ NOT held')}: {claim.text}", ""]
@@ -258,10 +268,14 @@ def audit_markdown(audits: Mapping[str, LyapunovAudit]) -> str:
         "Condition (14) needs k_i > max |ω_i| for every i (ω_i of eq. (8), from the "
         "true plant signals).",
     ]
+    from qcar_mj.recording.layout import evidence_tab  # only for the recording
+
     for scenario, a in audits.items():
         lines += [
             "",
             f"## {scenario}",
+            "",
+            f"V(t), the switches α and z1..z4: tab “{evidence_tab(scenario)}”.",
             "",
             "| i | k_i | max abs ω_i | holds |",
             "|---|---|---|---|",
