@@ -21,9 +21,9 @@ import pytest
 from rerun.chunk import RrdReader
 from rrd_contents import (
     all_queries,
-    labelled_ticks,
     chunks,
     document,
+    labelled_ticks,
     read_blueprint,
     read_columns,
     rerun_verify,
