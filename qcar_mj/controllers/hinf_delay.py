@@ -379,6 +379,7 @@ class DelayAwareHInfinityController:
         self.J_pinv = self.design.model.J_pinv
         plant = self.design.plant
         self.internal_names: tuple[str, ...] = ("pade_applied_force",) if plant else ()
+        self.internal_units: tuple[str, ...] = ("N",) if plant else ()
         n_c = self.K_x.shape[0]
         self._order = self.design.pade_order
         self._A_p = plant.A_p if plant else np.zeros((0, 0))
