@@ -420,10 +420,24 @@ def _same_rows(a: list[dict], b: list[dict]) -> bool:
     return True
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_a_sweep_killed_mid_batch_leaves_no_process_and_resumes_exactly(tmp_path):
+def _no_helper_left_and_resumed_exactly(helpers: set[int], tmp_path: Path, path: Path,
+                                        out: Path, kept: int) -> None:  # fmt: skip
+    """Within 15 s no process of ``helpers`` is alive; the sweep resumed on the serial
+    executor keeps the ``kept`` rows, runs the rest and gives the rows of a run never
+    stopped, bit for bit."""
     from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
 
+    deadline = time.monotonic() + 15
+    while _alive(helpers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(helpers), f"left behind: {_alive(helpers)}"
+    result = run_sweep(plan_sweep(load_sweep(path)), out, executor="serial", report=False)
+    assert (result.resumed, result.completed, result.failed) == (kept, 4, 0)
+    assert _same_rows(_table(out), _reference(tmp_path, path))  # as if never stopped
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_sweep_killed_mid_batch_leaves_no_process_and_resumes_exactly(tmp_path):
     path, out = _sweep_file(tmp_path), tmp_path / "out"
     process = _start_sweep(path, out, "--workers", "2")
     try:
@@ -435,21 +449,13 @@ def test_a_sweep_killed_mid_batch_leaves_no_process_and_resumes_exactly(tmp_path
     finally:
         with contextlib.suppress(ProcessLookupError):
             process.kill()
-    deadline = time.monotonic() + 15
-    while _alive(helpers) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _alive(helpers), f"left behind: {_alive(helpers)}"
     kept = _rows(out)
     assert 1 <= kept < 4
-    result = run_sweep(plan_sweep(load_sweep(path)), out, executor="serial", report=False)
-    assert (result.resumed, result.completed, result.failed) == (kept, 4, 0)
-    assert _same_rows(_table(out), _reference(tmp_path, path))  # as if never killed
+    _no_helper_left_and_resumed_exactly(helpers, tmp_path, path, out, kept)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_sigterm_mid_batch_keeps_the_rows_ends_the_workers_and_resumes_exactly(tmp_path):
-    from qcar_mj.studies.sweeps import load_sweep, plan_sweep, run_sweep
-
     path, out = _sweep_file(tmp_path), tmp_path / "out"
     process = _start_sweep(path, out, "--workers", "2")
     try:
@@ -466,13 +472,8 @@ def test_sigterm_mid_batch_keeps_the_rows_ends_the_workers_and_resumes_exactly(t
                                     "table")  # fmt: skip
     result = json.loads(stdout)
     assert result["interrupted"] and result["completed"] == _rows(out) >= 1
-    deadline = time.monotonic() + 15
-    while _alive(helpers) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not _alive(helpers - {process.pid}), f"left behind: {_alive(helpers)}"
-    again = run_sweep(plan_sweep(load_sweep(path)), out, executor="serial", report=False)
-    assert (again.resumed, again.completed) == (result["completed"], 4)
-    assert _same_rows(_table(out), _reference(tmp_path, path))
+    _no_helper_left_and_resumed_exactly(helpers - {process.pid}, tmp_path, path, out,
+                                        result["completed"])  # fmt: skip
 
 
 def test_sigterm_before_the_first_batch_ends_gives_143_and_a_report(tmp_path):
