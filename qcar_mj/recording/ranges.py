@@ -21,20 +21,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
-
-if TYPE_CHECKING:  # layout imports this module
-    from qcar_mj.recording.layout import RunLayout
 
 __all__ = [
     "EDGE_MARGIN",
     "MIN_LABEL_SPACING_PX",
     "DataRanges",
+    "GroupedRun",
     "labelled_range",
     "union",
 ]
+
+
+class GroupedRun(Protocol):
+    """What `DataRanges.group_y_ranges` reads of a run's layout (`layout.RunLayout`; a
+    protocol, so that this module, which layout imports, does not import layout)."""
+
+    group: str
+    stable: bool
+
 
 #: Y grid lines this far apart on screen (px) are labelled by the viewer at full
 #: contrast (egui_plot fades the labels in from 20 px to 30 px).
@@ -67,7 +74,7 @@ class DataRanges:
         return {entity: r for (path, entity), r in self._ranges.items() if path == run_path}
 
     def group_y_ranges(
-        self, runs: Mapping[str, RunLayout], stable: bool = True
+        self, runs: Mapping[str, GroupedRun], stable: bool = True
     ) -> dict[tuple[str, str], tuple[float, float]]:
         """(group, series entity) -> the data range of the group's stable runs (or, with
         ``stable=False``, of its unstable runs: their own scale).
