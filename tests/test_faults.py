@@ -436,19 +436,27 @@ def _no_helper_left_and_resumed_exactly(helpers: set[int], tmp_path: Path, path:
     assert _same_rows(_table(out), _reference(tmp_path, path))  # as if never stopped
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_a_sweep_killed_mid_batch_leaves_no_process_and_resumes_exactly(tmp_path):
+def _signal_mid_batch(tmp_path: Path, signum: int):
+    """A 4-run sweep on two workers sent ``signum`` once its first row is in the table:
+    (sweep file, out folder, the process, its descendants just before the signal, its
+    stdout, its stderr)."""
     path, out = _sweep_file(tmp_path), tmp_path / "out"
     process = _start_sweep(path, out, "--workers", "2")
     try:
         _wait_for_rows(process, out, 1)
-        helpers = _descendants(process.pid)  # workers, fork server, resource tracker
-        assert len(helpers) >= 3, helpers
-        process.kill()  # SIGKILL: no handler runs
-        process.communicate(timeout=30)
+        helpers = _descendants(process.pid)
+        process.send_signal(signum)
+        stdout, err = process.communicate(timeout=60)
     finally:
         with contextlib.suppress(ProcessLookupError):
             process.kill()
+    return path, out, process, helpers, stdout, err
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_sweep_killed_mid_batch_leaves_no_process_and_resumes_exactly(tmp_path):
+    path, out, _, helpers, _, _ = _signal_mid_batch(tmp_path, signal.SIGKILL)  # no handler
+    assert len(helpers) >= 3, helpers  # workers, fork server, resource tracker
     kept = _rows(out)
     assert 1 <= kept < 4
     _no_helper_left_and_resumed_exactly(helpers, tmp_path, path, out, kept)
@@ -456,16 +464,7 @@ def test_a_sweep_killed_mid_batch_leaves_no_process_and_resumes_exactly(tmp_path
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_sigterm_mid_batch_keeps_the_rows_ends_the_workers_and_resumes_exactly(tmp_path):
-    path, out = _sweep_file(tmp_path), tmp_path / "out"
-    process = _start_sweep(path, out, "--workers", "2")
-    try:
-        _wait_for_rows(process, out, 1)
-        helpers = _descendants(process.pid)
-        process.send_signal(signal.SIGTERM)
-        stdout, err = process.communicate(timeout=60)
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            process.kill()
+    path, out, process, helpers, stdout, err = _signal_mid_batch(tmp_path, signal.SIGTERM)
     assert process.returncode == EXIT_TERMINATED, err
     assert "Traceback" not in err
     assert err.splitlines()[-1] == ("qcar-mj: terminated (SIGTERM); the finished runs are in the "
