@@ -476,7 +476,8 @@ def test_sigterm_mid_batch_keeps_the_rows_ends_the_workers_and_resumes_exactly(t
 
 
 def test_sigterm_before_the_first_batch_ends_gives_143_and_a_report(tmp_path):
-    path, out = _sweep_file(tmp_path, duration=30.0, values="[600.0]"), tmp_path / "out"
+    # one run long enough (about 1 s of stepping) that the signal comes inside its batch
+    path, out = _sweep_file(tmp_path, duration=600.0, values="[600.0]"), tmp_path / "out"
     process = _start_sweep(path, out, "--executor", "serial")
     try:
         _wait_for_rows(process, out, 0)  # the (empty) table is written before the first batch

@@ -51,6 +51,7 @@ import numpy as np
 from scipy import signal
 
 from qcar_mj.analysis.criteria import rms, window_samples
+from qcar_mj.analysis.hold_filter import lsim_hold
 
 __all__ = [
     "COMFORT_K_RX_M_PER_RAD",
@@ -300,12 +301,11 @@ def _filtered(weighting: FrequencyWeighting, t: np.ndarray, a: np.ndarray) -> np
     """`weighted_signal`'s filter run (``t``, ``a`` checked, two samples or more)."""
     system = weighting_system(weighting)
     if _is_uniform(t):
-        _, a_w, _ = signal.lsim(system, a, t - t[0], interp=True)
-        return np.asarray(a_w, dtype=float)
+        return lsim_hold(system, a, t - t[0])
     span_s = t[-1] - t[0]
     n_grid = math.ceil(span_s / float(np.median(np.diff(t)))) + 1
     grid = np.linspace(0.0, span_s, n_grid)
-    _, a_w_grid, _ = signal.lsim(system, np.interp(grid, t - t[0], a), grid, interp=True)
+    a_w_grid = lsim_hold(system, np.interp(grid, t - t[0], a), grid)
     return np.interp(t - t[0], grid, a_w_grid)
 
 
