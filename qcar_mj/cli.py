@@ -457,8 +457,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     controllers = [*CONTROLLERS, *(n for n in available_hinf_variants(HINF_VARIANTS)[0]
                                    if n not in CONTROLLERS)]  # fmt: skip
+    from qcar_mj.background import fork_available
+
+    beside = ("; the range sweeps beside them, in a forked process" if fork_available()
+              else ", then the range sweeps")  # fmt: skip
     progress.line(f"reproducing Tables 1-2: 6 scenarios x {len(controllers)} controllers "
-                  f"({', '.join(controllers)}), then the variants and the range sweeps")
+                  f"({', '.join(controllers)}), then the variants{beside}")
     try:
         if args.quick:
             from qcar_mj.studies.ranges import QUICK  # a study, as above

@@ -242,3 +242,22 @@ def _check_the_study_recording(rrd, result) -> None:
         evidence = {v.name for v in blueprint.views_under(blueprint.tab(f"{scenario}: evidence"))}
         assert any(n.startswith(f"{scenario}: smc V (") for n in evidence), evidence
         assert any("alpha1, alpha2" in n for n in evidence), evidence
+
+
+def test_range_sweeps_beside_the_runs_give_the_same_reproduction(tmp_path, monkeypatch):
+    """The range sweeps in a forked child (the default) and in this process: equal JSON."""
+    from qcar_mj import background
+    from qcar_mj.studies.ranges import QUICK
+    from qcar_mj.studies.report_text import as_json
+    from qcar_mj.studies.reproduce import reproduce
+
+    def small(folder):
+        return reproduce(("paper-1", "paper-2"), ("smc", "hinf"), uncertain=False,
+                         variants=False, tyres=False, window_s=1.0, short_window_s=None,
+                         hinf_variants=(), ranges_dir=str(folder), range_settings=QUICK)
+
+    assert background.fork_available()
+    forked = as_json(small(tmp_path / "forked"))
+    monkeypatch.setenv("QCAR_MJ_NO_FORK", "1")
+    here = as_json(small(tmp_path / "here"))
+    assert forked["ranges"]["hinf_variants"] and forked == here

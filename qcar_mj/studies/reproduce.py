@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
+from qcar_mj import background
 from qcar_mj.analysis.lyapunov import LyapunovAudit, audit
 from qcar_mj.analysis.metrics import Metrics, compute_metrics
 from qcar_mj.analysis.result import RunResult, max_travel_m
@@ -462,6 +463,33 @@ def reproduce(
     hinf_names, notes = available_hinf_variants(hinf_variants)
     controllers = tuple(controllers) + tuple(n for n in hinf_names if n not in controllers)
     names = list(scenarios) + ([s + UNCERTAIN_SUFFIX for s in scenarios] if uncertain else [])
+    # the range sweeps (batches, no recording) go on in a forked child beside the runs here
+    sweeps = None
+    if ranges_dir is not None:
+        settings = range_settings or RangeSettings(duration_s=window_s)
+        sweeps = background.start("the range sweeps", ranges_and_margins, ranges_dir,
+                                  scenarios, settings)  # fmt: skip
+    try:
+        return _reproduce(scenarios, controllers, names, hinf_names, notes, sweeps,
+                          progress=progress, on_run=on_run, window_s=window_s,
+                          short_window_s=short_window_s, variants=variants,
+                          tyres=tyres)  # fmt: skip
+    finally:
+        if sweeps is not None:
+            sweeps.cancel()
+
+
+def ranges_and_margins(ranges_dir: str, scenarios: Sequence[str], settings: RangeSettings
+                       ) -> tuple[RangeRuns, tuple[dict, ...]]:  # fmt: skip
+    """The range sweeps (`qcar_mj.studies.ranges.run_ranges`) and the H∞ variant table
+    (`hinf_variant_table`) made from them."""
+    runs = rng.run_ranges(ranges_dir, scenarios, CONTROLLERS, settings)
+    return runs, tuple(hinf_variant_table(runs, scenarios))
+
+
+def _reproduce(scenarios, controllers, names, hinf_names, notes, sweeps, *, progress, on_run,
+               window_s, short_window_s, variants, tyres) -> Reproduction:  # fmt: skip
+    """`reproduce`'s work in this process; ``sweeps``: the range sweeps' `Background`."""
     outcomes: dict[tuple[str, str], RunResult] = {}
     with task("Tables 1-2: exact runs", len(names) * len(controllers), "runs") as exact:
         for name in names:
@@ -508,17 +536,6 @@ def reproduce(
         flipped.update({(s, "smc"): o for s, o in smc_variants["z4_zu_sign -1"].items()})
         z4_claims = check_claims(flipped, scenarios, variant_audits["z4_zu_sign -1"], hinf_names)
 
-    range_runs, set_b_claims, hinf_table = None, (), ()
-    if ranges_dir is not None:
-        settings = range_settings or RangeSettings(duration_s=window_s)
-        range_runs = rng.run_ranges(ranges_dir, scenarios, CONTROLLERS, settings)
-        hinf_table = tuple(hinf_variant_table(range_runs, scenarios))
-        claims = attach_ranges(claims, range_runs, scenarios, outcomes, smc_variants,
-                               variant_audits, short_claims, hinf_table)  # fmt: skip
-        if range_runs.set_b:
-            rows = {(s, r["controller"]): RunResult.from_row(r, SWEEP_METRICS)
-                    for s, rs in range_runs.set_b.items() for r in rs}  # fmt: skip
-            set_b_claims = check_claims(rows, scenarios)
     tyre_comparisons: tuple[TyreComparison, ...] = ()
     if tyres and scenarios:
         scenario = with_duration(load_scenario(scenarios[-1]), window_s)
@@ -529,6 +546,15 @@ def reproduce(
         if progress is not None:
             for c in tyre_comparisons:
                 progress(scenarios[-1], f"{c.controller} (unilateral tyre)", c.unilateral)
+    range_runs, set_b_claims, hinf_table = None, (), ()
+    if sweeps is not None:
+        range_runs, hinf_table = sweeps.result()
+        claims = attach_ranges(claims, range_runs, scenarios, outcomes, smc_variants,
+                               variant_audits, short_claims, hinf_table)  # fmt: skip
+        if range_runs.set_b:
+            rows = {(s, r["controller"]): RunResult.from_row(r, SWEEP_METRICS)
+                    for s, rs in range_runs.set_b.items() for r in rs}  # fmt: skip
+            set_b_claims = check_claims(rows, scenarios)
     return Reproduction(
         tyre_comparisons=tyre_comparisons,
         outcomes=outcomes, claims=claims, audits=audits, window_s=window_s,
