@@ -37,8 +37,8 @@ from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
-from scipy import linalg
 
+from qcar_mj.analysis.hold_filter import discretised
 from qcar_mj.analysis.iso2631 import (
     COMFORT_K_RX_M_PER_RAD,
     COMFORT_K_RY_M_PER_RAD,
@@ -46,8 +46,8 @@ from qcar_mj.analysis.iso2631 import (
     W_E,
     W_K,
     FrequencyWeighting,
-    weighting_system,
 )
+from qcar_mj.analysis.iso2631 import weighting_matrices as analog_weighting
 from qcar_mj.analysis.metrics import (
     CHASSIS_CONTRACT_METRIC_KEYS,
     CHASSIS_EXTRA_METRIC_KEYS,
@@ -120,21 +120,15 @@ class MetricLayout:
 def _discretised(weighting: FrequencyWeighting, dt: float) -> tuple[np.ndarray, ...]:
     """(Ad, Bd0, Bd1, C, D) of ``lsim`` with ``interp=True`` for a step dt (s), padded to
     `FILTER_STATES` states."""
-    system = weighting_system(weighting)
-    A, B, C, D = (np.asarray(x, dtype=float) for x in (system.A, system.B, system.C, system.D))
-    n_states, n_inputs = A.shape[0], B.shape[1]
-    M = np.vstack([
-        np.hstack([A * dt, B * dt, np.zeros((n_states, n_inputs))]),
-        np.hstack([np.zeros((n_inputs, n_states + n_inputs)), np.identity(n_inputs)]),
-        np.zeros((n_inputs, n_states + 2 * n_inputs)),
-    ])  # fmt: skip
-    expMT = linalg.expm(M.T)
+    A, B, C, D = analog_weighting(weighting)
+    n_states = A.shape[0]
+    ad, bd0, bd1 = discretised(A, B, dt)  # lsim's, as the single-run metrics filter
     Ad = np.zeros((FILTER_STATES, FILTER_STATES))
-    Ad[:n_states, :n_states] = expMT[:n_states, :n_states]
+    Ad[:n_states, :n_states] = ad
     Bd1 = np.zeros(FILTER_STATES)
-    Bd1[:n_states] = expMT[n_states + n_inputs :, :n_states][0]
+    Bd1[:n_states] = bd1[0]
     Bd0 = np.zeros(FILTER_STATES)
-    Bd0[:n_states] = expMT[n_states : n_states + n_inputs, :n_states][0] - Bd1[:n_states]
+    Bd0[:n_states] = bd0[0]
     Cw = np.zeros(FILTER_STATES)
     Cw[:n_states] = C[0]
     return Ad, Bd0, Bd1, Cw, np.array([float(D[0, 0]), float(n_states)])

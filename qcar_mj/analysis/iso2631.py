@@ -13,8 +13,10 @@ rad/s^2); signals are sampled at ``t`` (s), shape (n,), like `qcar_mj.analysis.c
 
 Applying a filter
 -----------------
-A filter is applied to samples with `scipy.signal.lsim` and linear interpolation of the
-input (first-order hold, the matrix exponential of the augmented system): the exact
+A filter is applied to samples as `scipy.signal.lsim` applies it, with linear
+interpolation of the input (first-order hold, the matrix exponential of the augmented
+system; `qcar_mj.analysis.hold_filter` gives lsim's numbers bit for bit without its
+Python loop, and neither needs ``scipy.signal``): the exact
 response of the analog filter to the linear interpolant of the samples, with no
 frequency warping (unlike the bilinear transform). lsim needs equal steps; a
 non-uniformly sampled record is first resampled by linear interpolation onto the uniform
@@ -44,14 +46,18 @@ the standard itself. A vehicle without pitch or roll has no such term.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import signal
 
 from qcar_mj.analysis.criteria import rms, window_samples
 from qcar_mj.analysis.hold_filter import lsim_hold
+
+if TYPE_CHECKING:
+    from scipy import signal
 
 __all__ = [
     "COMFORT_K_RX_M_PER_RAD",
@@ -85,6 +91,7 @@ __all__ = [
     "weighted_rms",
     "weighted_signal",
     "weighting_frequency_response",
+    "weighting_matrices",
     "weighting_system",
     "wk_frequency_response",
     "wk_weighted_acceleration",
@@ -201,24 +208,50 @@ def _sections(weighting: FrequencyWeighting) -> list[tuple[list[float], list[flo
     return sections
 
 
-def weighting_system(weighting: FrequencyWeighting) -> signal.StateSpace:
-    """An analog ISO 2631-1 weighting filter as a SISO `scipy.signal.StateSpace`.
+def _section_matrices(num: list[float], den: list[float]) -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of one section, ``scipy.signal.tf2ss``'s controller canonical form
+    with its arithmetic (for a monic denominator of degree ≥ 1 and a numerator no longer
+    than it, as `_sections` gives): the same numbers without importing ``scipy.signal``."""
+    den_a = np.asarray(den, dtype=float)
+    if den_a[0] != 1.0 or len(num) > len(den):
+        raise ValueError(f"section {num}/{den}: need a monic denominator, a proper fraction")
+    K = len(den_a)
+    row = np.asarray([num], dtype=float)
+    row = np.hstack((np.zeros((1, K - row.shape[1])), row))  # padded as tf2ss pads
+    A = np.r_[-np.array([den_a[1:]]), np.eye(K - 2, K - 1)]
+    B = np.eye(K - 1, 1)
+    C = row[:, 1:] - np.outer(row[:, 0], den_a[1:])
+    D = np.atleast_2d(row[:, 0]).reshape((C.shape[0], B.shape[1]))
+    return A, B, C, D
 
-    Its second-order sections (`FrequencyWeighting`) in series, two states each (8 for
-    W_k, 6 for W_e). Input and output in the same unit (m/s^2 or rad/s^2).
-    """
+
+@functools.cache
+def weighting_matrices(weighting: FrequencyWeighting) -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of `weighting_system`, shapes (s, s), (s, 1), (1, s), (1, 1): its
+    second-order sections (`FrequencyWeighting`) in series, two states each (8 for W_k, 6
+    for W_e). Input and output in the same unit (m/s^2 or rad/s^2). Read-only arrays."""
     a = np.zeros((0, 0))
     b = np.zeros((0, 1))
     c = np.zeros((1, 0))
     d = np.ones((1, 1))
     for num, den in _sections(weighting):
-        a2, b2, c2, d2 = signal.tf2ss(num, den)
+        a2, b2, c2, d2 = _section_matrices(num, den)
         # Series connection: the section's input is the cascade's output so far.
         a = np.block([[a, np.zeros((a.shape[0], a2.shape[1]))], [b2 @ c, a2]])
         b = np.vstack([b, b2 @ d])
         c = np.hstack([d2 @ c, c2])
         d = d2 @ d
-    return signal.StateSpace(a, b, c, d)
+    for matrix in (a, b, c, d):
+        matrix.flags.writeable = False
+    return a, b, c, d
+
+
+def weighting_system(weighting: FrequencyWeighting) -> signal.StateSpace:
+    """An analog ISO 2631-1 weighting filter as a SISO `scipy.signal.StateSpace` (its
+    matrices `weighting_matrices`; imports ``scipy.signal``, which the metrics do not)."""
+    from scipy import signal
+
+    return signal.StateSpace(*(np.array(m) for m in weighting_matrices(weighting)))
 
 
 def weighting_frequency_response(
@@ -238,14 +271,14 @@ def weighting_frequency_response(
     np.ndarray
         Complex array of the shape of ``frequency_hz``.
     """
-    system = weighting_system(weighting)
+    A, B, C, D = weighting_matrices(weighting)
     f = np.asarray(frequency_hz, dtype=float)
-    identity = np.eye(system.A.shape[0])
+    identity = np.eye(A.shape[0])
     out = np.empty(f.shape, dtype=complex)
     for index, f_hz in np.ndenumerate(f):
         s = 1j * _omega(float(f_hz))
-        x = np.linalg.solve(s * identity - system.A, system.B)
-        out[index] = (system.C @ x + system.D)[0, 0]
+        x = np.linalg.solve(s * identity - A, B)
+        out[index] = (C @ x + D)[0, 0]
     return out
 
 
@@ -286,8 +319,8 @@ def weighted_signal(weighting: FrequencyWeighting, t: np.ndarray, x: np.ndarray)
 
 #: How many weighted signals are kept, by a 256-bit digest of their inputs' bytes: the
 #: metrics of one record over two windows (`qcar_mj.studies.reproduce` takes its 45 runs'
-#: 10 s metrics, then their 5 s ones) filter it once (lsim is a Python loop, ~0.1-0.4 s
-#: for 10 s at 1 kHz). Our choice: 64 (80 kB each for 10 s at 1 kHz).
+#: 10 s metrics, then their 5 s ones) filter it once (about 1 ms for 10 s at 1 kHz
+#: compiled, 53 ms by lsim's loop). Our choice: 64 (80 kB each for 10 s at 1 kHz).
 RECENT_SIGNALS = 64
 _RECENT: dict[tuple, np.ndarray] = {}
 
@@ -299,7 +332,7 @@ def _digest(values: np.ndarray) -> bytes:
 
 def _filtered(weighting: FrequencyWeighting, t: np.ndarray, a: np.ndarray) -> np.ndarray:
     """`weighted_signal`'s filter run (``t``, ``a`` checked, two samples or more)."""
-    system = weighting_system(weighting)
+    system = weighting_matrices(weighting)
     if _is_uniform(t):
         return lsim_hold(system, a, t - t[0])
     span_s = t[-1] - t[0]
