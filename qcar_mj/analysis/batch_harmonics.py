@@ -34,6 +34,8 @@ import math
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
+
 __all__ = [
     "CORNER_HARMONIC_SIGNALS",
     "HARMONIC_FIELDS",

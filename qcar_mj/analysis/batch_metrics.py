@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.analysis.hold_filter import discretised
 from qcar_mj.analysis.iso2631 import (
     COMFORT_K_RX_M_PER_RAD,

@@ -35,6 +35,8 @@ import numpy as np
 from numba import types
 from scipy import linalg
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
+
 __all__ = ["available", "discretised", "lsim_hold", "lsim_loop"]
 
 System = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]

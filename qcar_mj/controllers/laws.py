@@ -30,6 +30,8 @@ import dataclasses
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
+
 __all__ = [
     "LAW_FEEDBACK",
     "LAW_FLOAT_WIDTH",

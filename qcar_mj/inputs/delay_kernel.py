@@ -36,6 +36,7 @@ from typing import NamedTuple, Protocol
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.inputs.python_functions import PythonErrors, PythonFunction, call_python
 from qcar_mj.inputs.search import bisect_left, bisect_right
 

@@ -46,6 +46,7 @@ from typing import Literal, NamedTuple
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.checks import finite
 from qcar_mj.inputs.delay import STAGE_TIME_TOL_S, DelayProfile
 from qcar_mj.inputs.delay_kernel import (

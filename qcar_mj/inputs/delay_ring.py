@@ -35,6 +35,7 @@ import math
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.inputs.delay import STAGE_TIME_TOL_S
 from qcar_mj.inputs.delay_kernel import DELAY_STEPS, DelayTable, arrival, delay_value
 from qcar_mj.inputs.search import bisect_right

@@ -13,6 +13,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
+
 __all__ = ["bisect_left", "bisect_right"]
 
 

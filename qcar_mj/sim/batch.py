@@ -72,6 +72,7 @@ import mujoco
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.analysis.batch_harmonics import accumulate_harmonics, new_harmonic_sums
 from qcar_mj.analysis.batch_metrics import (
     CORNER_SIGNALS,

@@ -30,6 +30,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.controllers.laws import LAW_PYTHON, LAW_SMC, N_SMC_INTERNALS, corner_law
 from qcar_mj.inputs.delay_kernel import DelayTable, delay_value
 from qcar_mj.inputs.delay_queue import (

@@ -30,6 +30,7 @@ import mujoco
 import numba
 import numpy as np
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.inputs.road_kernel import RoadTable, evaluate
 from qcar_mj.vehicle import cabi
 from qcar_mj.vehicle.laws import tyre_margin_N

@@ -54,6 +54,7 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.errors import CallbackConflictError
 
 __all__ = [

@@ -24,6 +24,8 @@ import math
 
 import numba
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
+
 __all__ = [
     "DISTURBANCE_COULOMB",
     "DISTURBANCE_NONE",

@@ -63,6 +63,7 @@ import numba
 import numpy as np
 from numba import types
 
+from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.inputs.delay_kernel import DELAY_FLOAT_WIDTH, DELAY_INT_WIDTH, DelayTable
 from qcar_mj.inputs.delay_queue import QueueState, applied_at_stage
 from qcar_mj.inputs.road_kernel import ROAD_FLOAT_WIDTH, ROAD_INT_WIDTH, RoadTable, evaluate
