@@ -893,17 +893,28 @@ def _on_sigterm(signum: int, frame) -> None:
     raise Terminated("terminated (SIGTERM)")
 
 
+def _on_sigint(signum: int, frame) -> None:
+    interrupts.note(signum)  # kept should the exception be swallowed (an object's __del__)
+    raise KeyboardInterrupt
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM (timeout, CI, docker stop) raises `Terminated` while the command runs."""
+    """SIGTERM (timeout, CI, docker stop) raises `Terminated` while the command runs; both
+    it and Ctrl-C are noted (`qcar_mj.interrupts`) so a swallowed exception is not lost."""
     _received["signal"] = None
     interrupts.clear()
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        previous_int = (signal.signal(signal.SIGINT, _on_sigint)
+                        if signal.getsignal(signal.SIGINT) is signal.default_int_handler
+                        else None)  # fmt: skip
         try:
             yield
         finally:
             signal.signal(signal.SIGTERM, previous)
+            if previous_int is not None:
+                signal.signal(signal.SIGINT, previous_int)
     else:  # signals reach only the main thread
         yield
 

@@ -578,3 +578,19 @@ def test_a_dask_scheduler_that_goes_away_mid_sweep_keeps_the_rows(tmp_path):
     result = run_sweep(plan_sweep(load_sweep(path)), out, executor="serial", report=False)
     assert (result.resumed, result.completed) == (kept, 4)
     assert _same_rows(_table(out), _reference(tmp_path, path))
+
+
+def test_a_signal_whose_exception_was_swallowed_still_stops_the_run():
+    """A Ctrl-C noted by the handler but whose KeyboardInterrupt was lost (raised inside
+    an object's __del__ during garbage collection) stops the run at its next block."""
+    from qcar_mj import interrupts
+    from qcar_mj.experiment import run_scenario
+    from qcar_mj.scenarios import load_scenario
+    from qcar_mj.sim.simulate import SimulationInterrupted
+
+    interrupts.note(signal.SIGINT)
+    try:
+        with pytest.raises(SimulationInterrupted, match="interrupted at t = "):
+            run_scenario(load_scenario("paper-1"), "passive")
+    finally:
+        interrupts.clear()

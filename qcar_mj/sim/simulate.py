@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 import mujoco
 import numpy as np
 
+from qcar_mj import interrupts
 from qcar_mj.analysis.trajectory import Trajectory
 from qcar_mj.controllers.base import Controller, Measurement
 from qcar_mj.controllers.laws import LAW_PYTHON, LAW_SMC, N_SMC_INTERNALS
@@ -328,6 +329,9 @@ def simulate(
                     quantity, message = divergence_message(group, suffixes[corner], value, t_k,
                                                            settings)  # fmt: skip
                     raise DivergenceError(message, t_k, partial(message), quantity, value)
+                # a Ctrl-C or SIGTERM whose exception was swallowed (an LLVM object's
+                # __del__ during garbage collection) stops the run here
+                interrupts.raise_if_pending()
                 if progress is not None:
                     progress(min(n_rows, n_periods) / n_periods)
                 if on_block is not None and n_rows - flushed >= block_size:
