@@ -190,6 +190,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from qcar_mj.analysis.metrics import metric_unit
     from qcar_mj.experiment import build_controller, run_scenario
     from qcar_mj.sim.simulate import SimulationInterrupted
+    from qcar_mj.studies.run_window import duration_note
 
     save = _check_output(args.save, "--save", "trajectory file", ".npz")
     _check_output(args.rrd, "--rrd", "recording file", ".rrd")
@@ -204,6 +205,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise
         raise InputError(f"--controller {args.controller}: {exc}") from None
     run_path = f"{scenario.name}/{controller.name}"
+    note = duration_note(scenario)  # why its numbers differ from reproduce's tables
     if not args.json:
         progress.line(f"running {scenario.name} with {controller.name} "
                       f"({scenario.settings.duration_s:g} s simulated)")  # fmt: skip
@@ -226,8 +228,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 outcome = run_scenario(
                     scenario, controller, on_block=stream.on_block, progress=simulated
                 )
-                stream.close(verdict=outcome.verdict)  # marks a run that lost stability
-                recording.record_metrics(run_path, outcome.metrics.as_dict())
+                # marks a run that lost stability
+                stream.close(verdict=outcome.verdict, note=note)
+                recording.record_metrics(run_path, outcome.metrics.as_dict(), note=note)
     except (SimulationError, SimulationInterrupted) as exc:
         # the partial run is kept where asked, and the recording closed with its footer
         if save is not None:
@@ -243,12 +246,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _close_recording(recording, None, failures)
     # the results are printed before they are saved: a failing disk does not lose them
     if args.json:
-        _print_json(outcome.as_json())
+        result = outcome.as_json()
+        if note is not None:
+            result["duration_note"] = note
+        _print_json(result)
     else:
         for key, value in outcome.metrics.as_dict().items():
             print(f"  {key:<24} {value:12.5g}  {metric_unit(key)}")
         print(f"status: {outcome.status}")
         print(f"verdict: {outcome.verdict}")
+        if note is not None:
+            print(f"note: {note}")
     if save is not None:
         try:
             outcome.trajectory.save(save)

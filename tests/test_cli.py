@@ -142,3 +142,33 @@ def test_a_run_that_keeps_stability_says_so(capsys):
     assert main(["run", "paper-1", "--controller", "lqr", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["verdict"] == "kept stability" and report["status"] == "completed"
+
+
+def test_a_single_run_states_why_its_numbers_differ_from_reproduce(tmp_path, capsys):
+    """paper-1 lasts 5 s, reproduce's tables 10 s (issue 18): one sentence, the same in the
+    text output, --json (``duration_note``, a key added; none renamed), the recording's
+    metrics document and its status; none for a run of reproduce's window or a scenario
+    reproduce does not tabulate."""
+    from rrd_contents import document, read_columns, status
+
+    from qcar_mj.scenarios import load_scenario
+    from qcar_mj.studies.reproduce import WINDOW_S, with_duration
+    from qcar_mj.studies.run_window import duration_note
+
+    note = duration_note(load_scenario("paper-1"))
+    assert note is not None and "lasts 5 s" in note and f"for {WINDOW_S:g} s" in note
+    assert duration_note(with_duration(load_scenario("paper-1"), WINDOW_S)) is None
+    assert duration_note(load_scenario("paper-3")) is None  # 10 s: reproduce's window
+    assert duration_note(load_scenario("full-bump")) is None  # not in the tables
+
+    rrd = tmp_path / "p1.rrd"
+    assert main(["run", "paper-1", "--json", "--rrd", str(rrd)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["duration_note"] == note and report["duration_s"] == 5.0
+    columns = read_columns(rrd)
+    assert note in document(columns, "/runs/paper-1/smc/metrics")
+    entries = status(columns, "/runs/paper-1/smc")
+    assert (f"note: {note}", "INFO") in entries
+    assert entries[-1][0].startswith("kept stability")  # how it ended stays last
+    assert main(["run", "paper-1"]) == 0
+    assert f"note: {note}\n" in capsys.readouterr().out

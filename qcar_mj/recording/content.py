@@ -100,17 +100,19 @@ def context_markdown(
 
 
 def metrics_markdown(
-    title: str, metrics_by_run: Mapping[str, Mapping[str, Any]], unit_of: Any
+    title: str,
+    metrics_by_run: Mapping[str, Mapping[str, Any]],
+    unit_of: Any,
+    note: str | None = None,
 ) -> str:
     """One row per metric (with its unit), one column per run: the run names stay in the
-    header however many metrics there are. ``unit_of(key)`` gives a metric's unit."""
+    header however many metrics there are. ``unit_of(key)`` gives a metric's unit;
+    ``note``, a paragraph between the heading and the table."""
     names: list[str] = []
     for metrics in metrics_by_run.values():
         names += [name for name in metrics if name not in names]
     runs = list(metrics_by_run)
-    lines = [
-        f"# {title}",
-        "",
+    lines = [f"# {title}", ""] + ([note, ""] if note else []) + [
         "| metric (unit) | " + " | ".join(runs) + " |",
         "|---|" + "---:|" * len(runs),
     ]

@@ -333,8 +333,11 @@ class RunStream:
         self.recording.record_validation(self.run_path, differences, t_s)
 
     def close(self, status: str | None = None, *, level: str | None = None,
-              verdict: Verdict | None = None) -> None:  # fmt: skip
+              verdict: Verdict | None = None, note: str | None = None) -> None:  # fmt: skip
         """End the run: log how it ended and flush.
+
+        ``note``: an INFO entry "note: ..." logged just before the last one (a single
+        run's `qcar_mj.studies.run_window.duration_note`), so that how it ended stays last.
 
         With ``verdict`` (`qcar_mj.analysis.verdict.Verdict`) the entry is the verdict in
         its words at its level (INFO kept stability, WARN growing, ERROR the rest), and a
@@ -346,6 +349,8 @@ class RunStream:
         """
         if self._closed:
             return
+        if note and not self.recording.closed and self._t_first_s is not None:
+            self._log_status(self._t_last_s, f"note: {note}", LEVEL_INFO)
         if verdict is not None:
             self.set_stable(not verdict.lost_stability)
             self._finish(f"{verdict}: {self._describe_samples()}", verdict.level)

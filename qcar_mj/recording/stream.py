@@ -361,11 +361,15 @@ class Recording:
         self._sinks.flush()
         self.send_blueprint()
 
-    def record_metrics(self, run_path: str, metrics: Mapping[str, Any]) -> None:
+    def record_metrics(
+        self, run_path: str, metrics: Mapping[str, Any], note: str | None = None
+    ) -> None:
         """Record a run's metrics (``runs/<run>/metrics``) and add its column to its
         group's table (``summary/metrics/<group>``), units by
         `qcar_mj.analysis.metrics.metric_unit`; each heading states the window
-        (`content.window_phrase`, from the metrics' ``duration_s``)."""
+        (`content.window_phrase`, from the metrics' ``duration_s``). ``note``: a
+        paragraph under the run's heading (a single run's
+        `qcar_mj.studies.run_window.duration_note`)."""
         # Imported here, not at the top: metrics brings scipy.signal (the ISO 2631-1
         # filters), 0.4 s to import on an idle 2-core machine (measured), which
         # `qcar-mj view` and `validate --rrd` would pay for recordings that hold no metrics.
@@ -387,6 +391,7 @@ class Recording:
                     f"Metrics of `{run_path}`{window_phrase([metrics])}",
                     {column: metrics},
                     metric_unit,
+                    note,
                 ),
                 media_type=rr.MediaType.MARKDOWN,
             ),
