@@ -234,7 +234,8 @@ def test_exaggerated_motion_scales_every_displacement(trajectory):
     # the plots keep true values
     assert_series_equal(columns, "/runs/run", trajectory, (lay.UNSPRUNG,))
     # and the label says the drawing is not to scale
-    assert columns["/runs/run/scene/label"]["static"]["Points3D:labels"] == ["run (motion ×10)"]
+    label = columns["/runs/run/scene/label"]["static"]["Points3D:labels"]
+    assert label == ["run (motion and road ×10)"]
 
 
 def test_the_single_run_layout(trajectory, full_car):
@@ -841,6 +842,44 @@ def test_the_road_drawn_under_each_wheel_is_the_road_it_meets(full_car):
         z = drawing.strips(run.t, np.array([x]), 1.0)[:, k, 0, 2]
         np.testing.assert_allclose(z, run.zr[:, j], atol=1e-12, err_msg=corners[j][0])
     assert np.ptp(run.zr[:, 2]) > 0.04  # the rear left wheel did cross the bump
+
+
+def test_the_road_relief_factor():
+    """A road seen as drawn gets no relief strip; an ISO class C road (51 mm peak) ×5."""
+    assert sc.relief_factor(0.0515) == 5.0
+    assert sc.relief_factor(0.01) == 20.0
+    assert sc.relief_factor(0.1) is None  # the paper's bump: seen at true scale
+    assert sc.relief_factor(0.0515, motion_scale=5.0) is None  # exaggerated with the motion
+    assert sc.relief_factor(0.0) is None
+
+
+def test_a_road_too_flat_to_see_is_drawn_beside_the_car_with_its_factor(vehicle):
+    """Issue 18: the road under the wheels is drawn at the motion's scale (exaggerated with
+    it); a road of 10 mm also as a relief strip ×20 in front of the car, labelled."""
+    small = BumpRoad(height_m=0.01, length_m=2.0, speed_m_per_s=10.0, start_s=0.05)
+    run = simulate(vehicle, small, PassiveController(), settings=SETTINGS)
+    roads = corner_roads(Tracks(small), vehicle.params.corners)
+    strips = {}
+    for scale in (1.0, 10.0):
+        with Recording(f"r{scale:g}.rrd", scene=SceneGeometry(motion_scale=scale)) as rec:
+            rec.record_trajectory(run, "run", roads=roads)
+        columns = read_columns(Path(f"r{scale:g}.rrd"))
+        strips[scale] = np.array(columns["/runs/run/scene/road"]["LineStrips3D:strips"])
+        if scale == 1.0:
+            relief = np.array(columns["/runs/run/scene/road_relief"]["LineStrips3D:strips"])
+            label = columns["/runs/run/scene/road_relief_label"]["static"]
+        else:  # the road is exaggerated with the motion, and seen: no relief strip
+            assert "/runs/run/scene/road_relief" not in columns
+            assert columns["/runs/run/scene/label"]["static"]["Points3D:labels"] == [
+                "run (motion and road ×10)"
+            ]
+    true_z = strips[1.0][..., 2]
+    assert np.ptp(true_z) == pytest.approx(0.01, rel=0.05)
+    np.testing.assert_allclose(strips[10.0][..., 2], 10.0 * true_z, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(relief[..., 2], 20.0 * true_z, rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(relief[..., 0], strips[1.0][..., 0])
+    assert np.all(relief[..., 1] < -SceneGeometry().wheel_half_width_m)  # in front of it
+    assert label["Points3D:labels"] == ["road relief ×20 (height only)"]
 
 
 def test_lanes_stand_in_rows_and_the_extent_holds_them():

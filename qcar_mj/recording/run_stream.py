@@ -54,6 +54,7 @@ from qcar_mj.recording.ranges import DataRanges
 from qcar_mj.recording.scene import (
     RoadDrawing,
     SceneGeometry,
+    log_road_relief,
     log_scene_label,
     log_static_scene,
     send_scene,
@@ -452,8 +453,10 @@ class RunStream:
             )
             for c in block.corners
         )
-        self._road_drawing = (
-            RoadDrawing.from_corner_roads(self._roads, self._corners)
+        self._road_drawing = (  # with a relief strip where the road would look flat
+            RoadDrawing.from_corner_roads(self._roads, self._corners).with_relief(
+                float(settings.get("duration_s", math.nan)), rec.scene
+            )
             if self._roads is not None
             else None
         )
@@ -490,6 +493,7 @@ class RunStream:
             rec.scene.lane_position_m(self.layout.lane),
             self.colour,
         )
+        log_road_relief(stream, root, rec.scene, self._corners, self._road_drawing)
         self._log_status(self._t_first_s, "started", LEVEL_INFO)
         rec.send_blueprint()
 

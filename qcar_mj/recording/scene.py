@@ -10,11 +10,19 @@ vertical motion can be exaggerated by a stated factor (``motion_scale``; 1 = tru
 scale): every displacement and angle is multiplied by it, the geometry is not. The
 geometry is a drawing (`SceneGeometry`), not the model's: only the corners' x and y are
 the vehicle's.
+
+The road the wheels ride on is drawn at the motion's scale (true scale, or exaggerated
+with it). A road whose relief would still be a few pixels at that scale (an ISO road:
+±15 mm rms seen from 6 m away) is drawn a second time beside each track, its height
+alone multiplied by a stated factor (`RoadDrawing.with_relief`): the "road relief" strip,
+in front of the car for the right (or only) track and behind it for the left one,
+labelled "road relief ×N (height only)". The wheels ride on the first, not on it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -33,6 +41,12 @@ __all__ = [
     "FORCE_WIDTH_UI_POINTS",
     "LABEL_HEIGHT_M",
     "MAX_ARROW_M",
+    "RELIEF_LABEL_DEPTH_M",
+    "RELIEF_LABEL_RGB",
+    "RELIEF_OFFSET_M",
+    "RELIEF_RGBA",
+    "RELIEF_TARGET_M",
+    "RELIEF_VISIBLE_M",
     "ROAD_RGBA",
     "ROAD_WIDTH_UI_POINTS",
     "SPRING_COILS",
@@ -43,8 +57,10 @@ __all__ = [
     "RoadDrawing",
     "SceneGeometry",
     "body_quaternions",
+    "log_road_relief",
     "log_scene_label",
     "log_static_scene",
+    "relief_factor",
     "send_scene",
     "unit_spring",
 ]
@@ -77,6 +93,17 @@ MAX_ARROW_M = 0.4
 ARROW_CLEARANCE_M = 0.08
 #: The speed at which a road defined in time (sine, step) is drawn (m/s): a drawing choice.
 DRAWING_SPEED_M_PER_S = 10.0
+#: Our choices for the road relief strip (module docstring): drawn when the road's peak
+#: height at the motion's scale is below `RELIEF_VISIBLE_M` (a 0.1 m bump is seen; an ISO
+#: class C road's 51 mm peak is not, among its ±15 mm), with the 1-2-5 factor that brings
+#: the peak nearest below `RELIEF_TARGET_M`; `RELIEF_OFFSET_M` beside the track.
+RELIEF_VISIBLE_M = 0.08
+RELIEF_TARGET_M = 0.3
+RELIEF_OFFSET_M = 0.55
+#: How far below z = 0 the relief strip's label stands (m): under the strip's peaks.
+RELIEF_LABEL_DEPTH_M = 0.35
+RELIEF_RGBA = (240, 140, 90, 255)
+RELIEF_LABEL_RGB = (240, 140, 90)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,6 +219,30 @@ class RoadDrawing:
     """
 
     tracks: tuple[tuple[float, Road, float, float], ...]
+    #: the road relief strip's factor on heights (`with_relief`), None: no relief strip
+    relief_scale: float | None = None
+
+    def peak_height_m(self, duration_s: float, margin_m: float, step_m: float) -> float:
+        """The largest |z_r| (m) any drawn strip shows over a run of ``duration_s`` (s),
+        the strips reaching ``margin_m`` beyond the corners, sampled every ``step_m``."""
+        peak = 0.0
+        for _, road, _, speed in self.tracks:
+            lead = 2.0 * margin_m / speed + 10.0 / speed  # behind the rear axle, ahead
+            n = int(min(2e5, (duration_s + 2 * lead) * speed / step_m)) + 2
+            z, _ = road.profile(np.linspace(-lead, duration_s + lead, n))
+            finite = z[np.isfinite(z)]
+            if finite.size:
+                peak = max(peak, float(np.max(np.abs(finite))))
+        return peak
+
+    def with_relief(self, duration_s: float, geometry: SceneGeometry) -> RoadDrawing:
+        """This drawing with a road relief strip (`relief_factor`) when its road would be
+        hard to see at ``geometry.motion_scale`` over a run of ``duration_s`` (s)."""
+        if not np.isfinite(duration_s) or duration_s <= 0:
+            return self
+        peak = self.peak_height_m(duration_s, geometry.road_margin_m, 0.5 * geometry.road_step_m)
+        factor = relief_factor(peak, geometry.motion_scale)
+        return dataclasses.replace(self, relief_scale=factor)
 
     @classmethod
     def from_corner_roads(
@@ -225,6 +276,69 @@ class RoadDrawing:
             out[:, k, :, 1] = y
             out[:, k, :, 2] = scale * z
         return out
+
+
+def relief_factor(peak_m: float, motion_scale: float = 1.0) -> float | None:
+    """The road relief strip's factor on heights for a road of peak height ``peak_m``
+    (m) drawn at ``motion_scale``: None if the road is seen as drawn (``motion_scale ×
+    peak_m >= RELIEF_VISIBLE_M``) or flat (0), else the 1, 2 or 5 × 10^k nearest below
+    ``RELIEF_TARGET_M / peak_m`` (and above ``motion_scale``)."""
+    if not peak_m > 0.0 or motion_scale * peak_m >= RELIEF_VISIBLE_M:
+        return None
+    ideal = RELIEF_TARGET_M / peak_m
+    k = math.floor(math.log10(ideal))
+    factor = max(m * 10.0**k for m in (1, 2, 5) if m * 10.0**k <= ideal * (1 + 1e-9))
+    return factor if factor > motion_scale else None
+
+
+def relief_track_y(track_y: float, half_width_m: float) -> float:
+    """Where the relief strip of the track at ``track_y`` is drawn (y, m): `RELIEF_OFFSET_M`
+    beyond the car's side on that track's side (in front of the car, -y, for a track on
+    the right or the centre line)."""
+    side = 1.0 if track_y > 0 else -1.0
+    return side * (half_width_m + RELIEF_OFFSET_M)
+
+
+def log_road_relief(
+    stream: rr.RecordingStream,
+    root: str,
+    geometry: SceneGeometry,
+    corners: Sequence[tuple[str, float, float]],
+    road: RoadDrawing | None,
+) -> None:
+    """The road relief strip's style and label under ``<root>/scene`` (static), if the
+    drawing has one (`RoadDrawing.with_relief`): the label, under the front strip's
+    middle (the strip's ends may be outside the view), states its factor."""
+    if road is None or road.relief_scale is None:
+        return
+    stream.log(
+        f"{root}/scene/road_relief",
+        rr.LineStrips3D.from_fields(
+            colors=[RELIEF_RGBA], radii=rr.components.Radius.ui_points(ROAD_WIDTH_UI_POINTS)
+        ),
+        static=True,
+    )
+    xs = [x for _, x, _ in corners]
+    half_width = _car_half_width_m(geometry, corners)
+    y = relief_track_y(min(t[0] for t in road.tracks), half_width)
+    stream.log(
+        f"{root}/scene/road_relief_label",
+        rr.Points3D(
+            [(0.5 * (min(xs) + max(xs)), y, -RELIEF_LABEL_DEPTH_M)],
+            radii=[0.0],
+            labels=[f"road relief ×{road.relief_scale:g} (height only)"],
+            colors=[RELIEF_LABEL_RGB],
+            show_labels=True,
+        ),
+        static=True,
+    )
+
+
+def _car_half_width_m(
+    geometry: SceneGeometry, corners: Sequence[tuple[str, float, float]]
+) -> float:
+    """Half the car's drawn width (m): its outermost wheel's outer face."""
+    return max(abs(y) for _, _, y in corners) + geometry.wheel_half_width_m
 
 
 def log_static_scene(
@@ -313,11 +427,12 @@ def log_scene_label(
     point's colour over its own dark label background: ``colour`` (RGB) is the run's
     controller colour, so the label and the run's series match; None leaves it to the
     viewer (which then picks a colour of its own, different from view to view). Motion
-    drawn exaggerated (``geometry.motion_scale`` other than 1) is stated after the label.
+    drawn exaggerated (``geometry.motion_scale`` other than 1; the road under the wheels
+    with it) is stated after the label.
     """
     half_size_m = geometry.half_size_m(corners)
     if geometry.motion_scale != 1.0:  # the drawing is not to scale: say so where it is seen
-        label = f"{label} (motion ×{geometry.motion_scale:g})"
+        label = f"{label} (motion and road ×{geometry.motion_scale:g})"
     stream.log(
         f"{root}/scene/label",
         rr.Points3D(
@@ -375,6 +490,19 @@ def send_scene(
                 strips=list(strips.reshape(n * n_tracks, len(x_m), 3))
             ).partition(np.full(n, n_tracks)),
         )
+        if road.relief_scale is not None:  # the same profile, its height alone scaled
+            relief = strips * (road.relief_scale / s if s != 0 else 1.0)
+            half_width = _car_half_width_m(geometry, corners)
+            for k, (y, _, _, _) in enumerate(road.tracks):
+                relief[:, k, :, 0] = x_m
+                relief[:, k, :, 1] = relief_track_y(y, half_width)
+            stream.send_columns(
+                f"{root}/scene/road_relief",
+                indexes=index,
+                columns=rr.LineStrips3D.columns(
+                    strips=list(relief.reshape(n * n_tracks, len(x_m), 3))
+                ).partition(np.full(n, n_tracks)),
+            )
     else:  # no road profile given: a short strip at each corner's road height
         segments = []
         for j, (_, x, y) in enumerate(corners):
