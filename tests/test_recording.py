@@ -265,6 +265,61 @@ def test_the_single_run_layout(trajectory, full_car):
     assert lay.DELAY.view_name not in views  # no delay: no delay panel
 
 
+def _legend_checks(path: Path, grid_columns: int = 4) -> list[str]:
+    """Each plot of a recording: its legend's entries (the names of the series it shows)
+    and the share of its y range above its data; the views whose legend holds more
+    than `lay.MAX_LEGEND_ENTRIES` rows or would cover the data are returned. A view in
+    a column (Vertical) is one of len(contents) rows; in a grid, of at least
+    ceil(n / grid_columns) (its height at most that: the room asked for at least)."""
+    columns, blueprint = read_columns(path), read_blueprint(path)
+    rows_of = {}
+    for container in blueprint.containers.values():
+        views = [c for c in container.contents if c.startswith("view/")]
+        rows = len(views) if container.kind == 3 else -(-len(views) // grid_columns)
+        rows_of.update({v: rows for v in views})
+    bad = []
+    for view_id, view in blueprint.views.items():
+        if view.kind != "TimeSeries" or not view.queries or view.y_range is None:
+            continue
+        entities = [q.removeprefix("+ ") for q in view.queries]
+        names = [n for e in entities for n in series_names(columns, e)]
+        tops = [np.nanmax(scalars(columns, e)[1]) for e in entities]
+        lo, hi = view.y_range
+        above = (hi - max(tops)) / (hi - lo) * lay.plot_height_px(rows_of[view_id])
+        if len(names) > lay.MAX_LEGEND_ENTRIES or above < lay.legend_height_px(len(names)):
+            bad.append(f"{view.name}: {len(names)} entries, {above:.0f} px above the data")
+    return bad
+
+
+def test_every_legend_fits_above_the_data(trajectory, full_car):
+    """Issue 18: the viewer draws a legend over the plot's top right corner; every plot
+    keeps room above its data for it, and none has more entries than fit (the full
+    car's internals, two signals × four corners in one plot, were cut at 6 of 8: one
+    plot per signal, in a tab of their own)."""
+    run = full_car[2]
+    rng = np.random.default_rng(2)
+    names = ("z1", "z3", "z2", "z4", "V")
+    units = {"z1": "m", "z3": "m", "z2": "m/s", "z4": "m/s", "V": "m²/s²"}
+    shape = (len(run), len(run.corners))
+    with_internals = dataclasses.replace(
+        run,
+        internals={n: 1e-2 * rng.standard_normal(shape) for n in names},
+        metadata={**run.metadata, "internal_units": units},
+    )
+    for name, one in (("quarter", trajectory), ("full", with_internals)):
+        with Recording(f"{name}.rrd") as rec:
+            rec.record_trajectory(one, "bump/probe")
+        assert _legend_checks(Path(f"{name}.rrd")) == [], name
+    views = {v.name: v for v in read_blueprint(Path("full.rrd")).views.values()}
+    assert views["Controller internals z1 (m)"].queries == [
+        "+ /runs/bump/probe/controller/m/z1"
+    ]
+    assert views["Controller internals V (m²/s²)"].queries == [
+        "+ /runs/bump/probe/controller/m2_per_s2"
+    ]
+    assert read_blueprint(Path("full.rrd")).tabs()[:2] == ["Run", "Controller internals"]
+
+
 def test_the_delay_panel_is_drawn_when_there_is_a_delay(trajectory):
     delayed = dataclasses.replace(trajectory, delay=np.full_like(trajectory.delay, 0.01))
     for name, run in (("none", trajectory), ("delayed", delayed)):
@@ -629,6 +684,11 @@ def test_validation_of_a_full_car_keeps_the_worst_corner_and_each_corner(full_ca
     assert series_names(columns, "/runs/h_case/validation/corners")[:2] == [
         "Δz_s fl (nm)", "Δz_s fr (nm)",
     ]  # fmt: skip
+    # the wheels' in a plot of their own (issue 18: 8 entries in one legend were cut at 6)
+    assert len(series_names(columns, "/runs/h_case/validation/corners")) == 4
+    _, wheels = scalars(columns, "/runs/h_case/validation/corners_zu")
+    np.testing.assert_array_equal(wheels, 1e9 * differences["zu"])
+    assert _legend_checks(Path("val.rrd")) == []
     _, angles = scalars(columns, "/runs/h_case/validation/angles")
     np.testing.assert_allclose(angles, 3.0, rtol=1e-6)  # nrad
     blueprint = read_blueprint(Path("val.rrd"))

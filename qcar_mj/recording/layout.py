@@ -56,7 +56,11 @@ __all__ = [
     "FORCE_LIMITED",
     "HEAVE",
     "LAYOUTS",
+    "LEGEND_FRAME_PX",
+    "LEGEND_ROW_PX",
+    "MAX_LEGEND_ENTRIES",
     "MAX_PLOTS_PER_COLUMN",
+    "MIN_DATA_SHARE",
     "NS_PER_S",
     "PAPER_FIGURE_SERIES",
     "QUANTITY_COLOURS",
@@ -81,6 +85,7 @@ __all__ = [
     "VALIDATION_POSITIONS",
     "VALIDATION_ROOT",
     "VALIDATION_SUMMARY",
+    "VALIDATION_WHEEL_CORNERS",
     "VIEWPORT_CHROME_PX",
     "VIEW_CHROME_PX",
     "WINDOW_HEIGHT_PX",
@@ -89,8 +94,10 @@ __all__ = [
     "RunLayout",
     "Series",
     "controller_colour",
+    "controller_entities",
     "entity_part",
     "evidence_tab",
+    "legend_height_px",
     "marked_label",
     "palette",
     "plot_height_px",
@@ -129,6 +136,18 @@ WINDOW_HEIGHT_PX = 1000
 VIEWPORT_CHROME_PX = 70
 VIEW_CHROME_PX = 45
 TAB_BAR_PX = 25
+#: A legend's height (px) at 1600 × 1000, measured on screenshots: its frame and one row
+#: per entry (`legend_height_px`). The viewer (0.41) draws a legend in a corner over the
+#: plot: each plot's y range keeps that much room above its data (`_readable`).
+LEGEND_FRAME_PX = 14.0
+LEGEND_ROW_PX = 22.0
+#: Most entries in one plot's legend (our choice): a single-run plot (187 px at 1000 px)
+#: keeps half its height for the data beside a legend of four rows; a quantity of more
+#: columns (the full car's controller internals: 2 signals × 4 corners) is split into
+#: one plot per signal (`controller_entities`).
+MAX_LEGEND_ENTRIES = 4
+#: The plot area left to the data beside a legend is at least this share of the plot.
+MIN_DATA_SHARE = 0.4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -203,9 +222,14 @@ VALIDATION_ROOT = "validation"
 VALIDATION_POSITIONS = Series("validation/positions", "Δ", "nm", "MuJoCo − SciPy, positions", 1e9)
 VALIDATION_ANGLES = Series("validation/angles", "Δ", "nrad", "MuJoCo − SciPy, body angles", 1e9)
 #: Per-corner signed position differences of a car with C > 1 corners (the positions entity
-#: then holds the worst corner's |Δ|, which keeps the case grid's legends to two lines).
+#: then holds the worst corner's |Δ|, which keeps the case grid's legends to two lines):
+#: the body's z_s and the wheels' z_u in two entities, so that each legend holds C rows
+#: (in one, the 8 of a full car were cut at 6).
 VALIDATION_CORNERS = Series(
-    "validation/corners", "Δ", "nm", "MuJoCo − SciPy, positions per corner", 1e9
+    "validation/corners", "Δz_s", "nm", "MuJoCo − SciPy, body z_s per corner", 1e9
+)
+VALIDATION_WHEEL_CORNERS = Series(
+    "validation/corners_zu", "Δz_u", "nm", "MuJoCo − SciPy, wheel z_u per corner", 1e9
 )
 
 
@@ -344,6 +368,45 @@ class RunLayout:
     lane: int = 0
     name: str = ""
     entity_path: str = ""
+    #: ((series entity, its number of columns: legend entries), ...) as logged
+    series_columns: tuple[tuple[str, int], ...] = ()
+    #: corners of the run's vehicle (columns of each per-corner series)
+    n_corners: int = 1
+
+    def columns(self, entity: str) -> int:
+        """How many columns (legend entries) the run's ``entity`` has (1 if not said)."""
+        return dict(self.series_columns).get(entity, 1)
+
+    def set_columns(self, entity: str, n: int) -> None:
+        """Record that the run's ``entity`` has ``n`` columns."""
+        table = dict(self.series_columns)
+        table[entity] = int(n)
+        self.series_columns = tuple(table.items())
+
+
+def controller_entities(
+    signals: Sequence[tuple[str, Sequence[str]]], n_corners: int = 1
+) -> list[tuple[str, str, tuple[str, ...]]]:
+    """Where a run's controller internals go: (entity, unit, signal names) each.
+
+    One entity per unit, ``controller/<unit slug>`` (`unit_slug`), holding its signals'
+    columns (signal × corner); a unit whose columns would exceed `MAX_LEGEND_ENTRIES`
+    (a car of several corners) is split into one entity per signal,
+    ``controller/<unit slug>/<signal>``, so that each plot's legend fits.
+    """
+    out = []
+    for unit, names in signals:
+        base = f"{CONTROLLER_ROOT}/{unit_slug(unit)}"
+        if len(names) * n_corners <= MAX_LEGEND_ENTRIES or len(names) == 1:
+            out.append((base, unit, tuple(names)))
+        else:
+            out += [(f"{base}/{entity_part(n)}", unit, (n,)) for n in names]
+    return out
+
+
+def legend_height_px(entries: int) -> float:
+    """The height (px) of a legend of ``entries`` rows (0 for none)."""
+    return LEGEND_FRAME_PX + LEGEND_ROW_PX * entries if entries > 0 else 0.0
 
 
 # -------------------------------------------------------------------------- blueprints
@@ -389,13 +452,20 @@ def plot_height_px(rows: float, share: float = 1.0) -> float:
 
 
 def _readable(
-    data_range: tuple[float, float] | None, height_px: float
+    data_range: tuple[float, float] | None, height_px: float, entries: int = 0
 ) -> tuple[float, float] | None:
     """The y range of a plot ``height_px`` high showing ``data_range``, which the viewer
-    labels (`ranges.labelled_range`); None (the viewer's own) when there is no data."""
+    labels (`ranges.labelled_range`), with room above the data for a legend of
+    ``entries`` rows (`legend_height_px`; the viewer draws it over the plot's top right
+    corner): the data's range is labelled on the height the legend leaves (at least
+    `MIN_DATA_SHARE`), and the top extended by the legend's height at the same scale,
+    so the labels stay as far apart. None (the viewer's own) when there is no data."""
     if data_range is None:
         return None
-    return labelled_range(data_range[0], data_range[1], height_px)
+    legend = legend_height_px(entries)
+    data_px = max(height_px - legend, MIN_DATA_SHARE * height_px)
+    lo, hi = labelled_range(data_range[0], data_range[1], data_px)
+    return lo, hi + (hi - lo) * (height_px - data_px) / data_px
 
 
 def _columns(views: Sequence[rrb.View]) -> list[rrb.Vertical]:
@@ -452,6 +522,12 @@ def _scenes(
     return views[0] if len(views) == 1 else rrb.Tabs(*views, name=tabs_name)
 
 
+def _signals_title(names: Sequence[str]) -> str:
+    """" V" in a view title when the entity holds one signal (of a split unit,
+    `controller_entities`, or alone in its unit), else ""."""
+    return f" {names[0]}" if len(names) == 1 else ""
+
+
 def _documents(name: str, entity: str) -> rrb.TextDocumentView:
     return rrb.TextDocumentView(name=name, origin=f"/{entity}", contents=[f"+ /{entity}"])
 
@@ -488,33 +564,61 @@ def single_run_blueprint(
         ]
     if layout.has_delay:  # a panel without data is left out
         specs.append((DELAY.view_name, [DELAY.entity]))
-    specs += [
-        (f"Controller internals ({unit})", [f"{CONTROLLER_ROOT}/{unit_slug(unit)}"])
-        for unit in layout.controller_units[: 2 * MAX_PLOTS_PER_COLUMN - len(specs)]
-    ]
-    rows = min(len(specs), MAX_PLOTS_PER_COLUMN)
-    plots = [
-        _plot(
-            name,
-            [f"{root}/{e}" for e in entities],
-            _readable(union(y_ranges.get(e) for e in entities), plot_height_px(rows)),
+    internals = [
+        (f"Controller internals{_signals_title(names)} ({unit})", [entity])
+        for entity, unit, names in controller_entities(
+            layout.controller_signals, layout.n_corners
         )
-        for name, entities in specs
     ]
+    # Up to two columns of plots beside the scene, as tall as they can be; more (a full
+    # car's internals, one plot per signal; a quarter car's SMC: five units) put the
+    # internals in a tab of their own, across the window's width.
+    tabbed = len(specs) + len(internals) > 2 * MAX_PLOTS_PER_COLUMN
+    if tabbed:
+        internals = internals[: 3 * MAX_PLOTS_PER_COLUMN]
+    else:
+        specs, internals = specs + internals, []
+
+    def plots_of(specs: Sequence[tuple[str, list[str]]], height: float) -> list[rrb.View]:
+        return [
+            _plot(
+                name,
+                [f"{root}/{e}" for e in entities],
+                _readable(
+                    union(y_ranges.get(e) for e in entities),
+                    height,
+                    sum(layout.columns(e) for e in entities),
+                ),
+            )
+            for name, entities in specs
+        ]
+
+    rows = min(-(-len(specs) // 2), MAX_PLOTS_PER_COLUMN)
+    top_bar = TAB_BAR_PX if tabbed else 0.0
+    responses = plots_of(specs, plot_height_px(rows) - top_bar / rows)
+    columns = [rrb.Vertical(*responses[i : i + rows]) for i in range(0, len(responses), rows)]
     texts = rrb.Tabs(
         rrb.TextLogView(name="Run status", origin=f"/{root}", contents=[f"+ /{root}/status"]),
         _documents("Metrics", f"{root}/metrics"),
         _documents("Run context", f"{root}/context"),
     )
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(_scene("Vehicle", [run_path], extent), texts, row_shares=[3, 2]),
-            *_columns(plots),
-            column_shares=[4, 3, 3][: 1 + len(_columns(plots))],
-        ),
-        _time_panel(),
-        collapse_panels=True,
+    run = rrb.Horizontal(
+        rrb.Vertical(_scene("Vehicle", [run_path], extent), texts, row_shares=[3, 2]),
+        *columns,
+        column_shares=[4, 3, 3][: 1 + len(columns)],
+        name="Run",
     )
+    if not tabbed:
+        return rrb.Blueprint(run, _time_panel(), collapse_panels=True)
+    grid_columns = 2 if len(internals) <= 4 else 3 if len(internals) <= 6 else 4
+    grid_rows = -(-len(internals) // grid_columns)
+    height = plot_height_px(grid_rows) - TAB_BAR_PX / grid_rows
+    own = rrb.Grid(
+        *plots_of(internals, height),
+        grid_columns=grid_columns,
+        name="Controller internals",
+    )
+    return rrb.Blueprint(rrb.Tabs(run, own), _time_panel(), collapse_panels=True)
 
 
 def study_blueprint(
@@ -567,7 +671,11 @@ def study_blueprint(
             _plot(
                 f"{group}: {series.view_name}",
                 [f"{RUNS_ROOT}/{p}/{series.entity}" for p in stable],
-                _readable(y_ranges.get((group, series.entity)), plot_height_px(2)),
+                _readable(
+                    y_ranges.get((group, series.entity)),
+                    plot_height_px(2),
+                    sum(runs[p].columns(series.entity) for p in stable),
+                ),
             )
             for series in PAPER_FIGURE_SERIES
         ]
@@ -602,6 +710,7 @@ def study_blueprint(
                             _readable(
                                 unstable_y_ranges.get((group, series.entity)),
                                 plot_height_px(1, 3 / 8) - TAB_BAR_PX,
+                                sum(runs[p].columns(series.entity) for p in unstable),
                             ),
                         )
                         for series in PAPER_FIGURE_SERIES
@@ -640,25 +749,34 @@ def _evidence_tab(
     stable = [p for p in paths if runs[p].stable]
     end_s = max((runs[p].t_end_s for p in paths), default=0.0)
 
-    specs: list[tuple[str, list[str], tuple[float, float] | None, tuple[float, float] | None]]
+    def legend(entity: str) -> int:
+        return sum(runs[p].columns(entity) for p in stable)
+
+    # (name, contents, data range, time window, legend entries)
+    specs: list[
+        tuple[str, list[str], tuple[float, float] | None, tuple[float, float] | None, int]
+    ]
     specs = [
         (
             f"{group}: {SUSPENSION.view_name}, first {ZOOM_WINDOW_S:g} s",
             [f"{RUNS_ROOT}/{p}/{SUSPENSION.entity}" for p in stable],
             y_ranges.get((group, SUSPENSION.entity)),
             (0.0, ZOOM_WINDOW_S),
+            legend(SUSPENSION.entity),
         ),
         (  # the viewer's own y range: that of the samples in the window
             f"{group}: {SUSPENSION.view_name}, last {ZOOM_WINDOW_S:g} s",
             [f"{RUNS_ROOT}/{p}/{SUSPENSION.entity}" for p in stable],
             None,
             (max(0.0, end_s - ZOOM_WINDOW_S), end_s),
+            legend(SUSPENSION.entity),
         ),
         (
             f"{group}: {ROAD.view_name}",
             [f"{RUNS_ROOT}/{p}/{ROAD.entity}" for p in stable],
             y_ranges.get((group, ROAD.entity)),
             None,
+            legend(ROAD.entity),
         ),
     ]
     if any(runs[p].has_delay for p in paths):
@@ -668,11 +786,13 @@ def _evidence_tab(
                 [f"{RUNS_ROOT}/{p}/{DELAY.entity}" for p in stable],
                 y_ranges.get((group, DELAY.entity)),
                 None,
+                legend(DELAY.entity),
             )
         )
     for p in paths:
-        for unit, names in runs[p].controller_signals:
-            entity = f"{CONTROLLER_ROOT}/{unit_slug(unit)}"
+        for entity, unit, names in controller_entities(
+            runs[p].controller_signals, runs[p].n_corners
+        ):
             span = (y_ranges if runs[p].stable else unstable_y_ranges).get((group, entity))
             apart = "" if runs[p].stable else f", {UNSTABLE_VIEW}"
             specs.append(
@@ -681,14 +801,15 @@ def _evidence_tab(
                     [f"{RUNS_ROOT}/{p}/{entity}"],
                     span,
                     None,
+                    runs[p].columns(entity),
                 )
             )
     columns = 2 if len(specs) <= 4 else 3
     rows = -(-len(specs) // columns)
     height = plot_height_px(rows) - TAB_BAR_PX / rows
     plots = [
-        _plot(name, contents, _readable(span, height), window_s=window)
-        for name, contents, span, window in specs
+        _plot(name, contents, _readable(span, height, entries), window_s=window)
+        for name, contents, span, window, entries in specs
     ]
     return rrb.Grid(*plots, grid_columns=columns, name=evidence_tab(group))
 
@@ -722,30 +843,38 @@ def validation_blueprint(
     name = "Cars (by case letter)"
     cars_tab = cars if isinstance(cars, rrb.Tabs) else rrb.Horizontal(cars, name=name)
 
-    def grid(series: Series, has: str, name: str) -> rrb.Grid | None:
+    def grid(series: Sequence[Series], has: str, name: str) -> rrb.Grid | None:
+        """One plot per case and series: three cases to a row, or, with several series,
+        two cases to a row, each case's series side by side."""
         cases = [p for p in paths if getattr(runs[p], has)]
         if not cases:
             return None
-        rows = -(-len(cases) // 3)
+        columns = 3 if len(series) == 1 else 2 * len(series)
+        rows = -(-len(cases) * len(series) // columns)
         height = plot_height_px(rows) - TAB_BAR_PX / rows
         plots = [
             _plot(
-                f"{runs[p].name or p}: {series.view_name}",
-                [f"{RUNS_ROOT}/{p}/{series.entity}"],
-                _readable(y_ranges.get((p, series.entity)), height),
+                f"{runs[p].name or p}: {one.view_name}",
+                [f"{RUNS_ROOT}/{p}/{one.entity}"],
+                _readable(y_ranges.get((p, one.entity)), height, runs[p].columns(one.entity)),
             )
             for p in cases
+            for one in series
         ]
-        return rrb.Grid(*plots, grid_columns=3, name=name)
+        return rrb.Grid(*plots, grid_columns=columns, name=name)
 
     tabs: list[rrb.Container | rrb.View] = [summary, cars_tab]
     for series, has, name in (
-        (VALIDATION_POSITIONS, "has_validation", "Cases: position differences"),
-        (VALIDATION_ANGLES, "has_validation_angles", "Cases: body angle differences"),
-        (VALIDATION_CORNERS, "has_validation_corners", "Cases: per-corner differences"),
+        ((VALIDATION_POSITIONS,), "has_validation", "Cases: position differences"),
+        ((VALIDATION_ANGLES,), "has_validation_angles", "Cases: body angle differences"),
+        (
+            (VALIDATION_CORNERS, VALIDATION_WHEEL_CORNERS),
+            "has_validation_corners",
+            "Cases: per-corner differences",
+        ),
     ):
         tab = grid(series, has, name)
-        if tab is not None or series is VALIDATION_POSITIONS:
+        if tab is not None or series[0] is VALIDATION_POSITIONS:
             tabs.append(tab if tab is not None else rrb.Grid(name=name))
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),

@@ -35,7 +35,6 @@ from qcar_mj.recording import layout as lay
 from qcar_mj.recording.content import context_markdown
 from qcar_mj.recording.layout import (
     ANGLES,
-    CONTROLLER_ROOT,
     CORNER_COLOURS,
     HEAVE,
     QUANTITY_COLOURS,
@@ -43,12 +42,12 @@ from qcar_mj.recording.layout import (
     RunLayout,
     Series,
     controller_colour,
+    controller_entities,
     entity_part,
     marked_label,
     palette,
     series_name,
     time_column,
-    unit_slug,
 )
 from qcar_mj.recording.ranges import DataRanges
 from qcar_mj.recording.scene import (
@@ -168,6 +167,8 @@ class RunStream:
         self._corners: tuple[tuple[str, float, float], ...] = ()
         self._road_drawing: RoadDrawing | None = None
         self._internal_groups: dict[str, list[str]] = {}
+        #: (entity, unit, signal names) of the internals (`layout.controller_entities`)
+        self._internal_entities: list[tuple[str, str, tuple[str, ...]]] = []
         #: the run's controller colour (RGB, `layout.controller_colour`), set by the first
         #: samples (a validation case's controller is named in its metadata)
         self.colour: tuple[int, int, int] = controller_colour(layout.label)
@@ -281,9 +282,9 @@ class RunStream:
             if len(b.dofs) > 1:
                 self._send_series(HEAVE.entity, b.t, HEAVE.factor * b.q[:, :1])
                 self._send_series(ANGLES.entity, b.t, b.q[:, 1:])
-            for unit, names in self._internal_groups.items():
+            for entity, _, names in self._internal_entities:
                 table = np.hstack([b.internals[name] for name in names])
-                self._send_series(f"{CONTROLLER_ROOT}/{unit_slug(unit)}", b.t, table)
+                self._send_series(entity, b.t, table)
         # 3D frames at the scene's own rate
         frame_dt = 1.0 / rec.scene.frame_rate_hz
         pick = []
@@ -472,6 +473,8 @@ class RunStream:
         for name in self._internal_names:
             groups.setdefault(units.get(name, "no unit given"), []).append(name)
         self._internal_groups = groups
+        self.layout.n_corners = block.n_corners
+        self._internal_entities = controller_entities(tuple(groups.items()), block.n_corners)
         self._log_names()
         self.layout.controller_units = tuple(groups)
         self.layout.controller_signals = tuple((u, tuple(n)) for u, n in groups.items())
@@ -505,6 +508,7 @@ class RunStream:
         label = self._display_label(self.layout.label) if rec.layout != "single" else ""
         for series in rec.series:
             stream.log(f"{root}/{series.entity}", self._lines(series, label), static=True)
+            self.layout.set_columns(series.entity, len(self.corner_names))
         if len(self._dofs) > 1:
             stream.log(
                 f"{root}/{HEAVE.entity}",
@@ -523,13 +527,15 @@ class RunStream:
                 rr.SeriesLines(names=angles, colors=CORNER_COLOURS[: len(angles)]),
                 static=True,
             )
-        for unit, names in self._internal_groups.items():
+            self.layout.set_columns(ANGLES.entity, len(angles))
+        for entity, unit, names in self._internal_entities:
             labels = [series_name(n, c, label, unit) for n in names for c in self.corner_names]
             stream.log(
-                f"{root}/{CONTROLLER_ROOT}/{unit_slug(unit)}",
+                f"{root}/{entity}",
                 rr.SeriesLines(names=labels, colors=palette(len(labels))),
                 static=True,
             )
+            self.layout.set_columns(entity, len(labels))
 
     def _lines(self, series: Series, label: str) -> rr.SeriesLines:
         """Names and colours of a series' columns: corners in a single run, the run's

@@ -64,6 +64,7 @@ from qcar_mj.recording.layout import (
     VALIDATION_ANGLES,
     VALIDATION_CORNERS,
     VALIDATION_POSITIONS,
+    VALIDATION_WHEEL_CORNERS,
     RunLayout,
     Series,
     entity_part,
@@ -313,14 +314,17 @@ class Recording:
         index = [time_column(t_s)]
         stream = self.rerun_stream
         signed, signed_names, worst, worst_names = [], [], [], []
+        each: dict[str, tuple[list[str], np.ndarray]] = {}  # key -> its names, table
         for key, symbol in (("zs", "z_s"), ("zu", "z_u")):
             if key in differences:
                 table = np.asarray(differences[key], dtype=float).reshape(len(t_s), -1)
                 signed.append(table)
-                signed_names += [
+                names = [
                     series_name(f"Δ{symbol}", c, "", VALIDATION_POSITIONS.unit)
                     for c in corners[: table.shape[1]]
                 ]
+                signed_names += names
+                each[key] = (names, table)
                 worst.append(np.max(np.abs(table), axis=1))
                 worst_names.append(f"max over corners |Δ{symbol}| ({VALIDATION_POSITIONS.unit})")
         if not signed:
@@ -329,6 +333,7 @@ class Recording:
         def send(series: Series, names: list[str], table: np.ndarray) -> None:
             entity = f"{root}/{series.entity}"
             stream.log(entity, rr.SeriesLines(names=names, colors=palette(len(names))), static=True)
+            layout.set_columns(series.entity, len(names))
             values = series.factor * table
             stream.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=values))
             self._ranges.widen(run_path, series.entity, values)
@@ -337,7 +342,10 @@ class Recording:
             send(VALIDATION_POSITIONS, signed_names, np.column_stack(signed))
         else:
             send(VALIDATION_POSITIONS, worst_names, np.column_stack(worst))
-            send(VALIDATION_CORNERS, signed_names, np.hstack(signed))
+            # the body's and the wheels' in two plots: each legend one row per corner
+            for key, series in (("zs", VALIDATION_CORNERS), ("zu", VALIDATION_WHEEL_CORNERS)):
+                if key in each:
+                    send(series, *each[key])
             layout.has_validation_corners = True
         angles = [k for k in ("pitch", "roll") if k in differences]
         if angles:
@@ -356,6 +364,7 @@ class Recording:
                 columns=rr.Scalars.columns(scalars=values),
             )
             self._ranges.widen(run_path, VALIDATION_ANGLES.entity, values)
+            layout.set_columns(VALIDATION_ANGLES.entity, len(angles))
             layout.has_validation_angles = True
         layout.has_validation = True
         self._sinks.flush()
