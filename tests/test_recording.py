@@ -955,6 +955,33 @@ def test_lanes_stand_in_rows_and_the_extent_holds_them():
     assert centre_z == -2.0 + 0.55 and height == geometry.chassis_height_m + geometry.wheel_radius_m
 
 
+def test_cars_stand_apart_by_their_own_length(trajectory, full_car):
+    """Issue 18: two quarter cars of a study stood a full car's spacing apart (4.2 m),
+    small in their view; they stand their own length and `lane_gap_m` apart, and the
+    camera frames them. A longer car joining the recording moves the cars placed before."""
+    geometry = SceneGeometry()
+    quarter = geometry.spacing_for_m((("", 0.0, 0.0),))
+    assert quarter == 2 * geometry.chassis_margin_x_m + geometry.lane_gap_m < 2.5
+    with Recording("study.rrd", layout="study") as rec:
+        for name in ("smc", "hinf"):
+            rec.record_trajectory(trajectory, f"paper-1/{name}", label=name, group="paper-1")
+    columns = read_columns(Path("study.rrd"))
+    xs = [columns[f"/runs/paper-1/{n}/scene"]["static"]["Transform3D:translation"][0][0]
+          for n in ("smc", "hinf")]  # fmt: skip
+    assert xs == [0.0, pytest.approx(quarter)]
+    (view,) = [v for v in read_blueprint(Path("study.rrd")).views.values() if v.kind == "3D"]
+    assert view.name == "paper-1: cars smc & hinf"
+    with Recording("mixed.rrd", layout="validation") as rec:
+        rec.record_trajectory(trajectory, "a_case", label="a")
+        rec.record_trajectory(trajectory, "b_case", label="b")
+        rec.record_trajectory(full_car[2], "c_case", label="c")
+    columns = read_columns(Path("mixed.rrd"))
+    xs = [columns[f"/runs/{n}/scene"]["static"]["Transform3D:translation"][0][0]
+          for n in ("a_case", "b_case", "c_case")]  # fmt: skip
+    spacing = geometry.lane_spacing_m  # the full car's: b moved when c came
+    assert xs == [0.0, pytest.approx(spacing), pytest.approx(2 * spacing)]
+
+
 def test_a_3d_view_s_cars_stand_in_one_row():
     # each view frames consecutive lanes: they must not run over into the next row
     lanes = SceneGeometry().lanes_per_row

@@ -100,6 +100,8 @@ class RunHost(Protocol):
 
     def fit_scene(self, corners: tuple[tuple[str, float, float], ...]) -> None: ...
 
+    def lane_position_m(self, lane: int) -> tuple[float, float, float]: ...
+
     def run_closed(self, run: RunStream) -> None: ...
 
     def record_metrics(self, run_path: str, metrics: Mapping[str, Any]) -> None: ...
@@ -421,6 +423,17 @@ class RunStream:
         log_scene_label(self._sinks.stream, self.root, self.recording.scene, self._corners,
                         self._display_label(self.layout.label), self.colour)  # fmt: skip
 
+    def place_lane(self) -> None:
+        """Log again where the car stands (its lane at the recording's spacing), once its
+        scene is drawn (a longer vehicle joined the recording: `RunHost.fit_scene`)."""
+        if self._t_first_s is None or self.recording.closed or self._sinks.failure is not None:
+            return
+        self._sinks.stream.log(
+            f"{self.root}/scene",
+            rr.Transform3D(translation=self.recording.lane_position_m(self.layout.lane)),
+            static=True,
+        )
+
     def _log_status(self, t_s: float, text: str, level: str) -> None:
         """A status entry "<run name>: <text>" at ``t_s`` (s), in the run's colour."""
         if self._sinks.failure is not None:
@@ -493,7 +506,7 @@ class RunStream:
             rec.scene,
             self._corners,
             self._display_label(self.layout.label),
-            rec.scene.lane_position_m(self.layout.lane),
+            rec.lane_position_m(self.layout.lane),
             self.colour,
         )
         log_road_relief(stream, root, rec.scene, self._corners, self._road_drawing)

@@ -129,7 +129,9 @@ class SceneGeometry:
     lane_spacing_m, row_spacing_m, lanes_per_row
         several cars in one view stand side
         by side across it (along x), ``lanes_per_row`` in a row, further rows below
-        (along -z), never behind each other.
+        (along -z), never behind each other; ``lane_spacing_m`` is the most, for a
+        full car: shorter cars stand their own length and ``lane_gap_m`` apart
+        (`spacing_for_m`), so that a view of two quarter cars frames them large.
     motion_scale
         factor on every displacement and angle (1 = true scale).
     frame_rate_hz
@@ -149,6 +151,7 @@ class SceneGeometry:
     road_step_m: float = 0.15
     force_arrow_m_per_N: float = 2.5e-4
     lane_spacing_m: float = 4.2
+    lane_gap_m: float = 1.3
     row_spacing_m: float = 1.8
     lanes_per_row: int = 6
     motion_scale: float = 1.0
@@ -172,17 +175,32 @@ class SceneGeometry:
         )
         return (half_x, half_y, self.chassis_half_height_m)
 
-    def lane_position_m(self, lane: int) -> tuple[float, float, float]:
-        """Where car number ``lane`` of a view stands (m)."""
+    def spacing_for_m(self, corners: Sequence[tuple[str, float, float]]) -> float:
+        """The lane spacing (m) for cars no longer than one with these ``corners``: its
+        body's length and `lane_gap_m`, at most `lane_spacing_m`."""
+        return min(self.lane_spacing_m, 2.0 * self.half_size_m(corners)[0] + self.lane_gap_m)
+
+    def lane_position_m(
+        self, lane: int, spacing_m: float | None = None
+    ) -> tuple[float, float, float]:
+        """Where car number ``lane`` of a view stands (m), lanes ``spacing_m`` apart
+        (default `lane_spacing_m`)."""
         row, column = divmod(lane, self.lanes_per_row)
-        return (column * self.lane_spacing_m, 0.0, -row * self.row_spacing_m)
+        spacing = self.lane_spacing_m if spacing_m is None else spacing_m
+        return (column * spacing, 0.0, -row * self.row_spacing_m)
 
     def lanes_extent_m(
-        self, n: int, corners: Sequence[tuple[str, float, float]], first: int = 0
+        self,
+        n: int,
+        corners: Sequence[tuple[str, float, float]],
+        first: int = 0,
+        spacing_m: float | None = None,
     ) -> tuple[float, float, float, float]:
         """(centre x, centre z, width, height) of the ``n`` cars' lanes from lane
-        ``first`` on, in one view (m)."""
-        positions = [self.lane_position_m(lane) for lane in range(first, first + max(n, 1))]
+        ``first`` on, in one view (m), lanes ``spacing_m`` apart (`lane_position_m`)."""
+        positions = [
+            self.lane_position_m(lane, spacing_m) for lane in range(first, first + max(n, 1))
+        ]
         xs = [p[0] for p in positions]
         zs = [p[2] for p in positions]
         car = 2.0 * self.half_size_m(corners)[0]

@@ -521,7 +521,9 @@ class Recording:
         def extents(n: int, per_view: int) -> list[lay.Extent]:
             """Where the cars of each 3D view of ``n`` cars, ``per_view`` a view, stand."""
             return [
-                self.scene.lanes_extent_m(min(per_view, n - first), self._widest, first)
+                self.scene.lanes_extent_m(
+                    min(per_view, n - first), self._widest, first, self.lane_spacing_m
+                )
                 for first in range(0, n, per_view)
             ]
 
@@ -576,11 +578,24 @@ class Recording:
         self._blueprint_sent = key
         self.rerun_stream.send_blueprint(self._blueprint(), make_active=True, make_default=True)
 
+    @property
+    def lane_spacing_m(self) -> float:
+        """How far apart the cars stand in the 3D views (m): by the longest vehicle so far
+        (`scene.SceneGeometry.spacing_for_m`; quarter cars closer than full cars)."""
+        return self.scene.spacing_for_m(self._widest)
+
+    def lane_position_m(self, lane: int) -> tuple[float, float, float]:
+        """Where the car of ``lane`` stands (m), `lane_spacing_m` apart."""
+        return self.scene.lane_position_m(lane, self.lane_spacing_m)
+
     def fit_scene(self, corners: tuple[tuple[str, float, float], ...]) -> None:
         """Size the 3D views for a vehicle with these corners ``(name, x m, y m)`` if it is
-        longer than every vehicle so far."""
+        longer than every vehicle so far; the cars already placed move to the new
+        spacing (their static lane transform logged again)."""
         if self.scene.half_size_m(corners)[0] > self.scene.half_size_m(self._widest)[0]:
             self._widest = corners
+            for stream in self._streams.values():
+                stream.place_lane()
 
     def run_closed(self, run: RunStream) -> None:
         """A run has ended: the recording no longer closes it."""
