@@ -460,6 +460,37 @@ def packed(rgb) -> int:
     return (r << 24) | (g << 16) | (b << 8) | 0xFF
 
 
+def test_a_study_s_evidence_views_are_on_their_own_scales(trajectory):
+    """Issue 18: an internals view took the union over the scenario's runs of the entity
+    of its unit (the SMC's z2 of ±1 m/s on an axis of 0..25, another controller's signal
+    in m/s); each is on its run's own range. The "last 2 s" view is on the range of its
+    window (it was the viewer's own, under the legend), and the internals sit in a tab
+    of their own within the evidence tab."""
+    big = dataclasses.replace(
+        trajectory, internals={k: 100.0 * v for k, v in trajectory.internals.items()}
+    )
+    with Recording("study.rrd", layout="study") as rec:
+        for run, label in ((trajectory, "smc"), (big, "big")):
+            rec.record_trajectory(run, f"bump/{label}", label=label, group="bump")
+    blueprint = read_blueprint(Path("study.rrd"))
+    evidence = blueprint.tab("bump: evidence")
+    assert [blueprint.name_of(c) for c in blueprint.containers[evidence].contents] == [
+        "bump: responses and inputs", "bump: controller internals"]  # fmt: skip
+    views = {v.name: v for v in blueprint.views_under(evidence)}
+    columns = read_columns(Path("study.rrd"))
+    for label in ("smc", "big"):
+        own = views[f"bump: {label} z1 (m/s)"]
+        _, z1 = scalars(columns, f"/runs/bump/{label}/controller/m_per_s")
+        lo, hi = own.y_range
+        assert lo <= z1.min() and hi >= z1.max()
+        assert hi - lo < 5 * np.ptp(z1), label  # not the other run's scale
+    last = views[f"bump: {lay.SUSPENSION.view_name}, last {lay.ZOOM_WINDOW_S:g} s"]
+    t, deflection = scalars(columns, "/runs/bump/smc/suspension_deflection")
+    window = deflection[t >= sim_time_ns(np.array([SETTINGS.duration_s - lay.ZOOM_WINDOW_S]))]
+    assert last.y_range is not None
+    assert last.y_range[0] <= window.min() and last.y_range[1] >= window.max()
+
+
 def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
     # a run that grew: its body went 100 times as far (a stand-in for an unstable law)
     diverging = dataclasses.replace(passive, zs=100.0 * passive.zs, status="completed")

@@ -55,6 +55,7 @@ __all__ = [
     "FORCE_COMMAND",
     "FORCE_LIMITED",
     "HEAVE",
+    "LAST_WINDOW",
     "LAYOUTS",
     "LEGEND_FRAME_PX",
     "LEGEND_ROW_PX",
@@ -215,6 +216,9 @@ STUDY_SERIES = (*PAPER_FIGURE_SERIES, ROAD, DELAY)
 #: The windows (s) of a study's zoomed views (our choice): the bump and the transient
 #: from the start, the steady state (a limit cycle, or its absence) at the end.
 ZOOM_WINDOW_S = 2.0
+#: The data range of a series over the run's last `ZOOM_WINDOW_S` is kept under its
+#: entity's name with this suffix (`ranges.DataRanges`; the "last 2 s" view's y range).
+LAST_WINDOW = "@last"
 #: Controller internals go to ``controller/<unit slug>``, one entity per unit.
 CONTROLLER_ROOT = "controller"
 #: MuJoCo − SciPy differences of a validation case go to ``validation/<kind>``.
@@ -627,6 +631,7 @@ def study_blueprint(
     extents: Mapping[str, Sequence[Extent]],
     active_tab: int = 0,
     unstable_y_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
+    run_y_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
 ) -> rrb.Blueprint:
     """The summary tab, then one tab per group of runs (module docstring).
 
@@ -647,6 +652,8 @@ def study_blueprint(
         the tab shown first (0: the summary).
     unstable_y_ranges
         (group, series entity) -> y range from the unstable runs of the group.
+    run_y_ranges
+        (run path, series entity) -> y range of one run (its internals' views).
     """
     unstable_y_ranges = unstable_y_ranges or {}
     summary = rrb.Horizontal(
@@ -725,7 +732,7 @@ def study_blueprint(
                 column_shares=[2, 3],
             )
         )
-        tabs.append(_evidence_tab(group, paths, runs, y_ranges, unstable_y_ranges))
+        tabs.append(_evidence_tab(group, paths, runs, y_ranges, run_y_ranges or {}))
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),
         _time_panel(),
@@ -738,14 +745,16 @@ def _evidence_tab(
     paths: Sequence[str],
     runs: Mapping[str, RunLayout],
     y_ranges: Mapping[tuple[str, str], tuple[float, float]],
-    unstable_y_ranges: Mapping[tuple[str, str], tuple[float, float]],
-) -> rrb.Grid:
+    run_y_ranges: Mapping[tuple[str, str], tuple[float, float]],
+) -> rrb.Grid | rrb.Tabs:
     """A scenario's tab "<group>: evidence": the suspension deflection of the stable runs
     in the first and the last `ZOOM_WINDOW_S`, the road and the delay h(t) under the
     stable runs (the scenario's, the same for all; the delay only if there is one), and
     the controllers' internal signals, one view per run and unit (the SMC's V(t), its
     switches α and the variables z1..z4; a run that lost stability's views are its own,
-    named `UNSTABLE_VIEW`)."""
+    named `UNSTABLE_VIEW`), each on the run's own range (``run_y_ranges``: (run entity
+    path, series entity) -> range). With internals, the tab holds two: "<group>:
+    responses and inputs" and "<group>: controller internals"."""
     stable = [p for p in paths if runs[p].stable]
     end_s = max((runs[p].t_end_s for p in paths), default=0.0)
 
@@ -764,10 +773,10 @@ def _evidence_tab(
             (0.0, ZOOM_WINDOW_S),
             legend(SUSPENSION.entity),
         ),
-        (  # the viewer's own y range: that of the samples in the window
+        (  # the range of the samples in the window (`LAST_WINDOW`)
             f"{group}: {SUSPENSION.view_name}, last {ZOOM_WINDOW_S:g} s",
             [f"{RUNS_ROOT}/{p}/{SUSPENSION.entity}" for p in stable],
-            None,
+            y_ranges.get((group, SUSPENSION.entity + LAST_WINDOW)),
             (max(0.0, end_s - ZOOM_WINDOW_S), end_s),
             legend(SUSPENSION.entity),
         ),
@@ -789,11 +798,14 @@ def _evidence_tab(
                 legend(DELAY.entity),
             )
         )
+    n_inputs = len(specs)
     for p in paths:
         for entity, unit, names in controller_entities(
             runs[p].controller_signals, runs[p].n_corners
         ):
-            span = (y_ranges if runs[p].stable else unstable_y_ranges).get((group, entity))
+            # the run's own range: another controller's internals of the same unit share
+            # the entity's name, not its scale
+            span = run_y_ranges.get((p, entity))
             apart = "" if runs[p].stable else f", {UNSTABLE_VIEW}"
             specs.append(
                 (
@@ -804,14 +816,27 @@ def _evidence_tab(
                     runs[p].columns(entity),
                 )
             )
-    columns = 2 if len(specs) <= 4 else 3
-    rows = -(-len(specs) // columns)
-    height = plot_height_px(rows) - TAB_BAR_PX / rows
-    plots = [
-        _plot(name, contents, _readable(span, height, entries), window_s=window)
-        for name, contents, span, window, entries in specs
-    ]
-    return rrb.Grid(*plots, grid_columns=columns, name=evidence_tab(group))
+    # The responses and inputs in a 2 x 2 grid, the internals in a grid of their own
+    # beside it (sub-tabs): in one grid of 3 x 4 a legend of six runs covered the data.
+    inputs, internals = specs[:n_inputs], specs[n_inputs:]
+
+    def grid(specs: Sequence, name: str, tabs: int) -> rrb.Grid:
+        columns = 2 if len(specs) <= 4 else 3
+        rows = -(-len(specs) // columns)
+        height = plot_height_px(rows) - tabs * TAB_BAR_PX / rows
+        plots = [
+            _plot(name, contents, _readable(span, height, entries), window_s=window)
+            for name, contents, span, window, entries in specs
+        ]
+        return rrb.Grid(*plots, grid_columns=columns, name=name)
+
+    if not internals:
+        return grid(inputs, evidence_tab(group), 1)
+    return rrb.Tabs(
+        grid(inputs, f"{group}: responses and inputs", 2),
+        grid(internals, f"{group}: controller internals", 2),
+        name=evidence_tab(group),
+    )
 
 
 def validation_blueprint(

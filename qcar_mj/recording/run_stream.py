@@ -37,8 +37,11 @@ from qcar_mj.recording.layout import (
     ANGLES,
     CORNER_COLOURS,
     HEAVE,
+    LAST_WINDOW,
     QUANTITY_COLOURS,
     RUNS_ROOT,
+    SUSPENSION,
+    ZOOM_WINDOW_S,
     RunLayout,
     Series,
     controller_colour,
@@ -177,6 +180,7 @@ class RunStream:
         self._dofs: tuple[str, ...] = ()
         #: the bucket width (s) of a long run logged thinned, else None
         self._bucket_s: float | None = None
+        self._last_window_from_s = math.nan
 
     def __enter__(self) -> RunStream:
         return self
@@ -327,6 +331,10 @@ class RunStream:
         )
         if self._ranges is not None:
             self._ranges.widen(self.run_path, entity, table)
+            if entity == SUSPENSION.entity:  # the range of the "last 2 s" view
+                last = t_s >= self._last_window_from_s - 1e-9  # none if not known (NaN)
+                if last.any():
+                    self._ranges.widen(self.run_path, entity + LAST_WINDOW, table[last])
 
     def record_metrics(self, metrics: Mapping[str, Any]) -> None:
         """`Recording.record_metrics` for this run."""
@@ -456,6 +464,8 @@ class RunStream:
         rate = min(float(settings.get("control_rate_hz", math.inf)),
                    rec.sample_rate_hz or math.inf)  # fmt: skip
         self._bucket_s = bucket_width_s(float(settings.get("duration_s", math.nan)), rate)
+        #: the samples from here on are the last `layout.ZOOM_WINDOW_S` of the run (s)
+        self._last_window_from_s = float(settings.get("duration_s", math.nan)) - ZOOM_WINDOW_S
         positions = metadata.get("geometry", {})
         several = block.n_corners > 1
         self.corner_names = block.corners if several else ("",)

@@ -515,6 +515,16 @@ class Recording:
             for entity, span in self._ranges.run_ranges(path).items()
         }
 
+    def _internal_y_ranges(self) -> dict[tuple[str, str], tuple[float, float]]:
+        """(run entity path, internals entity) -> the run's own data range (a study's
+        evidence views of the controllers' internals)."""
+        return {
+            (r.entity_path, entity): span
+            for path, r in self._runs.items()
+            for entity, span in self._ranges.run_ranges(path).items()
+            if entity.startswith(f"{lay.CONTROLLER_ROOT}/")
+        }
+
     def _blueprint(self) -> Any:
         runs = {r.entity_path: r for r in self._runs.values()}
 
@@ -533,7 +543,8 @@ class Recording:
                 sizes[r.group] = sizes.get(r.group, 0) + 1
             views = {g: extents(n, lay.STUDY_CARS_PER_VIEW) for g, n in sizes.items()}
             return lay.study_blueprint(runs, self._group_y_ranges(), views, self.active_tab,
-                                       self._group_y_ranges(stable=False))  # fmt: skip
+                                       self._group_y_ranges(stable=False),
+                                       self._internal_y_ranges())  # fmt: skip
         y_ranges = self._run_y_ranges()
         if self.layout == "validation":
             cars = extents(len(runs), lay.VALIDATION_CARS_PER_VIEW)
@@ -572,6 +583,7 @@ class Recording:
             tuple(sorted(self._group_y_ranges().items())) if self.layout == "study" else (),
             tuple(sorted(self._group_y_ranges(False).items())) if self.layout == "study" else (),
             tuple(sorted(self._run_y_ranges().items())),
+            tuple(sorted(self._internal_y_ranges().items())) if self.layout == "study" else (),
         )
         if key == self._blueprint_sent:
             return
