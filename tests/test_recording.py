@@ -989,7 +989,8 @@ def test_lanes_stand_in_rows_and_the_extent_holds_them():
 def test_cars_stand_apart_by_their_own_length(trajectory, full_car):
     """Issue 18: two quarter cars of a study stood a full car's spacing apart (4.2 m),
     small in their view; they stand their own length and `lane_gap_m` apart, and the
-    camera frames them. A longer car joining the recording moves the cars placed before."""
+    camera frames them. A longer car joining a view moves the cars placed in it before;
+    the next view keeps its own spacing."""
     geometry = SceneGeometry()
     quarter = geometry.spacing_for_m((("", 0.0, 0.0),))
     assert quarter == 2 * geometry.chassis_margin_x_m + geometry.lane_gap_m < 2.5
@@ -1006,11 +1007,15 @@ def test_cars_stand_apart_by_their_own_length(trajectory, full_car):
         rec.record_trajectory(trajectory, "a_case", label="a")
         rec.record_trajectory(trajectory, "b_case", label="b")
         rec.record_trajectory(full_car[2], "c_case", label="c")
+        rec.record_trajectory(trajectory, "d_case", label="d")  # the next view's
     columns = read_columns(Path("mixed.rrd"))
     xs = [columns[f"/runs/{n}/scene"]["static"]["Transform3D:translation"][0][0]
-          for n in ("a_case", "b_case", "c_case")]  # fmt: skip
+          for n in ("a_case", "b_case", "c_case", "d_case")]  # fmt: skip
     spacing = geometry.lane_spacing_m  # the full car's: b moved when c came
-    assert xs == [0.0, pytest.approx(spacing), pytest.approx(2 * spacing)]
+    assert xs == [0.0, pytest.approx(spacing), pytest.approx(2 * spacing),
+                  pytest.approx(3 * quarter)]  # fmt: skip
+    cars = [v for v in read_blueprint(Path("mixed.rrd")).views.values() if v.kind == "3D"]
+    assert len(cars) == 2
 
 
 def test_a_3d_view_s_cars_stand_in_one_row():

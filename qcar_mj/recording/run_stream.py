@@ -101,9 +101,11 @@ class RunHost(Protocol):
 
     def send_blueprint(self, force: bool = False) -> None: ...
 
-    def fit_scene(self, corners: tuple[tuple[str, float, float], ...]) -> None: ...
+    def fit_scene(
+        self, corners: tuple[tuple[str, float, float], ...], run_path: str | None = None
+    ) -> None: ...
 
-    def lane_position_m(self, lane: int) -> tuple[float, float, float]: ...
+    def lane_position_m(self, run_path: str) -> tuple[float, float, float]: ...
 
     def run_closed(self, run: RunStream) -> None: ...
 
@@ -438,7 +440,7 @@ class RunStream:
             return
         self._sinks.stream.log(
             f"{self.root}/scene",
-            rr.Transform3D(translation=self.recording.lane_position_m(self.layout.lane)),
+            rr.Transform3D(translation=self.recording.lane_position_m(self.run_path)),
             static=True,
         )
 
@@ -501,7 +503,7 @@ class RunStream:
         self._log_names()
         self.layout.controller_units = tuple(groups)
         self.layout.controller_signals = tuple((u, tuple(n)) for u, n in groups.items())
-        rec.fit_scene(self._corners)
+        rec.fit_scene(self._corners, self.run_path)
         stream.log(
             f"{root}/context",
             rr.TextDocument(
@@ -516,7 +518,7 @@ class RunStream:
             rec.scene,
             self._corners,
             self._display_label(self.layout.label),
-            rec.lane_position_m(self.layout.lane),
+            rec.lane_position_m(self.run_path),
             self.colour,
         )
         log_road_relief(stream, root, rec.scene, self._corners, self._road_drawing)

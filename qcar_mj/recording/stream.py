@@ -157,6 +157,8 @@ class Recording:
         self._blueprint_sent: tuple | None = None
         #: the corners of the largest vehicle seen: the 3D views are sized for it
         self._widest: tuple[tuple[str, float, float], ...] = (("", 0.0, 0.0),)
+        #: run path -> the corners of its vehicle (the 3D views' spacing)
+        self._corners_of: dict[str, tuple[tuple[str, float, float], ...]] = {}
         self._closed = False
         self.rerun_stream = rr.RecordingStream(
             application_id, recording_id=recording_id or str(uuid.uuid4())
@@ -528,20 +530,21 @@ class Recording:
     def _blueprint(self) -> Any:
         runs = {r.entity_path: r for r in self._runs.values()}
 
-        def extents(n: int, per_view: int) -> list[lay.Extent]:
+        def extents(n: int, per_view: int, group: str = "") -> list[lay.Extent]:
             """Where the cars of each 3D view of ``n`` cars, ``per_view`` a view, stand."""
-            return [
-                self.scene.lanes_extent_m(
-                    min(per_view, n - first), self._widest, first, self.lane_spacing_m
-                )
-                for first in range(0, n, per_view)
-            ]
+            out = []
+            for first in range(0, n, per_view):
+                corners = self._view_corners(group, first)
+                spacing = self.scene.spacing_for_m(corners)
+                out.append(self.scene.lanes_extent_m(min(per_view, n - first), corners,
+                                                     first, spacing))  # fmt: skip
+            return out
 
         if self.layout == "study":
             sizes: dict[str, int] = {}
             for r in runs.values():
                 sizes[r.group] = sizes.get(r.group, 0) + 1
-            views = {g: extents(n, lay.STUDY_CARS_PER_VIEW) for g, n in sizes.items()}
+            views = {g: extents(n, lay.STUDY_CARS_PER_VIEW, g) for g, n in sizes.items()}
             return lay.study_blueprint(runs, self._group_y_ranges(), views, self.active_tab,
                                        self._group_y_ranges(stable=False),
                                        self._internal_y_ranges())  # fmt: skip
@@ -590,24 +593,50 @@ class Recording:
         self._blueprint_sent = key
         self.rerun_stream.send_blueprint(self._blueprint(), make_active=True, make_default=True)
 
-    @property
-    def lane_spacing_m(self) -> float:
-        """How far apart the cars stand in the 3D views (m): by the longest vehicle so far
-        (`scene.SceneGeometry.spacing_for_m`; quarter cars closer than full cars)."""
-        return self.scene.spacing_for_m(self._widest)
+    def _cars_per_view(self) -> int:
+        return {"study": lay.STUDY_CARS_PER_VIEW,
+                "validation": lay.VALIDATION_CARS_PER_VIEW}.get(self.layout, 1)  # fmt: skip
 
-    def lane_position_m(self, lane: int) -> tuple[float, float, float]:
-        """Where the car of ``lane`` stands (m), `lane_spacing_m` apart."""
-        return self.scene.lane_position_m(lane, self.lane_spacing_m)
+    def _view_of(self, layout: RunLayout) -> tuple[str, int]:
+        """The 3D view a run's car is in: (its group, its view's first lane)."""
+        per_view = self._cars_per_view()
+        return (layout.group, layout.lane - layout.lane % per_view)
 
-    def fit_scene(self, corners: tuple[tuple[str, float, float], ...]) -> None:
-        """Size the 3D views for a vehicle with these corners ``(name, x m, y m)`` if it is
-        longer than every vehicle so far; the cars already placed move to the new
-        spacing (their static lane transform logged again)."""
+    def _view_corners(self, group: str, first: int) -> tuple[tuple[str, float, float], ...]:
+        """The corners of the longest vehicle in one 3D view (its group, its first lane)
+        so far: its cars stand by its length (`scene.SceneGeometry.spacing_for_m`)."""
+        longest: tuple[tuple[str, float, float], ...] = (("", 0.0, 0.0),)
+        for path, corners in self._corners_of.items():
+            if self._view_of(self._runs[path]) == (group, first):
+                if self.scene.half_size_m(corners)[0] > self.scene.half_size_m(longest)[0]:
+                    longest = corners
+        return longest
+
+    def lane_position_m(self, run_path: str) -> tuple[float, float, float]:
+        """Where a run's car stands (m): its lane, the lanes of its 3D view as far apart
+        as its longest vehicle needs (quarter cars closer than full cars; a view shows
+        only its own cars, so views of different spacings do not meet)."""
+        layout = self._runs[run_path]
+        spacing = self.scene.spacing_for_m(self._view_corners(*self._view_of(layout)))
+        return self.scene.lane_position_m(layout.lane, spacing)
+
+    def fit_scene(self, corners: tuple[tuple[str, float, float], ...],
+                  run_path: str | None = None) -> None:  # fmt: skip
+        """Size the 3D views for a vehicle with these corners ``(name, x m, y m)`` (the
+        car of ``run_path``): if it is longer than every vehicle of its view so far,
+        the cars of the view already placed move to the new spacing (their static lane
+        transform logged again)."""
         if self.scene.half_size_m(corners)[0] > self.scene.half_size_m(self._widest)[0]:
             self._widest = corners
-            for stream in self._streams.values():
-                stream.place_lane()
+        if run_path is None or run_path not in self._runs:
+            return
+        view = self._view_of(self._runs[run_path])
+        before = self._view_corners(*view)
+        self._corners_of[run_path] = corners
+        if self.scene.half_size_m(corners)[0] > self.scene.half_size_m(before)[0]:
+            for path, stream in self._streams.items():
+                if path != run_path and self._view_of(self._runs[path]) == view:
+                    stream.place_lane()
 
     def run_closed(self, run: RunStream) -> None:
         """A run has ended: the recording no longer closes it."""
