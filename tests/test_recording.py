@@ -1018,6 +1018,20 @@ def test_cars_stand_apart_by_their_own_length(trajectory, full_car):
     assert len(cars) == 2
 
 
+def test_the_roads_of_neighbouring_cars_do_not_overlap(trajectory):
+    """Two quarter cars 2.2 m apart: each road is drawn within its own lane (they were
+    drawn 1.5 m beyond the axle, over the neighbour's, a different road in a validation)."""
+    roads = corner_roads(Tracks(ROAD), load_vehicle().params.corners)
+    with Recording("two.rrd", layout="validation") as rec:
+        for name in ("a_case", "b_case"):
+            rec.record_trajectory(trajectory, name, roads=roads)
+    columns = read_columns(Path("two.rrd"))
+    spacing = SceneGeometry().spacing_for_m((("", 0.0, 0.0),))
+    for name in ("a_case", "b_case"):
+        strips = np.array(columns[f"/runs/{name}/scene/road"]["LineStrips3D:strips"])
+        assert np.abs(strips[..., 0]).max() < spacing / 2, name
+
+
 def test_a_3d_view_s_cars_stand_in_one_row():
     # each view frames consecutive lanes: they must not run over into the next row
     lanes = SceneGeometry().lanes_per_row

@@ -107,6 +107,8 @@ class RunHost(Protocol):
 
     def lane_position_m(self, run_path: str) -> tuple[float, float, float]: ...
 
+    def view_spacing_m(self, run_path: str) -> float: ...
+
     def run_closed(self, run: RunStream) -> None: ...
 
     def record_metrics(self, run_path: str, metrics: Mapping[str, Any]) -> None: ...
@@ -504,6 +506,10 @@ class RunStream:
         self.layout.controller_units = tuple(groups)
         self.layout.controller_signals = tuple((u, tuple(n)) for u, n in groups.items())
         rec.fit_scene(self._corners, self.run_path)
+        if self._road_drawing is not None and rec.layout != "single":  # within its lane
+            self._road_drawing = self._road_drawing.within(
+                rec.view_spacing_m(self.run_path), self._corners, rec.scene
+            )
         stream.log(
             f"{root}/context",
             rr.TextDocument(

@@ -239,6 +239,18 @@ class RoadDrawing:
     tracks: tuple[tuple[float, Road, float, float], ...]
     #: the road relief strip's factor on heights (`with_relief`), None: no relief strip
     relief_scale: float | None = None
+    #: how far the road is drawn beyond the axles (m; `within`), None: the geometry's
+    margin_m: float | None = None
+
+    def within(
+        self, spacing_m: float, corners: Sequence[tuple[str, float, float]], geometry: SceneGeometry
+    ) -> RoadDrawing:
+        """This drawing with its road kept within a lane ``spacing_m`` wide (the roads of
+        neighbouring cars, different in a validation, drawn over each other otherwise),
+        at most ``geometry.road_margin_m`` beyond the axles."""
+        xs = [x for _, x, _ in corners]
+        room = 0.5 * (spacing_m - (max(xs) - min(xs))) - 0.05
+        return dataclasses.replace(self, margin_m=max(0.3, min(geometry.road_margin_m, room)))
 
     def peak_height_m(self, duration_s: float, margin_m: float, step_m: float) -> float:
         """The largest |z_r| (m) any drawn strip shows over a run of ``duration_s`` (s),
@@ -494,10 +506,9 @@ def send_scene(
     )
     if road is not None:
         xs = np.array([x for _, x, _ in corners])
+        margin = geometry.road_margin_m if road.margin_m is None else road.margin_m
         x_m = np.arange(
-            xs.min() - geometry.road_margin_m,
-            xs.max() + geometry.road_margin_m + 0.5 * geometry.road_step_m,
-            geometry.road_step_m,
+            xs.min() - margin, xs.max() + margin + 0.5 * geometry.road_step_m, geometry.road_step_m
         )
         strips = road.strips(t, x_m, s)
         n_tracks = strips.shape[1]

@@ -612,13 +612,16 @@ class Recording:
                     longest = corners
         return longest
 
+    def view_spacing_m(self, run_path: str) -> float:
+        """How far apart the cars of a run's 3D view stand (m): as its longest vehicle
+        needs (`scene.SceneGeometry.spacing_for_m`; quarter cars closer than full cars;
+        a view shows only its own cars, so views of different spacings do not meet)."""
+        view = self._view_of(self._runs[run_path])
+        return self.scene.spacing_for_m(self._view_corners(*view))
+
     def lane_position_m(self, run_path: str) -> tuple[float, float, float]:
-        """Where a run's car stands (m): its lane, the lanes of its 3D view as far apart
-        as its longest vehicle needs (quarter cars closer than full cars; a view shows
-        only its own cars, so views of different spacings do not meet)."""
-        layout = self._runs[run_path]
-        spacing = self.scene.spacing_for_m(self._view_corners(*self._view_of(layout)))
-        return self.scene.lane_position_m(layout.lane, spacing)
+        """Where a run's car stands (m): its lane, `view_spacing_m` apart."""
+        return self.scene.lane_position_m(self._runs[run_path].lane, self.view_spacing_m(run_path))
 
     def fit_scene(self, corners: tuple[tuple[str, float, float], ...],
                   run_path: str | None = None) -> None:  # fmt: skip
