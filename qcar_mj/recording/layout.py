@@ -868,39 +868,43 @@ def validation_blueprint(
     name = "Cars (by case letter)"
     cars_tab = cars if isinstance(cars, rrb.Tabs) else rrb.Horizontal(cars, name=name)
 
-    def grid(series: Sequence[Series], has: str, name: str) -> rrb.Grid | None:
-        """One plot per case and series: three cases to a row, or, with several series,
-        two cases to a row, each case's series side by side."""
+    def grid(series: Series, has: str, name: str, tabs: int = 1) -> rrb.Grid | None:
+        """One plot per case: three to a row, four beyond nine cases (14 cases in rows of
+        three were plots of 136 px, the legend's rows left the data 78)."""
         cases = [p for p in paths if getattr(runs[p], has)]
         if not cases:
             return None
-        columns = 3 if len(series) == 1 else 2 * len(series)
-        rows = -(-len(cases) * len(series) // columns)
-        height = plot_height_px(rows) - TAB_BAR_PX / rows
+        columns = 3 if len(cases) <= 9 else 4
+        rows = -(-len(cases) // columns)
+        height = plot_height_px(rows) - tabs * TAB_BAR_PX / rows
         plots = [
             _plot(
-                f"{runs[p].name or p}: {one.view_name}",
-                [f"{RUNS_ROOT}/{p}/{one.entity}"],
-                _readable(y_ranges.get((p, one.entity)), height, runs[p].columns(one.entity)),
+                f"{runs[p].name or p}: {series.view_name}",
+                [f"{RUNS_ROOT}/{p}/{series.entity}"],
+                _readable(
+                    y_ranges.get((p, series.entity)), height, runs[p].columns(series.entity)
+                ),
             )
             for p in cases
-            for one in series
         ]
         return rrb.Grid(*plots, grid_columns=columns, name=name)
 
     tabs: list[rrb.Container | rrb.View] = [summary, cars_tab]
-    for series, has, name in (
-        ((VALIDATION_POSITIONS,), "has_validation", "Cases: position differences"),
-        ((VALIDATION_ANGLES,), "has_validation_angles", "Cases: body angle differences"),
-        (
-            (VALIDATION_CORNERS, VALIDATION_WHEEL_CORNERS),
-            "has_validation_corners",
-            "Cases: per-corner differences",
-        ),
-    ):
-        tab = grid(series, has, name)
-        if tab is not None or series[0] is VALIDATION_POSITIONS:
-            tabs.append(tab if tab is not None else rrb.Grid(name=name))
+    tabs.append(
+        grid(VALIDATION_POSITIONS, "has_validation", "Cases: position differences")
+        or rrb.Grid(name="Cases: position differences")
+    )
+    angles = grid(VALIDATION_ANGLES, "has_validation_angles", "Cases: body angle differences")
+    if angles is not None:
+        tabs.append(angles)
+    # per corner: the bodies' and the wheels' in two sub-tabs (a legend a row per corner)
+    each = ((VALIDATION_CORNERS, "body z_s"), (VALIDATION_WHEEL_CORNERS, "wheel z_u"))
+    corners = [
+        grid(series, "has_validation_corners", f"Cases: per-corner {what} differences", 2)
+        for series, what in each
+    ]
+    if corners[0] is not None:
+        tabs.append(rrb.Tabs(*corners, name="Cases: per-corner differences"))
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),
         _time_panel(),
