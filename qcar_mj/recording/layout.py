@@ -46,6 +46,7 @@ from qcar_mj.recording.ranges import labelled_range, union
 __all__ = [
     "ACCELERATION",
     "ANGLES",
+    "CARS_TAB_ASPECT",
     "CONTROLLER_ROOT",
     "CORNER_COLOURS",
     "DELAY",
@@ -129,6 +130,9 @@ MAX_PLOTS_PER_COLUMN = 4
 #: one row.
 STUDY_CARS_PER_VIEW = 2
 VALIDATION_CARS_PER_VIEW = 3
+#: Width / height of a 3D view that fills a tab of the window (val.rrd's cars): 1600 px
+#: by 1000 less the chrome, about 1.8.
+CARS_TAB_ASPECT = 1.8
 #: The window height a reviewer opens a recording in (px): the y ranges are chosen so
 #: that the viewer labels every axis at this size (`plot_height_px`, `ranges`).
 WINDOW_HEIGHT_PX = 1000
@@ -484,12 +488,16 @@ def _columns(views: Sequence[rrb.View]) -> list[rrb.Vertical]:
 Extent = tuple[float, float, float, float]
 
 
-def _scene(name: str, paths: Sequence[str], extent: Extent) -> rrb.Spatial3DView:
-    """The 3D view looking at the cars from the side (-y), across their lanes."""
+def _scene(
+    name: str, paths: Sequence[str], extent: Extent, aspect: float = 1.0
+) -> rrb.Spatial3DView:
+    """The 3D view looking at the cars from the side (-y), across their lanes; ``aspect``:
+    the view's width / height on screen (the validation's cars fill the window, 1.8)."""
     centre_x, centre_z, width, height = extent
     # far enough for the cars' whole width in a view about as wide as it is high (issue #18:
-    # at 0.8 x the width, a pair's outer ends and a full car's wheels were cut off)
-    distance = max(2.6, 1.1 * max(width, 2.2 * height))
+    # at 0.8 x the width, a pair's outer ends and a full car's wheels were cut off); a
+    # wider view holds that width nearer
+    distance = max(2.6, 1.1 * max(width / max(aspect, 1.0), 2.2 * height))
     return rrb.Spatial3DView(
         name=name,
         origin="/",
@@ -510,6 +518,7 @@ def _scenes(
     extents: Sequence[Extent],
     per_view: int,
     tabs_name: str | None = None,
+    aspect: float = 1.0,
 ) -> rrb.View | rrb.Tabs:
     """The cars of ``paths`` (named by ``labels``) ``per_view`` to a 3D view, in tabs
     (named ``tabs_name``) when there are several views; ``extents``: one per view."""
@@ -518,6 +527,7 @@ def _scenes(
             f"{prefix}{' & '.join(labels[i : i + per_view])}",
             paths[i : i + per_view],
             extent,
+            aspect,
         )
         for i, extent in zip(range(0, len(paths), per_view), extents, strict=False)
     ]
@@ -862,6 +872,7 @@ def validation_blueprint(
         extents,
         VALIDATION_CARS_PER_VIEW,
         tabs_name="Cars (by case letter)",
+        aspect=CARS_TAB_ASPECT,
     )
     # (no container of a single child: the viewer's JSON gives its contents as one text,
     # which tools reading it take apart character by character)
