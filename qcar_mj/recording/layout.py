@@ -9,15 +9,16 @@ summaries) are text entities, one per view. Three layouts (`LAYOUTS`) answer thr
 questions:
 
 - `single_run_blueprint` (``qcar-mj run --rrd``): everything about one run — the 3D
-  scene, the status, context and metrics, and at most four plots per column.
+  scene, the status, context and metrics, and two columns of plots; a run of more than
+  eight plots has its controller internals in a second tab.
 - `study_blueprint` (``qcar-mj reproduce``): a summary tab (our Tables 1–2 beside the
   paper's, the claims and their verdicts, the Lyapunov audit), then per scenario a tab in
   which the controllers are compared on the same axes — the paper's four figures
   (suspension and tyre deflection, sprung acceleration, actuator force), the y range set
   from the runs that kept stability so that a diverging run does not flatten the others,
   the cars `STUDY_CARS_PER_VIEW` to a 3D view — and an evidence tab (the first and last
-  `ZOOM_WINDOW_S`, the road, the delay, the controllers' internals: the SMC's V(t) and
-  switches). A run that lost stability is in none of the shared plots but in views of
+  `ZOOM_WINDOW_S`, the road, the delay; in a sub-tab the controllers' internals: the
+  SMC's V(t) and switches). A run that lost stability is in none of the shared plots but in views of
   its own (on the unstable runs' own scale), and is marked "(unstable)" wherever it is
   named.
 - `validation_blueprint` (``qcar-mj validate --rrd``): a summary tab with the validation
@@ -26,7 +27,9 @@ questions:
   per-corner signed differences of the half and full cars.
 
 Every plot's y range is one the viewer labels (`ranges.labelled_range`, for the plot's
-height at `WINDOW_HEIGHT_PX`: `plot_height_px`); every plot has its legend.
+height at `WINDOW_HEIGHT_PX`: `plot_height_px`) with room above the data for its legend
+(`legend_height_px`); every plot has its legend, of at most `MAX_LEGEND_ENTRIES` rows in
+a single run and the validation (`controller_entities` splits what would hold more).
 """
 
 from __future__ import annotations
