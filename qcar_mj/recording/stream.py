@@ -12,7 +12,9 @@ ranges: `qcar_mj.recording.ranges`). Per run::
                                    (`layout.SERIES`: deflections and displacements in mm,
                                    acceleration m/s², forces N, delay ms)
     runs/<run>/chassis_heave       Scalars (n, 1), mm; chassis_angles (n, D - 1), rad
-    runs/<run>/controller/<unit>   Scalars: the controller's internals of that unit
+    runs/<run>/controller/<unit>   Scalars: the controller's internals of that unit, or
+                                   controller/<unit>/<signal> where signals × corners
+                                   exceed 4 (`layout.controller_entities`)
     runs/<run>/validation/...      MuJoCo − SciPy differences (positions nm, angles nrad)
     runs/<run>/status              TextLog: "started", and how the run ended, with its
                                    level (the run's verdict: INFO kept stability, WARN
