@@ -234,7 +234,8 @@ def test_exaggerated_motion_scales_every_displacement(trajectory):
     # the plots keep true values
     assert_series_equal(columns, "/runs/run", trajectory, (lay.UNSPRUNG,))
     # and the label says the drawing is not to scale
-    assert columns["/runs/run/scene/label"]["static"]["Points3D:labels"] == ["run (motion ×10)"]
+    label = columns["/runs/run/scene/label"]["static"]["Points3D:labels"]
+    assert label == ["run (motion and road ×10)"]
 
 
 def test_the_single_run_layout(trajectory, full_car):
@@ -262,6 +263,61 @@ def test_the_single_run_layout(trajectory, full_car):
     assert "Body pitch θ and roll φ (rad)" in views  # the full car's
     assert "Controller internals (m/s)" not in views  # passive: no internals
     assert lay.DELAY.view_name not in views  # no delay: no delay panel
+
+
+def _legend_checks(path: Path, grid_columns: int = 4) -> list[str]:
+    """Each plot of a recording: its legend's entries (the names of the series it shows)
+    and the share of its y range above its data; the views whose legend holds more
+    than `lay.MAX_LEGEND_ENTRIES` rows or would cover the data are returned. A view in
+    a column (Vertical) is one of len(contents) rows; in a grid, of at least
+    ceil(n / grid_columns) (its height at most that: the room asked for at least)."""
+    columns, blueprint = read_columns(path), read_blueprint(path)
+    rows_of = {}
+    for container in blueprint.containers.values():
+        views = [c for c in container.contents if c.startswith("view/")]
+        rows = len(views) if container.kind == 3 else -(-len(views) // grid_columns)
+        rows_of.update({v: rows for v in views})
+    bad = []
+    for view_id, view in blueprint.views.items():
+        if view.kind != "TimeSeries" or not view.queries or view.y_range is None:
+            continue
+        entities = [q.removeprefix("+ ") for q in view.queries]
+        names = [n for e in entities for n in series_names(columns, e)]
+        tops = [np.nanmax(scalars(columns, e)[1]) for e in entities]
+        lo, hi = view.y_range
+        above = (hi - max(tops)) / (hi - lo) * lay.plot_height_px(rows_of[view_id])
+        if len(names) > lay.MAX_LEGEND_ENTRIES or above < lay.legend_height_px(len(names)):
+            bad.append(f"{view.name}: {len(names)} entries, {above:.0f} px above the data")
+    return bad
+
+
+def test_every_legend_fits_above_the_data(trajectory, full_car):
+    """Issue 18: the viewer draws a legend over the plot's top right corner; every plot
+    keeps room above its data for it, and none has more entries than fit (the full
+    car's internals, two signals × four corners in one plot, were cut at 6 of 8: one
+    plot per signal, in a tab of their own)."""
+    run = full_car[2]
+    rng = np.random.default_rng(2)
+    names = ("z1", "z3", "z2", "z4", "V")
+    units = {"z1": "m", "z3": "m", "z2": "m/s", "z4": "m/s", "V": "m²/s²"}
+    shape = (len(run), len(run.corners))
+    with_internals = dataclasses.replace(
+        run,
+        internals={n: 1e-2 * rng.standard_normal(shape) for n in names},
+        metadata={**run.metadata, "internal_units": units},
+    )
+    for name, one in (("quarter", trajectory), ("full", with_internals)):
+        with Recording(f"{name}.rrd") as rec:
+            rec.record_trajectory(one, "bump/probe")
+        assert _legend_checks(Path(f"{name}.rrd")) == [], name
+    views = {v.name: v for v in read_blueprint(Path("full.rrd")).views.values()}
+    assert views["Controller internals z1 (m)"].queries == [
+        "+ /runs/bump/probe/controller/m/z1"
+    ]
+    assert views["Controller internals V (m²/s²)"].queries == [
+        "+ /runs/bump/probe/controller/m2_per_s2"
+    ]
+    assert read_blueprint(Path("full.rrd")).tabs()[:2] == ["Run", "Controller internals"]
 
 
 def test_the_delay_panel_is_drawn_when_there_is_a_delay(trajectory):
@@ -402,6 +458,37 @@ def packed(rgb) -> int:
     """An RGB colour as Rerun stores it (0xRRGGBBAA, opaque)."""
     r, g, b = rgb
     return (r << 24) | (g << 16) | (b << 8) | 0xFF
+
+
+def test_a_study_s_evidence_views_are_on_their_own_scales(trajectory):
+    """Issue 18: an internals view took the union over the scenario's runs of the entity
+    of its unit (the SMC's z2 of ±1 m/s on an axis of 0..25, another controller's signal
+    in m/s); each is on its run's own range. The "last 2 s" view is on the range of its
+    window (it was the viewer's own, under the legend), and the internals sit in a tab
+    of their own within the evidence tab."""
+    big = dataclasses.replace(
+        trajectory, internals={k: 100.0 * v for k, v in trajectory.internals.items()}
+    )
+    with Recording("study.rrd", layout="study") as rec:
+        for run, label in ((trajectory, "smc"), (big, "big")):
+            rec.record_trajectory(run, f"bump/{label}", label=label, group="bump")
+    blueprint = read_blueprint(Path("study.rrd"))
+    evidence = blueprint.tab("bump: evidence")
+    assert [blueprint.name_of(c) for c in blueprint.containers[evidence].contents] == [
+        "bump: responses and inputs", "bump: controller internals"]  # fmt: skip
+    views = {v.name: v for v in blueprint.views_under(evidence)}
+    columns = read_columns(Path("study.rrd"))
+    for label in ("smc", "big"):
+        own = views[f"bump: {label} z1 (m/s)"]
+        _, z1 = scalars(columns, f"/runs/bump/{label}/controller/m_per_s")
+        lo, hi = own.y_range
+        assert lo <= z1.min() and hi >= z1.max()
+        assert hi - lo < 5 * np.ptp(z1), label  # not the other run's scale
+    last = views[f"bump: {lay.SUSPENSION.view_name}, last {lay.ZOOM_WINDOW_S:g} s"]
+    t, deflection = scalars(columns, "/runs/bump/smc/suspension_deflection")
+    window = deflection[t >= sim_time_ns(np.array([SETTINGS.duration_s - lay.ZOOM_WINDOW_S]))]
+    assert last.y_range is not None
+    assert last.y_range[0] <= window.min() and last.y_range[1] >= window.max()
 
 
 def test_a_study_compares_the_runs_of_a_scenario(trajectory, passive):
@@ -628,6 +715,11 @@ def test_validation_of_a_full_car_keeps_the_worst_corner_and_each_corner(full_ca
     assert series_names(columns, "/runs/h_case/validation/corners")[:2] == [
         "Δz_s fl (nm)", "Δz_s fr (nm)",
     ]  # fmt: skip
+    # the wheels' in a plot of their own (issue 18: 8 entries in one legend were cut at 6)
+    assert len(series_names(columns, "/runs/h_case/validation/corners")) == 4
+    _, wheels = scalars(columns, "/runs/h_case/validation/corners_zu")
+    np.testing.assert_array_equal(wheels, 1e9 * differences["zu"])
+    assert _legend_checks(Path("val.rrd")) == []
     _, angles = scalars(columns, "/runs/h_case/validation/angles")
     np.testing.assert_allclose(angles, 3.0, rtol=1e-6)  # nrad
     blueprint = read_blueprint(Path("val.rrd"))
@@ -843,6 +935,44 @@ def test_the_road_drawn_under_each_wheel_is_the_road_it_meets(full_car):
     assert np.ptp(run.zr[:, 2]) > 0.04  # the rear left wheel did cross the bump
 
 
+def test_the_road_relief_factor():
+    """A road seen as drawn gets no relief strip; an ISO class C road (51 mm peak) ×5."""
+    assert sc.relief_factor(0.0515) == 5.0
+    assert sc.relief_factor(0.01) == 20.0
+    assert sc.relief_factor(0.1) is None  # the paper's bump: seen at true scale
+    assert sc.relief_factor(0.0515, motion_scale=5.0) is None  # exaggerated with the motion
+    assert sc.relief_factor(0.0) is None
+
+
+def test_a_road_too_flat_to_see_is_drawn_beside_the_car_with_its_factor(vehicle):
+    """Issue 18: the road under the wheels is drawn at the motion's scale (exaggerated with
+    it); a road of 10 mm also as a relief strip ×20 in front of the car, labelled."""
+    small = BumpRoad(height_m=0.01, length_m=2.0, speed_m_per_s=10.0, start_s=0.05)
+    run = simulate(vehicle, small, PassiveController(), settings=SETTINGS)
+    roads = corner_roads(Tracks(small), vehicle.params.corners)
+    strips = {}
+    for scale in (1.0, 10.0):
+        with Recording(f"r{scale:g}.rrd", scene=SceneGeometry(motion_scale=scale)) as rec:
+            rec.record_trajectory(run, "run", roads=roads)
+        columns = read_columns(Path(f"r{scale:g}.rrd"))
+        strips[scale] = np.array(columns["/runs/run/scene/road"]["LineStrips3D:strips"])
+        if scale == 1.0:
+            relief = np.array(columns["/runs/run/scene/road_relief"]["LineStrips3D:strips"])
+            label = columns["/runs/run/scene/road_relief_label"]["static"]
+        else:  # the road is exaggerated with the motion, and seen: no relief strip
+            assert "/runs/run/scene/road_relief" not in columns
+            assert columns["/runs/run/scene/label"]["static"]["Points3D:labels"] == [
+                "run (motion and road ×10)"
+            ]
+    true_z = strips[1.0][..., 2]
+    assert np.ptp(true_z) == pytest.approx(0.01, rel=0.05)
+    np.testing.assert_allclose(strips[10.0][..., 2], 10.0 * true_z, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(relief[..., 2], 20.0 * true_z, rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(relief[..., 0], strips[1.0][..., 0])
+    assert np.all(relief[..., 1] < -SceneGeometry().wheel_half_width_m)  # in front of it
+    assert label["Points3D:labels"] == ["road relief ×20 (height only)"]
+
+
 def test_lanes_stand_in_rows_and_the_extent_holds_them():
     geometry = SceneGeometry(lanes_per_row=4, lane_spacing_m=4.0, row_spacing_m=2.0)
     assert geometry.lane_position_m(0) == (0.0, 0.0, 0.0)
@@ -854,6 +984,52 @@ def test_lanes_stand_in_rows_and_the_extent_holds_them():
     centre_x, centre_z, width, height = geometry.lanes_extent_m(2, (("", 0.0, 0.0),), first=6)
     assert (centre_x, width) == (10.0, 4.0 + 2 * geometry.chassis_margin_x_m)
     assert centre_z == -2.0 + 0.55 and height == geometry.chassis_height_m + geometry.wheel_radius_m
+
+
+def test_cars_stand_apart_by_their_own_length(trajectory, full_car):
+    """Issue 18: two quarter cars of a study stood a full car's spacing apart (4.2 m),
+    small in their view; they stand their own length and `lane_gap_m` apart, and the
+    camera frames them. A longer car joining a view moves the cars placed in it before;
+    the next view keeps its own spacing."""
+    geometry = SceneGeometry()
+    quarter = geometry.spacing_for_m((("", 0.0, 0.0),))
+    assert quarter == 2 * geometry.chassis_margin_x_m + geometry.lane_gap_m < 2.5
+    with Recording("study.rrd", layout="study") as rec:
+        for name in ("smc", "hinf"):
+            rec.record_trajectory(trajectory, f"paper-1/{name}", label=name, group="paper-1")
+    columns = read_columns(Path("study.rrd"))
+    xs = [columns[f"/runs/paper-1/{n}/scene"]["static"]["Transform3D:translation"][0][0]
+          for n in ("smc", "hinf")]  # fmt: skip
+    assert xs == [0.0, pytest.approx(quarter)]
+    (view,) = [v for v in read_blueprint(Path("study.rrd")).views.values() if v.kind == "3D"]
+    assert view.name == "paper-1: cars smc & hinf"
+    with Recording("mixed.rrd", layout="validation") as rec:
+        rec.record_trajectory(trajectory, "a_case", label="a")
+        rec.record_trajectory(trajectory, "b_case", label="b")
+        rec.record_trajectory(full_car[2], "c_case", label="c")
+        rec.record_trajectory(trajectory, "d_case", label="d")  # the next view's
+    columns = read_columns(Path("mixed.rrd"))
+    xs = [columns[f"/runs/{n}/scene"]["static"]["Transform3D:translation"][0][0]
+          for n in ("a_case", "b_case", "c_case", "d_case")]  # fmt: skip
+    spacing = geometry.lane_spacing_m  # the full car's: b moved when c came
+    assert xs == [0.0, pytest.approx(spacing), pytest.approx(2 * spacing),
+                  pytest.approx(3 * quarter)]  # fmt: skip
+    cars = [v for v in read_blueprint(Path("mixed.rrd")).views.values() if v.kind == "3D"]
+    assert len(cars) == 2
+
+
+def test_the_roads_of_neighbouring_cars_do_not_overlap(trajectory):
+    """Two quarter cars 2.2 m apart: each road is drawn within its own lane (they were
+    drawn 1.5 m beyond the axle, over the neighbour's, a different road in a validation)."""
+    roads = corner_roads(Tracks(ROAD), load_vehicle().params.corners)
+    with Recording("two.rrd", layout="validation") as rec:
+        for name in ("a_case", "b_case"):
+            rec.record_trajectory(trajectory, name, roads=roads)
+    columns = read_columns(Path("two.rrd"))
+    spacing = SceneGeometry().spacing_for_m((("", 0.0, 0.0),))
+    for name in ("a_case", "b_case"):
+        strips = np.array(columns[f"/runs/{name}/scene/road"]["LineStrips3D:strips"])
+        assert np.abs(strips[..., 0]).max() < spacing / 2, name
 
 
 def test_a_3d_view_s_cars_stand_in_one_row():

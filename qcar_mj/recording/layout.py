@@ -9,15 +9,16 @@ summaries) are text entities, one per view. Three layouts (`LAYOUTS`) answer thr
 questions:
 
 - `single_run_blueprint` (``qcar-mj run --rrd``): everything about one run — the 3D
-  scene, the status, context and metrics, and at most four plots per column.
+  scene, the status, context and metrics, and two columns of plots; a run of more than
+  eight plots has its controller internals in a second tab.
 - `study_blueprint` (``qcar-mj reproduce``): a summary tab (our Tables 1–2 beside the
   paper's, the claims and their verdicts, the Lyapunov audit), then per scenario a tab in
   which the controllers are compared on the same axes — the paper's four figures
   (suspension and tyre deflection, sprung acceleration, actuator force), the y range set
   from the runs that kept stability so that a diverging run does not flatten the others,
   the cars `STUDY_CARS_PER_VIEW` to a 3D view — and an evidence tab (the first and last
-  `ZOOM_WINDOW_S`, the road, the delay, the controllers' internals: the SMC's V(t) and
-  switches). A run that lost stability is in none of the shared plots but in views of
+  `ZOOM_WINDOW_S`, the road, the delay; in a sub-tab the controllers' internals: the
+  SMC's V(t) and switches). A run that lost stability is in none of the shared plots but in views of
   its own (on the unstable runs' own scale), and is marked "(unstable)" wherever it is
   named.
 - `validation_blueprint` (``qcar-mj validate --rrd``): a summary tab with the validation
@@ -26,7 +27,9 @@ questions:
   per-corner signed differences of the half and full cars.
 
 Every plot's y range is one the viewer labels (`ranges.labelled_range`, for the plot's
-height at `WINDOW_HEIGHT_PX`: `plot_height_px`); every plot has its legend.
+height at `WINDOW_HEIGHT_PX`: `plot_height_px`) with room above the data for its legend
+(`legend_height_px`); every plot has its legend, of at most `MAX_LEGEND_ENTRIES` rows in
+a single run and the validation (`controller_entities` splits what would hold more).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ from qcar_mj.recording.ranges import labelled_range, union
 __all__ = [
     "ACCELERATION",
     "ANGLES",
+    "CARS_TAB_ASPECT",
     "CONTROLLER_ROOT",
     "CORNER_COLOURS",
     "DELAY",
@@ -55,8 +59,13 @@ __all__ = [
     "FORCE_COMMAND",
     "FORCE_LIMITED",
     "HEAVE",
+    "LAST_WINDOW",
     "LAYOUTS",
+    "LEGEND_FRAME_PX",
+    "LEGEND_ROW_PX",
+    "MAX_LEGEND_ENTRIES",
     "MAX_PLOTS_PER_COLUMN",
+    "MIN_DATA_SHARE",
     "NS_PER_S",
     "PAPER_FIGURE_SERIES",
     "QUANTITY_COLOURS",
@@ -81,6 +90,7 @@ __all__ = [
     "VALIDATION_POSITIONS",
     "VALIDATION_ROOT",
     "VALIDATION_SUMMARY",
+    "VALIDATION_WHEEL_CORNERS",
     "VIEWPORT_CHROME_PX",
     "VIEW_CHROME_PX",
     "WINDOW_HEIGHT_PX",
@@ -89,8 +99,10 @@ __all__ = [
     "RunLayout",
     "Series",
     "controller_colour",
+    "controller_entities",
     "entity_part",
     "evidence_tab",
+    "legend_height_px",
     "marked_label",
     "palette",
     "plot_height_px",
@@ -121,6 +133,9 @@ MAX_PLOTS_PER_COLUMN = 4
 #: one row.
 STUDY_CARS_PER_VIEW = 2
 VALIDATION_CARS_PER_VIEW = 3
+#: Width / height of a 3D view that fills a tab of the window (val.rrd's cars): 1600 px
+#: by 1000 less the chrome, about 1.8.
+CARS_TAB_ASPECT = 1.8
 #: The window height a reviewer opens a recording in (px): the y ranges are chosen so
 #: that the viewer labels every axis at this size (`plot_height_px`, `ranges`).
 WINDOW_HEIGHT_PX = 1000
@@ -129,6 +144,18 @@ WINDOW_HEIGHT_PX = 1000
 VIEWPORT_CHROME_PX = 70
 VIEW_CHROME_PX = 45
 TAB_BAR_PX = 25
+#: A legend's height (px) at 1600 × 1000, measured on screenshots: its frame and one row
+#: per entry (`legend_height_px`). The viewer (0.41) draws a legend in a corner over the
+#: plot: each plot's y range keeps that much room above its data (`_readable`).
+LEGEND_FRAME_PX = 14.0
+LEGEND_ROW_PX = 22.0
+#: Most entries in one plot's legend (our choice): a single-run plot (187 px at 1000 px)
+#: keeps half its height for the data beside a legend of four rows; a quantity of more
+#: columns (the full car's controller internals: 2 signals × 4 corners) is split into
+#: one plot per signal (`controller_entities`).
+MAX_LEGEND_ENTRIES = 4
+#: The plot area left to the data beside a legend is at least this share of the plot.
+MIN_DATA_SHARE = 0.4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,6 +223,9 @@ STUDY_SERIES = (*PAPER_FIGURE_SERIES, ROAD, DELAY)
 #: The windows (s) of a study's zoomed views (our choice): the bump and the transient
 #: from the start, the steady state (a limit cycle, or its absence) at the end.
 ZOOM_WINDOW_S = 2.0
+#: The data range of a series over the run's last `ZOOM_WINDOW_S` is kept under its
+#: entity's name with this suffix (`ranges.DataRanges`; the "last 2 s" view's y range).
+LAST_WINDOW = "@last"
 #: Controller internals go to ``controller/<unit slug>``, one entity per unit.
 CONTROLLER_ROOT = "controller"
 #: MuJoCo − SciPy differences of a validation case go to ``validation/<kind>``.
@@ -203,9 +233,14 @@ VALIDATION_ROOT = "validation"
 VALIDATION_POSITIONS = Series("validation/positions", "Δ", "nm", "MuJoCo − SciPy, positions", 1e9)
 VALIDATION_ANGLES = Series("validation/angles", "Δ", "nrad", "MuJoCo − SciPy, body angles", 1e9)
 #: Per-corner signed position differences of a car with C > 1 corners (the positions entity
-#: then holds the worst corner's |Δ|, which keeps the case grid's legends to two lines).
+#: then holds the worst corner's |Δ|, which keeps the case grid's legends to two lines):
+#: the body's z_s and the wheels' z_u in two entities, so that each legend holds C rows
+#: (in one, the 8 of a full car were cut at 6).
 VALIDATION_CORNERS = Series(
-    "validation/corners", "Δ", "nm", "MuJoCo − SciPy, positions per corner", 1e9
+    "validation/corners", "Δz_s", "nm", "MuJoCo − SciPy, body z_s per corner", 1e9
+)
+VALIDATION_WHEEL_CORNERS = Series(
+    "validation/corners_zu", "Δz_u", "nm", "MuJoCo − SciPy, wheel z_u per corner", 1e9
 )
 
 
@@ -344,6 +379,45 @@ class RunLayout:
     lane: int = 0
     name: str = ""
     entity_path: str = ""
+    #: ((series entity, its number of columns: legend entries), ...) as logged
+    series_columns: tuple[tuple[str, int], ...] = ()
+    #: corners of the run's vehicle (columns of each per-corner series)
+    n_corners: int = 1
+
+    def columns(self, entity: str) -> int:
+        """How many columns (legend entries) the run's ``entity`` has (1 if not said)."""
+        return dict(self.series_columns).get(entity, 1)
+
+    def set_columns(self, entity: str, n: int) -> None:
+        """Record that the run's ``entity`` has ``n`` columns."""
+        table = dict(self.series_columns)
+        table[entity] = int(n)
+        self.series_columns = tuple(table.items())
+
+
+def controller_entities(
+    signals: Sequence[tuple[str, Sequence[str]]], n_corners: int = 1
+) -> list[tuple[str, str, tuple[str, ...]]]:
+    """Where a run's controller internals go: (entity, unit, signal names) each.
+
+    One entity per unit, ``controller/<unit slug>`` (`unit_slug`), holding its signals'
+    columns (signal × corner); a unit whose columns would exceed `MAX_LEGEND_ENTRIES`
+    (a car of several corners) is split into one entity per signal,
+    ``controller/<unit slug>/<signal>``, so that each plot's legend fits.
+    """
+    out = []
+    for unit, names in signals:
+        base = f"{CONTROLLER_ROOT}/{unit_slug(unit)}"
+        if len(names) * n_corners <= MAX_LEGEND_ENTRIES or len(names) == 1:
+            out.append((base, unit, tuple(names)))
+        else:
+            out += [(f"{base}/{entity_part(n)}", unit, (n,)) for n in names]
+    return out
+
+
+def legend_height_px(entries: int) -> float:
+    """The height (px) of a legend of ``entries`` rows (0 for none)."""
+    return LEGEND_FRAME_PX + LEGEND_ROW_PX * entries if entries > 0 else 0.0
 
 
 # -------------------------------------------------------------------------- blueprints
@@ -389,13 +463,20 @@ def plot_height_px(rows: float, share: float = 1.0) -> float:
 
 
 def _readable(
-    data_range: tuple[float, float] | None, height_px: float
+    data_range: tuple[float, float] | None, height_px: float, entries: int = 0
 ) -> tuple[float, float] | None:
     """The y range of a plot ``height_px`` high showing ``data_range``, which the viewer
-    labels (`ranges.labelled_range`); None (the viewer's own) when there is no data."""
+    labels (`ranges.labelled_range`), with room above the data for a legend of
+    ``entries`` rows (`legend_height_px`; the viewer draws it over the plot's top right
+    corner): the data's range is labelled on the height the legend leaves (at least
+    `MIN_DATA_SHARE`), and the top extended by the legend's height at the same scale,
+    so the labels stay as far apart. None (the viewer's own) when there is no data."""
     if data_range is None:
         return None
-    return labelled_range(data_range[0], data_range[1], height_px)
+    legend = legend_height_px(entries)
+    data_px = max(height_px - legend, MIN_DATA_SHARE * height_px)
+    lo, hi = labelled_range(data_range[0], data_range[1], data_px)
+    return lo, hi + (hi - lo) * (height_px - data_px) / data_px
 
 
 def _columns(views: Sequence[rrb.View]) -> list[rrb.Vertical]:
@@ -410,12 +491,16 @@ def _columns(views: Sequence[rrb.View]) -> list[rrb.Vertical]:
 Extent = tuple[float, float, float, float]
 
 
-def _scene(name: str, paths: Sequence[str], extent: Extent) -> rrb.Spatial3DView:
-    """The 3D view looking at the cars from the side (-y), across their lanes."""
+def _scene(
+    name: str, paths: Sequence[str], extent: Extent, aspect: float = 1.0
+) -> rrb.Spatial3DView:
+    """The 3D view looking at the cars from the side (-y), across their lanes; ``aspect``:
+    the view's width / height on screen (the validation's cars fill the window, 1.8)."""
     centre_x, centre_z, width, height = extent
     # far enough for the cars' whole width in a view about as wide as it is high (issue #18:
-    # at 0.8 x the width, a pair's outer ends and a full car's wheels were cut off)
-    distance = max(2.6, 1.1 * max(width, 2.2 * height))
+    # at 0.8 x the width, a pair's outer ends and a full car's wheels were cut off); a
+    # wider view holds that width nearer
+    distance = max(2.6, 1.1 * max(width / max(aspect, 1.0), 2.2 * height))
     return rrb.Spatial3DView(
         name=name,
         origin="/",
@@ -436,6 +521,7 @@ def _scenes(
     extents: Sequence[Extent],
     per_view: int,
     tabs_name: str | None = None,
+    aspect: float = 1.0,
 ) -> rrb.View | rrb.Tabs:
     """The cars of ``paths`` (named by ``labels``) ``per_view`` to a 3D view, in tabs
     (named ``tabs_name``) when there are several views; ``extents``: one per view."""
@@ -444,12 +530,19 @@ def _scenes(
             f"{prefix}{' & '.join(labels[i : i + per_view])}",
             paths[i : i + per_view],
             extent,
+            aspect,
         )
         for i, extent in zip(range(0, len(paths), per_view), extents, strict=False)
     ]
     if not views:
         return _scene(prefix.strip(), [], (0.0, 0.0, 1.0, 1.0))
     return views[0] if len(views) == 1 else rrb.Tabs(*views, name=tabs_name)
+
+
+def _signals_title(names: Sequence[str]) -> str:
+    """" V" in a view title when the entity holds one signal (of a split unit,
+    `controller_entities`, or alone in its unit), else ""."""
+    return f" {names[0]}" if len(names) == 1 else ""
 
 
 def _documents(name: str, entity: str) -> rrb.TextDocumentView:
@@ -488,33 +581,61 @@ def single_run_blueprint(
         ]
     if layout.has_delay:  # a panel without data is left out
         specs.append((DELAY.view_name, [DELAY.entity]))
-    specs += [
-        (f"Controller internals ({unit})", [f"{CONTROLLER_ROOT}/{unit_slug(unit)}"])
-        for unit in layout.controller_units[: 2 * MAX_PLOTS_PER_COLUMN - len(specs)]
-    ]
-    rows = min(len(specs), MAX_PLOTS_PER_COLUMN)
-    plots = [
-        _plot(
-            name,
-            [f"{root}/{e}" for e in entities],
-            _readable(union(y_ranges.get(e) for e in entities), plot_height_px(rows)),
+    internals = [
+        (f"Controller internals{_signals_title(names)} ({unit})", [entity])
+        for entity, unit, names in controller_entities(
+            layout.controller_signals, layout.n_corners
         )
-        for name, entities in specs
     ]
+    # Up to two columns of plots beside the scene, as tall as they can be; more (a full
+    # car's internals, one plot per signal; a quarter car's SMC: five units) put the
+    # internals in a tab of their own, across the window's width.
+    tabbed = len(specs) + len(internals) > 2 * MAX_PLOTS_PER_COLUMN
+    if tabbed:
+        internals = internals[: 3 * MAX_PLOTS_PER_COLUMN]
+    else:
+        specs, internals = specs + internals, []
+
+    def plots_of(specs: Sequence[tuple[str, list[str]]], height: float) -> list[rrb.View]:
+        return [
+            _plot(
+                name,
+                [f"{root}/{e}" for e in entities],
+                _readable(
+                    union(y_ranges.get(e) for e in entities),
+                    height,
+                    sum(layout.columns(e) for e in entities),
+                ),
+            )
+            for name, entities in specs
+        ]
+
+    rows = min(-(-len(specs) // 2), MAX_PLOTS_PER_COLUMN)
+    top_bar = TAB_BAR_PX if tabbed else 0.0
+    responses = plots_of(specs, plot_height_px(rows) - top_bar / rows)
+    columns = [rrb.Vertical(*responses[i : i + rows]) for i in range(0, len(responses), rows)]
     texts = rrb.Tabs(
         rrb.TextLogView(name="Run status", origin=f"/{root}", contents=[f"+ /{root}/status"]),
         _documents("Metrics", f"{root}/metrics"),
         _documents("Run context", f"{root}/context"),
     )
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(_scene("Vehicle", [run_path], extent), texts, row_shares=[3, 2]),
-            *_columns(plots),
-            column_shares=[4, 3, 3][: 1 + len(_columns(plots))],
-        ),
-        _time_panel(),
-        collapse_panels=True,
+    run = rrb.Horizontal(
+        rrb.Vertical(_scene("Vehicle", [run_path], extent), texts, row_shares=[3, 2]),
+        *columns,
+        column_shares=[4, 3, 3][: 1 + len(columns)],
+        name="Run",
     )
+    if not tabbed:
+        return rrb.Blueprint(run, _time_panel(), collapse_panels=True)
+    grid_columns = 2 if len(internals) <= 4 else 3 if len(internals) <= 6 else 4
+    grid_rows = -(-len(internals) // grid_columns)
+    height = plot_height_px(grid_rows) - TAB_BAR_PX / grid_rows
+    own = rrb.Grid(
+        *plots_of(internals, height),
+        grid_columns=grid_columns,
+        name="Controller internals",
+    )
+    return rrb.Blueprint(rrb.Tabs(run, own), _time_panel(), collapse_panels=True)
 
 
 def study_blueprint(
@@ -523,6 +644,7 @@ def study_blueprint(
     extents: Mapping[str, Sequence[Extent]],
     active_tab: int = 0,
     unstable_y_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
+    run_y_ranges: Mapping[tuple[str, str], tuple[float, float]] | None = None,
 ) -> rrb.Blueprint:
     """The summary tab, then one tab per group of runs (module docstring).
 
@@ -543,6 +665,8 @@ def study_blueprint(
         the tab shown first (0: the summary).
     unstable_y_ranges
         (group, series entity) -> y range from the unstable runs of the group.
+    run_y_ranges
+        (run path, series entity) -> y range of one run (its internals' views).
     """
     unstable_y_ranges = unstable_y_ranges or {}
     summary = rrb.Horizontal(
@@ -567,7 +691,11 @@ def study_blueprint(
             _plot(
                 f"{group}: {series.view_name}",
                 [f"{RUNS_ROOT}/{p}/{series.entity}" for p in stable],
-                _readable(y_ranges.get((group, series.entity)), plot_height_px(2)),
+                _readable(
+                    y_ranges.get((group, series.entity)),
+                    plot_height_px(2),
+                    sum(runs[p].columns(series.entity) for p in stable),
+                ),
             )
             for series in PAPER_FIGURE_SERIES
         ]
@@ -602,6 +730,7 @@ def study_blueprint(
                             _readable(
                                 unstable_y_ranges.get((group, series.entity)),
                                 plot_height_px(1, 3 / 8) - TAB_BAR_PX,
+                                sum(runs[p].columns(series.entity) for p in unstable),
                             ),
                         )
                         for series in PAPER_FIGURE_SERIES
@@ -616,7 +745,7 @@ def study_blueprint(
                 column_shares=[2, 3],
             )
         )
-        tabs.append(_evidence_tab(group, paths, runs, y_ranges, unstable_y_ranges))
+        tabs.append(_evidence_tab(group, paths, runs, y_ranges, run_y_ranges or {}))
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),
         _time_panel(),
@@ -629,36 +758,47 @@ def _evidence_tab(
     paths: Sequence[str],
     runs: Mapping[str, RunLayout],
     y_ranges: Mapping[tuple[str, str], tuple[float, float]],
-    unstable_y_ranges: Mapping[tuple[str, str], tuple[float, float]],
-) -> rrb.Grid:
+    run_y_ranges: Mapping[tuple[str, str], tuple[float, float]],
+) -> rrb.Grid | rrb.Tabs:
     """A scenario's tab "<group>: evidence": the suspension deflection of the stable runs
     in the first and the last `ZOOM_WINDOW_S`, the road and the delay h(t) under the
     stable runs (the scenario's, the same for all; the delay only if there is one), and
     the controllers' internal signals, one view per run and unit (the SMC's V(t), its
     switches α and the variables z1..z4; a run that lost stability's views are its own,
-    named `UNSTABLE_VIEW`)."""
+    named `UNSTABLE_VIEW`), each on the run's own range (``run_y_ranges``: (run entity
+    path, series entity) -> range). With internals, the tab holds two: "<group>:
+    responses and inputs" and "<group>: controller internals"."""
     stable = [p for p in paths if runs[p].stable]
     end_s = max((runs[p].t_end_s for p in paths), default=0.0)
 
-    specs: list[tuple[str, list[str], tuple[float, float] | None, tuple[float, float] | None]]
+    def legend(entity: str) -> int:
+        return sum(runs[p].columns(entity) for p in stable)
+
+    # (name, contents, data range, time window, legend entries)
+    specs: list[
+        tuple[str, list[str], tuple[float, float] | None, tuple[float, float] | None, int]
+    ]
     specs = [
         (
             f"{group}: {SUSPENSION.view_name}, first {ZOOM_WINDOW_S:g} s",
             [f"{RUNS_ROOT}/{p}/{SUSPENSION.entity}" for p in stable],
             y_ranges.get((group, SUSPENSION.entity)),
             (0.0, ZOOM_WINDOW_S),
+            legend(SUSPENSION.entity),
         ),
-        (  # the viewer's own y range: that of the samples in the window
+        (  # the range of the samples in the window (`LAST_WINDOW`)
             f"{group}: {SUSPENSION.view_name}, last {ZOOM_WINDOW_S:g} s",
             [f"{RUNS_ROOT}/{p}/{SUSPENSION.entity}" for p in stable],
-            None,
+            y_ranges.get((group, SUSPENSION.entity + LAST_WINDOW)),
             (max(0.0, end_s - ZOOM_WINDOW_S), end_s),
+            legend(SUSPENSION.entity),
         ),
         (
             f"{group}: {ROAD.view_name}",
             [f"{RUNS_ROOT}/{p}/{ROAD.entity}" for p in stable],
             y_ranges.get((group, ROAD.entity)),
             None,
+            legend(ROAD.entity),
         ),
     ]
     if any(runs[p].has_delay for p in paths):
@@ -668,12 +808,17 @@ def _evidence_tab(
                 [f"{RUNS_ROOT}/{p}/{DELAY.entity}" for p in stable],
                 y_ranges.get((group, DELAY.entity)),
                 None,
+                legend(DELAY.entity),
             )
         )
+    n_inputs = len(specs)
     for p in paths:
-        for unit, names in runs[p].controller_signals:
-            entity = f"{CONTROLLER_ROOT}/{unit_slug(unit)}"
-            span = (y_ranges if runs[p].stable else unstable_y_ranges).get((group, entity))
+        for entity, unit, names in controller_entities(
+            runs[p].controller_signals, runs[p].n_corners
+        ):
+            # the run's own range: another controller's internals of the same unit share
+            # the entity's name, not its scale
+            span = run_y_ranges.get((p, entity))
             apart = "" if runs[p].stable else f", {UNSTABLE_VIEW}"
             specs.append(
                 (
@@ -681,16 +826,30 @@ def _evidence_tab(
                     [f"{RUNS_ROOT}/{p}/{entity}"],
                     span,
                     None,
+                    runs[p].columns(entity),
                 )
             )
-    columns = 2 if len(specs) <= 4 else 3
-    rows = -(-len(specs) // columns)
-    height = plot_height_px(rows) - TAB_BAR_PX / rows
-    plots = [
-        _plot(name, contents, _readable(span, height), window_s=window)
-        for name, contents, span, window in specs
-    ]
-    return rrb.Grid(*plots, grid_columns=columns, name=evidence_tab(group))
+    # The responses and inputs in a 2 x 2 grid, the internals in a grid of their own
+    # beside it (sub-tabs): in one grid of 3 x 4 a legend of six runs covered the data.
+    inputs, internals = specs[:n_inputs], specs[n_inputs:]
+
+    def grid(specs: Sequence, name: str, tabs: int) -> rrb.Grid:
+        columns = 2 if len(specs) <= 4 else 3
+        rows = -(-len(specs) // columns)
+        height = plot_height_px(rows) - tabs * TAB_BAR_PX / rows
+        plots = [
+            _plot(name, contents, _readable(span, height, entries), window_s=window)
+            for name, contents, span, window, entries in specs
+        ]
+        return rrb.Grid(*plots, grid_columns=columns, name=name)
+
+    if not internals:
+        return grid(inputs, evidence_tab(group), 1)
+    return rrb.Tabs(
+        grid(inputs, f"{group}: responses and inputs", 2),
+        grid(internals, f"{group}: controller internals", 2),
+        name=evidence_tab(group),
+    )
 
 
 def validation_blueprint(
@@ -716,37 +875,50 @@ def validation_blueprint(
         extents,
         VALIDATION_CARS_PER_VIEW,
         tabs_name="Cars (by case letter)",
+        aspect=CARS_TAB_ASPECT,
     )
     # (no container of a single child: the viewer's JSON gives its contents as one text,
     # which tools reading it take apart character by character)
     name = "Cars (by case letter)"
     cars_tab = cars if isinstance(cars, rrb.Tabs) else rrb.Horizontal(cars, name=name)
 
-    def grid(series: Series, has: str, name: str) -> rrb.Grid | None:
+    def grid(series: Series, has: str, name: str, tabs: int = 1) -> rrb.Grid | None:
+        """One plot per case: three to a row, four beyond nine cases (14 cases in rows of
+        three were plots of 136 px, the legend's rows left the data 78)."""
         cases = [p for p in paths if getattr(runs[p], has)]
         if not cases:
             return None
-        rows = -(-len(cases) // 3)
-        height = plot_height_px(rows) - TAB_BAR_PX / rows
+        columns = 3 if len(cases) <= 9 else 4
+        rows = -(-len(cases) // columns)
+        height = plot_height_px(rows) - tabs * TAB_BAR_PX / rows
         plots = [
             _plot(
                 f"{runs[p].name or p}: {series.view_name}",
                 [f"{RUNS_ROOT}/{p}/{series.entity}"],
-                _readable(y_ranges.get((p, series.entity)), height),
+                _readable(
+                    y_ranges.get((p, series.entity)), height, runs[p].columns(series.entity)
+                ),
             )
             for p in cases
         ]
-        return rrb.Grid(*plots, grid_columns=3, name=name)
+        return rrb.Grid(*plots, grid_columns=columns, name=name)
 
     tabs: list[rrb.Container | rrb.View] = [summary, cars_tab]
-    for series, has, name in (
-        (VALIDATION_POSITIONS, "has_validation", "Cases: position differences"),
-        (VALIDATION_ANGLES, "has_validation_angles", "Cases: body angle differences"),
-        (VALIDATION_CORNERS, "has_validation_corners", "Cases: per-corner differences"),
-    ):
-        tab = grid(series, has, name)
-        if tab is not None or series is VALIDATION_POSITIONS:
-            tabs.append(tab if tab is not None else rrb.Grid(name=name))
+    tabs.append(
+        grid(VALIDATION_POSITIONS, "has_validation", "Cases: position differences")
+        or rrb.Grid(name="Cases: position differences")
+    )
+    angles = grid(VALIDATION_ANGLES, "has_validation_angles", "Cases: body angle differences")
+    if angles is not None:
+        tabs.append(angles)
+    # per corner: the bodies' and the wheels' in two sub-tabs (a legend a row per corner)
+    each = ((VALIDATION_CORNERS, "body z_s"), (VALIDATION_WHEEL_CORNERS, "wheel z_u"))
+    corners = [
+        grid(series, "has_validation_corners", f"Cases: per-corner {what} differences", 2)
+        for series, what in each
+    ]
+    if corners[0] is not None:
+        tabs.append(rrb.Tabs(*corners, name="Cases: per-corner differences"))
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=min(active_tab, len(tabs) - 1)),
         _time_panel(),

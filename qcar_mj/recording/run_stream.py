@@ -35,25 +35,28 @@ from qcar_mj.recording import layout as lay
 from qcar_mj.recording.content import context_markdown
 from qcar_mj.recording.layout import (
     ANGLES,
-    CONTROLLER_ROOT,
     CORNER_COLOURS,
     HEAVE,
+    LAST_WINDOW,
     QUANTITY_COLOURS,
     RUNS_ROOT,
+    SUSPENSION,
+    ZOOM_WINDOW_S,
     RunLayout,
     Series,
     controller_colour,
+    controller_entities,
     entity_part,
     marked_label,
     palette,
     series_name,
     time_column,
-    unit_slug,
 )
 from qcar_mj.recording.ranges import DataRanges
 from qcar_mj.recording.scene import (
     RoadDrawing,
     SceneGeometry,
+    log_road_relief,
     log_scene_label,
     log_static_scene,
     send_scene,
@@ -98,7 +101,13 @@ class RunHost(Protocol):
 
     def send_blueprint(self, force: bool = False) -> None: ...
 
-    def fit_scene(self, corners: tuple[tuple[str, float, float], ...]) -> None: ...
+    def fit_scene(
+        self, corners: tuple[tuple[str, float, float], ...], run_path: str | None = None
+    ) -> None: ...
+
+    def lane_position_m(self, run_path: str) -> tuple[float, float, float]: ...
+
+    def view_spacing_m(self, run_path: str) -> float: ...
 
     def run_closed(self, run: RunStream) -> None: ...
 
@@ -167,12 +176,15 @@ class RunStream:
         self._corners: tuple[tuple[str, float, float], ...] = ()
         self._road_drawing: RoadDrawing | None = None
         self._internal_groups: dict[str, list[str]] = {}
+        #: (entity, unit, signal names) of the internals (`layout.controller_entities`)
+        self._internal_entities: list[tuple[str, str, tuple[str, ...]]] = []
         #: the run's controller colour (RGB, `layout.controller_colour`), set by the first
         #: samples (a validation case's controller is named in its metadata)
         self.colour: tuple[int, int, int] = controller_colour(layout.label)
         self._dofs: tuple[str, ...] = ()
         #: the bucket width (s) of a long run logged thinned, else None
         self._bucket_s: float | None = None
+        self._last_window_from_s = math.nan
 
     def __enter__(self) -> RunStream:
         return self
@@ -280,9 +292,9 @@ class RunStream:
             if len(b.dofs) > 1:
                 self._send_series(HEAVE.entity, b.t, HEAVE.factor * b.q[:, :1])
                 self._send_series(ANGLES.entity, b.t, b.q[:, 1:])
-            for unit, names in self._internal_groups.items():
+            for entity, _, names in self._internal_entities:
                 table = np.hstack([b.internals[name] for name in names])
-                self._send_series(f"{CONTROLLER_ROOT}/{unit_slug(unit)}", b.t, table)
+                self._send_series(entity, b.t, table)
         # 3D frames at the scene's own rate
         frame_dt = 1.0 / rec.scene.frame_rate_hz
         pick = []
@@ -323,6 +335,10 @@ class RunStream:
         )
         if self._ranges is not None:
             self._ranges.widen(self.run_path, entity, table)
+            if entity == SUSPENSION.entity:  # the range of the "last 2 s" view
+                last = t_s >= self._last_window_from_s - 1e-9  # none if not known (NaN)
+                if last.any():
+                    self._ranges.widen(self.run_path, entity + LAST_WINDOW, table[last])
 
     def record_metrics(self, metrics: Mapping[str, Any]) -> None:
         """`Recording.record_metrics` for this run."""
@@ -333,8 +349,11 @@ class RunStream:
         self.recording.record_validation(self.run_path, differences, t_s)
 
     def close(self, status: str | None = None, *, level: str | None = None,
-              verdict: Verdict | None = None) -> None:  # fmt: skip
+              verdict: Verdict | None = None, note: str | None = None) -> None:  # fmt: skip
         """End the run: log how it ended and flush.
+
+        ``note``: an INFO entry "note: ..." logged just before the last one (a single
+        run's `qcar_mj.studies.run_window.duration_note`), so that how it ended stays last.
 
         With ``verdict`` (`qcar_mj.analysis.verdict.Verdict`) the entry is the verdict in
         its words at its level (INFO kept stability, WARN growing, ERROR the rest), and a
@@ -346,6 +365,8 @@ class RunStream:
         """
         if self._closed:
             return
+        if note and not self.recording.closed and self._t_first_s is not None:
+            self._log_status(self._t_last_s, f"note: {note}", LEVEL_INFO)
         if verdict is not None:
             self.set_stable(not verdict.lost_stability)
             self._finish(f"{verdict}: {self._describe_samples()}", verdict.level)
@@ -414,6 +435,17 @@ class RunStream:
         log_scene_label(self._sinks.stream, self.root, self.recording.scene, self._corners,
                         self._display_label(self.layout.label), self.colour)  # fmt: skip
 
+    def place_lane(self) -> None:
+        """Log again where the car stands (its lane at the recording's spacing), once its
+        scene is drawn (a longer vehicle joined the recording: `RunHost.fit_scene`)."""
+        if self._t_first_s is None or self.recording.closed or self._sinks.failure is not None:
+            return
+        self._sinks.stream.log(
+            f"{self.root}/scene",
+            rr.Transform3D(translation=self.recording.lane_position_m(self.run_path)),
+            static=True,
+        )
+
     def _log_status(self, t_s: float, text: str, level: str) -> None:
         """A status entry "<run name>: <text>" at ``t_s`` (s), in the run's colour."""
         if self._sinks.failure is not None:
@@ -436,6 +468,8 @@ class RunStream:
         rate = min(float(settings.get("control_rate_hz", math.inf)),
                    rec.sample_rate_hz or math.inf)  # fmt: skip
         self._bucket_s = bucket_width_s(float(settings.get("duration_s", math.nan)), rate)
+        #: the samples from here on are the last `layout.ZOOM_WINDOW_S` of the run (s)
+        self._last_window_from_s = float(settings.get("duration_s", math.nan)) - ZOOM_WINDOW_S
         positions = metadata.get("geometry", {})
         several = block.n_corners > 1
         self.corner_names = block.corners if several else ("",)
@@ -447,8 +481,10 @@ class RunStream:
             )
             for c in block.corners
         )
-        self._road_drawing = (
-            RoadDrawing.from_corner_roads(self._roads, self._corners)
+        self._road_drawing = (  # with a relief strip where the road would look flat
+            RoadDrawing.from_corner_roads(self._roads, self._corners).with_relief(
+                float(settings.get("duration_s", math.nan)), rec.scene
+            )
             if self._roads is not None
             else None
         )
@@ -464,10 +500,16 @@ class RunStream:
         for name in self._internal_names:
             groups.setdefault(units.get(name, "no unit given"), []).append(name)
         self._internal_groups = groups
+        self.layout.n_corners = block.n_corners
+        self._internal_entities = controller_entities(tuple(groups.items()), block.n_corners)
         self._log_names()
         self.layout.controller_units = tuple(groups)
         self.layout.controller_signals = tuple((u, tuple(n)) for u, n in groups.items())
-        rec.fit_scene(self._corners)
+        rec.fit_scene(self._corners, self.run_path)
+        if self._road_drawing is not None and rec.layout != "single":  # within its lane
+            self._road_drawing = self._road_drawing.within(
+                rec.view_spacing_m(self.run_path), self._corners, rec.scene
+            )
         stream.log(
             f"{root}/context",
             rr.TextDocument(
@@ -482,9 +524,10 @@ class RunStream:
             rec.scene,
             self._corners,
             self._display_label(self.layout.label),
-            rec.scene.lane_position_m(self.layout.lane),
+            rec.lane_position_m(self.run_path),
             self.colour,
         )
+        log_road_relief(stream, root, rec.scene, self._corners, self._road_drawing)
         self._log_status(self._t_first_s, "started", LEVEL_INFO)
         rec.send_blueprint()
 
@@ -496,6 +539,7 @@ class RunStream:
         label = self._display_label(self.layout.label) if rec.layout != "single" else ""
         for series in rec.series:
             stream.log(f"{root}/{series.entity}", self._lines(series, label), static=True)
+            self.layout.set_columns(series.entity, len(self.corner_names))
         if len(self._dofs) > 1:
             stream.log(
                 f"{root}/{HEAVE.entity}",
@@ -514,13 +558,15 @@ class RunStream:
                 rr.SeriesLines(names=angles, colors=CORNER_COLOURS[: len(angles)]),
                 static=True,
             )
-        for unit, names in self._internal_groups.items():
+            self.layout.set_columns(ANGLES.entity, len(angles))
+        for entity, unit, names in self._internal_entities:
             labels = [series_name(n, c, label, unit) for n in names for c in self.corner_names]
             stream.log(
-                f"{root}/{CONTROLLER_ROOT}/{unit_slug(unit)}",
+                f"{root}/{entity}",
                 rr.SeriesLines(names=labels, colors=palette(len(labels))),
                 static=True,
             )
+            self.layout.set_columns(entity, len(labels))
 
     def _lines(self, series: Series, label: str) -> rr.SeriesLines:
         """Names and colours of a series' columns: corners in a single run, the run's

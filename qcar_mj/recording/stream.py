@@ -12,7 +12,9 @@ ranges: `qcar_mj.recording.ranges`). Per run::
                                    (`layout.SERIES`: deflections and displacements in mm,
                                    acceleration m/s², forces N, delay ms)
     runs/<run>/chassis_heave       Scalars (n, 1), mm; chassis_angles (n, D - 1), rad
-    runs/<run>/controller/<unit>   Scalars: the controller's internals of that unit
+    runs/<run>/controller/<unit>   Scalars: the controller's internals of that unit, or
+                                   controller/<unit>/<signal> where signals × corners
+                                   exceed 4 (`layout.controller_entities`)
     runs/<run>/validation/...      MuJoCo − SciPy differences (positions nm, angles nrad)
     runs/<run>/status              TextLog: "started", and how the run ended, with its
                                    level (the run's verdict: INFO kept stability, WARN
@@ -64,6 +66,7 @@ from qcar_mj.recording.layout import (
     VALIDATION_ANGLES,
     VALIDATION_CORNERS,
     VALIDATION_POSITIONS,
+    VALIDATION_WHEEL_CORNERS,
     RunLayout,
     Series,
     entity_part,
@@ -156,6 +159,8 @@ class Recording:
         self._blueprint_sent: tuple | None = None
         #: the corners of the largest vehicle seen: the 3D views are sized for it
         self._widest: tuple[tuple[str, float, float], ...] = (("", 0.0, 0.0),)
+        #: run path -> the corners of its vehicle (the 3D views' spacing)
+        self._corners_of: dict[str, tuple[tuple[str, float, float], ...]] = {}
         self._closed = False
         self.rerun_stream = rr.RecordingStream(
             application_id, recording_id=recording_id or str(uuid.uuid4())
@@ -313,14 +318,17 @@ class Recording:
         index = [time_column(t_s)]
         stream = self.rerun_stream
         signed, signed_names, worst, worst_names = [], [], [], []
+        each: dict[str, tuple[list[str], np.ndarray]] = {}  # key -> its names, table
         for key, symbol in (("zs", "z_s"), ("zu", "z_u")):
             if key in differences:
                 table = np.asarray(differences[key], dtype=float).reshape(len(t_s), -1)
                 signed.append(table)
-                signed_names += [
+                names = [
                     series_name(f"Δ{symbol}", c, "", VALIDATION_POSITIONS.unit)
                     for c in corners[: table.shape[1]]
                 ]
+                signed_names += names
+                each[key] = (names, table)
                 worst.append(np.max(np.abs(table), axis=1))
                 worst_names.append(f"max over corners |Δ{symbol}| ({VALIDATION_POSITIONS.unit})")
         if not signed:
@@ -329,6 +337,7 @@ class Recording:
         def send(series: Series, names: list[str], table: np.ndarray) -> None:
             entity = f"{root}/{series.entity}"
             stream.log(entity, rr.SeriesLines(names=names, colors=palette(len(names))), static=True)
+            layout.set_columns(series.entity, len(names))
             values = series.factor * table
             stream.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=values))
             self._ranges.widen(run_path, series.entity, values)
@@ -337,7 +346,10 @@ class Recording:
             send(VALIDATION_POSITIONS, signed_names, np.column_stack(signed))
         else:
             send(VALIDATION_POSITIONS, worst_names, np.column_stack(worst))
-            send(VALIDATION_CORNERS, signed_names, np.hstack(signed))
+            # the body's and the wheels' in two plots: each legend one row per corner
+            for key, series in (("zs", VALIDATION_CORNERS), ("zu", VALIDATION_WHEEL_CORNERS)):
+                if key in each:
+                    send(series, *each[key])
             layout.has_validation_corners = True
         angles = [k for k in ("pitch", "roll") if k in differences]
         if angles:
@@ -356,16 +368,21 @@ class Recording:
                 columns=rr.Scalars.columns(scalars=values),
             )
             self._ranges.widen(run_path, VALIDATION_ANGLES.entity, values)
+            layout.set_columns(VALIDATION_ANGLES.entity, len(angles))
             layout.has_validation_angles = True
         layout.has_validation = True
         self._sinks.flush()
         self.send_blueprint()
 
-    def record_metrics(self, run_path: str, metrics: Mapping[str, Any]) -> None:
+    def record_metrics(
+        self, run_path: str, metrics: Mapping[str, Any], note: str | None = None
+    ) -> None:
         """Record a run's metrics (``runs/<run>/metrics``) and add its column to its
         group's table (``summary/metrics/<group>``), units by
         `qcar_mj.analysis.metrics.metric_unit`; each heading states the window
-        (`content.window_phrase`, from the metrics' ``duration_s``)."""
+        (`content.window_phrase`, from the metrics' ``duration_s``). ``note``: a
+        paragraph under the run's heading (a single run's
+        `qcar_mj.studies.run_window.duration_note`)."""
         # Imported here, not at the top: metrics brings scipy.signal (the ISO 2631-1
         # filters), 0.4 s to import on an idle 2-core machine (measured), which
         # `qcar-mj view` and `validate --rrd` would pay for recordings that hold no metrics.
@@ -387,6 +404,7 @@ class Recording:
                     f"Metrics of `{run_path}`{window_phrase([metrics])}",
                     {column: metrics},
                     metric_unit,
+                    note,
                 ),
                 media_type=rr.MediaType.MARKDOWN,
             ),
@@ -501,23 +519,37 @@ class Recording:
             for entity, span in self._ranges.run_ranges(path).items()
         }
 
+    def _internal_y_ranges(self) -> dict[tuple[str, str], tuple[float, float]]:
+        """(run entity path, internals entity) -> the run's own data range (a study's
+        evidence views of the controllers' internals)."""
+        return {
+            (r.entity_path, entity): span
+            for path, r in self._runs.items()
+            for entity, span in self._ranges.run_ranges(path).items()
+            if entity.startswith(f"{lay.CONTROLLER_ROOT}/")
+        }
+
     def _blueprint(self) -> Any:
         runs = {r.entity_path: r for r in self._runs.values()}
 
-        def extents(n: int, per_view: int) -> list[lay.Extent]:
+        def extents(n: int, per_view: int, group: str = "") -> list[lay.Extent]:
             """Where the cars of each 3D view of ``n`` cars, ``per_view`` a view, stand."""
-            return [
-                self.scene.lanes_extent_m(min(per_view, n - first), self._widest, first)
-                for first in range(0, n, per_view)
-            ]
+            out = []
+            for first in range(0, n, per_view):
+                corners = self._view_corners(group, first)
+                spacing = self.scene.spacing_for_m(corners)
+                out.append(self.scene.lanes_extent_m(min(per_view, n - first), corners,
+                                                     first, spacing))  # fmt: skip
+            return out
 
         if self.layout == "study":
             sizes: dict[str, int] = {}
             for r in runs.values():
                 sizes[r.group] = sizes.get(r.group, 0) + 1
-            views = {g: extents(n, lay.STUDY_CARS_PER_VIEW) for g, n in sizes.items()}
+            views = {g: extents(n, lay.STUDY_CARS_PER_VIEW, g) for g, n in sizes.items()}
             return lay.study_blueprint(runs, self._group_y_ranges(), views, self.active_tab,
-                                       self._group_y_ranges(stable=False))  # fmt: skip
+                                       self._group_y_ranges(stable=False),
+                                       self._internal_y_ranges())  # fmt: skip
         y_ranges = self._run_y_ranges()
         if self.layout == "validation":
             cars = extents(len(runs), lay.VALIDATION_CARS_PER_VIEW)
@@ -556,17 +588,60 @@ class Recording:
             tuple(sorted(self._group_y_ranges().items())) if self.layout == "study" else (),
             tuple(sorted(self._group_y_ranges(False).items())) if self.layout == "study" else (),
             tuple(sorted(self._run_y_ranges().items())),
+            tuple(sorted(self._internal_y_ranges().items())) if self.layout == "study" else (),
         )
         if key == self._blueprint_sent:
             return
         self._blueprint_sent = key
         self.rerun_stream.send_blueprint(self._blueprint(), make_active=True, make_default=True)
 
-    def fit_scene(self, corners: tuple[tuple[str, float, float], ...]) -> None:
-        """Size the 3D views for a vehicle with these corners ``(name, x m, y m)`` if it is
-        longer than every vehicle so far."""
+    def _cars_per_view(self) -> int:
+        return {"study": lay.STUDY_CARS_PER_VIEW,
+                "validation": lay.VALIDATION_CARS_PER_VIEW}.get(self.layout, 1)  # fmt: skip
+
+    def _view_of(self, layout: RunLayout) -> tuple[str, int]:
+        """The 3D view a run's car is in: (its group, its view's first lane)."""
+        per_view = self._cars_per_view()
+        return (layout.group, layout.lane - layout.lane % per_view)
+
+    def _view_corners(self, group: str, first: int) -> tuple[tuple[str, float, float], ...]:
+        """The corners of the longest vehicle in one 3D view (its group, its first lane)
+        so far: its cars stand by its length (`scene.SceneGeometry.spacing_for_m`)."""
+        longest: tuple[tuple[str, float, float], ...] = (("", 0.0, 0.0),)
+        for path, corners in self._corners_of.items():
+            if self._view_of(self._runs[path]) == (group, first):
+                if self.scene.half_size_m(corners)[0] > self.scene.half_size_m(longest)[0]:
+                    longest = corners
+        return longest
+
+    def view_spacing_m(self, run_path: str) -> float:
+        """How far apart the cars of a run's 3D view stand (m): as its longest vehicle
+        needs (`scene.SceneGeometry.spacing_for_m`; quarter cars closer than full cars;
+        a view shows only its own cars, so views of different spacings do not meet)."""
+        view = self._view_of(self._runs[run_path])
+        return self.scene.spacing_for_m(self._view_corners(*view))
+
+    def lane_position_m(self, run_path: str) -> tuple[float, float, float]:
+        """Where a run's car stands (m): its lane, `view_spacing_m` apart."""
+        return self.scene.lane_position_m(self._runs[run_path].lane, self.view_spacing_m(run_path))
+
+    def fit_scene(self, corners: tuple[tuple[str, float, float], ...],
+                  run_path: str | None = None) -> None:  # fmt: skip
+        """Size the 3D views for a vehicle with these corners ``(name, x m, y m)`` (the
+        car of ``run_path``): if it is longer than every vehicle of its view so far,
+        the cars of the view already placed move to the new spacing (their static lane
+        transform logged again)."""
         if self.scene.half_size_m(corners)[0] > self.scene.half_size_m(self._widest)[0]:
             self._widest = corners
+        if run_path is None or run_path not in self._runs:
+            return
+        view = self._view_of(self._runs[run_path])
+        before = self._view_corners(*view)
+        self._corners_of[run_path] = corners
+        if self.scene.half_size_m(corners)[0] > self.scene.half_size_m(before)[0]:
+            for path, stream in self._streams.items():
+                if path != run_path and self._view_of(self._runs[path]) == view:
+                    stream.place_lane()
 
     def run_closed(self, run: RunStream) -> None:
         """A run has ended: the recording no longer closes it."""
