@@ -56,12 +56,14 @@ class DocsWarning(RuntimeError):
     """pdoc warned while building the reference (the messages, one per line)."""
 
 
-def build_api_docs(out_dir: Path) -> list[Path]:
+def build_api_docs(out_dir: Path, specs: list[str] | None = None) -> list[Path]:
     """Write the HTML reference of `PACKAGE` into ``out_dir``; any warning raised by pdoc
     (a name in ``__all__`` that is not there, a module that fails to import, a
-    docstring it cannot parse) is an error. Returns the pages written."""
+    docstring it cannot parse) is an error. ``specs``: pdoc's module specifications,
+    every module of `PACKAGE` when None (the tests build one module to check that a
+    warning fails). Returns the pages written."""
     pdoc.render.configure(docformat="numpy", show_source=False, search=True)
-    specs = modules()
+    specs = modules() if specs is None else specs
     _namedtuple_constructors_in_their_modules(
         [m.name for m in pkgutil.walk_packages(importlib.import_module(PACKAGE).__path__,
                                                prefix=PACKAGE + ".")])

@@ -28,13 +28,14 @@ def test_the_reference_builds_with_warnings_as_errors(tmp_path):
 
 def test_a_warning_fails_the_build(tmp_path):
     # a name in __all__ that the module does not have: pdoc warns, the build must fail
+    # (one module built: the whole reference is the test above)
     code = f"""
 import importlib.util, qcar_mj.api
 qcar_mj.api.__all__ = [*qcar_mj.api.__all__, "no_such_function"]
 spec = importlib.util.spec_from_file_location("build_api_docs", {str(SCRIPT)!r})
 docs = importlib.util.module_from_spec(spec); spec.loader.exec_module(docs)
 try:
-    docs.build_api_docs(__import__("pathlib").Path("api"))
+    docs.build_api_docs(__import__("pathlib").Path("api"), ["qcar_mj.api"])
 except docs.DocsWarning as error:
     print("refused:", error)
 """

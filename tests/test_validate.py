@@ -25,6 +25,10 @@ from qcar_mj.vehicle.params import VehicleParams
 
 CASES = {case.name.split("_")[0]: case for case in default_cases()}
 
+#: the tests of the one validation run (the module fixture below) on one xdist worker
+#: (pyproject's ``--dist loadgroup``): run on both workers it cost 60-80 s on each
+ONE_VALIDATION = pytest.mark.xdist_group("the validation run")
+
 
 def test_observed_order_of_exact_powers():
     h = np.array([4e-3, 2e-3, 1e-3])
@@ -42,6 +46,7 @@ def validation(tmp_path_factory):
     return code, json.loads(out.getvalue()), rrd
 
 
+@ONE_VALIDATION
 def test_the_validation_passes_with_the_stated_targets(validation):
     code, report, rrd = validation
     assert code == 0
@@ -95,6 +100,7 @@ def test_the_validation_passes_with_the_stated_targets(validation):
     assert by_name["k2"]["max_error_roll"] <= DECOUPLING_TOLERANCE_M  # the roll stays 0
 
 
+@ONE_VALIDATION
 def test_the_recording_holds_every_number_printed_and_the_thresholds(validation):
     from rrd_contents import document, read_columns
 
@@ -124,6 +130,7 @@ def _trajectory_cases(report: dict) -> list[dict]:
     return [c for c in report["cases"] if c["max_error_zs"] is not None]
 
 
+@ONE_VALIDATION
 def test_the_frequency_cases_keep_the_contract(validation):
     _, report, _ = validation
     frequency = [c for c in report["cases"] if "max_relative_error" in c
@@ -136,6 +143,7 @@ def test_the_frequency_cases_keep_the_contract(validation):
         assert case["max_relative_error"] <= case["tolerance"]
 
 
+@ONE_VALIDATION
 def test_mujoco_locates_every_damper_kink_of_every_corner(validation):
     # With several corners, MuJoCo ends a step at each corner's ḋ = 0, the earliest first;
     # the reference ends a piece at each (also those within one of its steps).
@@ -239,6 +247,7 @@ def _broken(case, mujoco_case):
     return result, worst
 
 
+@ONE_VALIDATION
 def test_flipping_one_pitch_lever_arm_in_mujoco_fails_case_g(validation):
     # The rear tendon then measures its deflection with the wrong pitch arm while the
     # plant still pushes with the right one: a non-conservative coupling that makes the car
@@ -253,6 +262,7 @@ def test_flipping_one_pitch_lever_arm_in_mujoco_fails_case_g(validation):
     assert not result.passed and worst > BROKEN_FACTOR * case.tolerance_m
 
 
+@ONE_VALIDATION
 def test_dropping_the_wheelbase_delay_in_mujoco_fails_case_g(validation):
     case = CASES["g"]
     corners = case.vehicle_params.corner_names
@@ -262,6 +272,7 @@ def test_dropping_the_wheelbase_delay_in_mujoco_fails_case_g(validation):
     assert not result.passed and worst > BROKEN_FACTOR * case.tolerance_m
 
 
+@ONE_VALIDATION
 def test_an_anti_roll_bar_on_one_wheel_only_in_mujoco_fails_case_h(validation):
     case = CASES["h"]
 
@@ -274,6 +285,7 @@ def test_an_anti_roll_bar_on_one_wheel_only_in_mujoco_fails_case_h(validation):
     assert not result.passed and worst > BROKEN_FACTOR * case.tolerance_m
 
 
+@ONE_VALIDATION
 def test_the_decoupling_cases_fail_when_the_mujoco_side_couples(validation):
     k1, k2 = CASES["k1"], CASES["k2"]
     coupled = dataclasses.replace(k1, params=k1.params.replace(i_pitch=1.05 * k1.params.i_pitch))
@@ -288,6 +300,7 @@ def test_the_decoupling_cases_fail_when_the_mujoco_side_couples(validation):
 # -- case (m): the full car's unilateral tyres, with teeth on either side ----------------
 
 
+@ONE_VALIDATION
 def test_a_linear_tyre_in_mujoco_fails_case_m(validation):
     case = CASES["m"]
     result, _ = _broken(case, dataclasses.replace(case, tyre="linear"))
@@ -296,6 +309,7 @@ def test_a_linear_tyre_in_mujoco_fails_case_m(validation):
     assert not result.passed and result.max_error_zu > 1e-2
 
 
+@ONE_VALIDATION
 def test_a_wrong_static_load_in_the_multibody_reference_fails_case_m(validation, monkeypatch):
     true = MultibodySystem.static_tyre_loads_N
     monkeypatch.setattr(MultibodySystem, "static_tyre_loads_N", lambda self: 0.95 * true(self))
@@ -305,6 +319,7 @@ def test_a_wrong_static_load_in_the_multibody_reference_fails_case_m(validation,
     assert not result.passed and worst > BROKEN_FACTOR * case.tolerance_m  # measured 4.9e-3 m
 
 
+@ONE_VALIDATION
 def test_a_wrong_static_load_in_mujoco_fails_case_m(validation, monkeypatch):
     # VehicleParams.static_tyre_loads_N feeds the plant only: the reference computes its own.
     true = VehicleParams.static_tyre_loads_N
