@@ -24,10 +24,10 @@ checks), which puts `PackageLocator` first in numba's list of locators.
 
 from __future__ import annotations
 
-import ast
 import functools
 import hashlib
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -57,22 +57,40 @@ def compiled_modules(package_dir: Path = PACKAGE_DIR) -> tuple[Path, ...]:
                         if _COMPILED_MARKER in path.read_text(encoding="utf-8")))  # fmt: skip
 
 
+#: ``from qcar_mj[.x] import a, b`` (the names possibly in parentheses over lines) and
+#: ``import qcar_mj.x[, ...]``, indented or not; read by regular expression, not by
+#: `ast` (parsing the 50 files of the closure took 0.8 s of every command that steps).
+_FROM_IMPORT = re.compile(r"^[ \t]*from[ \t]+(qcar_mj(?:\.\w+)*)[ \t]+import[ \t]+"
+                          r"(\([^)]*\)|[^\n]*)", re.M)  # fmt: skip
+_IMPORT = re.compile(r"^[ \t]*import[ \t]+([^\n]*)", re.M)
+_NAME = re.compile(r"[A-Za-z_]\w*")
+
+
+def _imported_names(source: str) -> set[str]:
+    """Every dotted name an ``import`` statement of ``source`` may bring in from qcar_mj.
+
+    A superset of what the statements import (a name in a docstring that looks like an
+    import statement, an ``as`` alias, a comment in parentheses are counted too): an
+    extra name only adds a file to the digest, a missing one would load stale code."""
+    source = re.sub(r"\\\n", " ", source)  # a statement continued with a backslash
+    names: set[str] = set()
+    for module, imported in _FROM_IMPORT.findall(source):
+        names.add(module)
+        names.update(f"{module}.{name}" for name in _NAME.findall(imported))
+    for statement in _IMPORT.findall(source):
+        names.update(part.split()[0] for part in statement.split(",") if part.split())
+    return {n for n in names if n == "qcar_mj" or n.startswith("qcar_mj.")}
+
+
 def _imported(path: Path, package_dir: Path) -> set[Path]:
     """The qcar_mj modules ``path`` imports (any ``import`` statement in it)."""
     found: set[Path] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        names: list[str] = []
-        if isinstance(node, ast.Import):
-            names = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
-        for name in names:
-            if name == "qcar_mj" or name.startswith("qcar_mj."):
-                parts = name.split(".")[1:]
-                for candidate in (package_dir.joinpath(*parts).with_suffix(".py"),
-                                  package_dir.joinpath(*parts, "__init__.py")):  # fmt: skip
-                    if parts and candidate.is_file():
-                        found.add(candidate)
+    for name in _imported_names(path.read_text(encoding="utf-8")):
+        parts = name.split(".")[1:]
+        for candidate in (package_dir.joinpath(*parts).with_suffix(".py"),
+                          package_dir.joinpath(*parts, "__init__.py")):  # fmt: skip
+            if parts and candidate.is_file():
+                found.add(candidate)
     return found
 
 

@@ -65,3 +65,47 @@ def test_the_digest_changes_with_any_dependency_and_only_with_them(tmp_path):
     delay = copy / "inputs" / "delay.py"  # not compiled itself; its constants are
     delay.write_text(delay.read_text() + "\nSOMETHING = 1.0\n")
     assert sources_digest.__wrapped__(copy) != before
+
+
+def _ast_imports(path: Path) -> set[Path]:
+    """The qcar_mj modules ``path`` imports, read by `ast` (the reference)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+        for name in names:
+            parts = name.split(".")
+            if parts[0] == "qcar_mj" and len(parts) > 1:
+                for candidate in (PACKAGE_DIR.joinpath(*parts[1:]).with_suffix(".py"),
+                                  PACKAGE_DIR.joinpath(*parts[1:], "__init__.py")):  # fmt: skip
+                    if candidate.is_file():
+                        found.add(candidate)
+    return found
+
+
+def test_the_import_scanner_misses_no_import_of_any_module():
+    # the regular expressions may count more (a docstring's example), never fewer
+    for path in sorted(PACKAGE_DIR.rglob("*.py")):
+        missed = _ast_imports(path) - numba_cache._imported(path, PACKAGE_DIR)
+        assert not missed, (path, missed)
+
+
+def test_the_import_scanner_reads_every_form_of_import():
+    source = '''
+import qcar_mj.inputs.delay, numpy as np
+from qcar_mj.sim import (
+    periods,  # the driver
+    stepping as s,
+)
+from qcar_mj.controllers import \\
+    laws
+def f():
+    from qcar_mj.inputs.roads import RoadTable
+'''
+    assert numba_cache._imported_names(source) >= {
+        "qcar_mj.inputs.delay", "qcar_mj.sim.periods", "qcar_mj.sim.stepping",
+        "qcar_mj.controllers.laws", "qcar_mj.inputs.roads"}  # fmt: skip
+    assert "numpy" not in numba_cache._imported_names(source)

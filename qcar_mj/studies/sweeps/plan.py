@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from qcar_mj.analysis.metrics import is_quarter_car, metric_keys
 from qcar_mj.controllers.registry import CONTROLLER_NAMES, OPTIONS, is_file_reference
@@ -156,6 +155,8 @@ def _relative_base(axis: RandomAxis, base: float, where: str) -> float:
 
 def _samples(spec: SweepSpec, bases: Sequence[float]) -> np.ndarray:
     """(samples, axes) values of the random axes."""
+    from scipy import stats  # here: 0.7 s of import that a grid sweep does not need
+
     n, d = spec.samples, len(spec.random_axes)
     if spec.method == "independent":
         unit = np.random.default_rng(spec.seed).random((n, d))

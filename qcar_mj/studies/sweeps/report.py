@@ -28,7 +28,6 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from scipy import stats
 
 from qcar_mj.analysis.metrics import metric_unit
 from qcar_mj.analysis.verdict import (
@@ -241,6 +240,8 @@ def _sensitivity(spec, groups, axes: Sequence[str]) -> list[str]:
              f"{MIN_RUNS_FOR_CORRELATION} such runs, or a constant):", "",
              "| controller | axis | " + " | ".join(spec.metrics) + " |",
              "|---|---|" + "---:|" * len(spec.metrics)]  # fmt: skip
+    from scipy import stats  # here: 0.7 s of import that most reports do not need
+
     for c, rows in groups.items():
         stable = [r for r in rows if r["verdict"] == KEPT_STABILITY]
         for axis in axes:
