@@ -414,7 +414,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     # the studies add 0.6-1.1 s to the import (measured): only the commands that run
     # them pay it, not `run` or `--help`
     from qcar_mj.recording.scene import SceneGeometry
-    from qcar_mj.studies.report import write_report
+    from qcar_mj.studies.report import draw_figures, write_report
     from qcar_mj.studies.report_text import (
         as_json,
         audit_markdown,
@@ -471,16 +471,23 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
               else ", then the range sweeps")  # fmt: skip
     progress.line(f"reproducing Tables 1-2: 6 scenarios x {len(controllers)} controllers "
                   f"({', '.join(controllers)}), then the variants{beside}")
+    drawn = {}  # the report's figures, drawn while the range sweeps finish
+
+    def while_sweeping(outcomes) -> None:
+        drawn.update(draw_figures(outcomes, out_dir))
+
     try:
         if args.quick:
             from qcar_mj.studies.ranges import QUICK  # a study, as above
 
             reproduction = reproduce(progress=run_done, on_run=on_run, window_s=2.0,
                                      short_window_s=1.0, ranges_dir=str(out_dir / "sweeps"),
-                                     range_settings=QUICK)  # fmt: skip
+                                     range_settings=QUICK,
+                                     while_sweeping=while_sweeping)  # fmt: skip
         else:
             reproduction = reproduce(progress=run_done, on_run=on_run,
-                                     ranges_dir=str(out_dir / "sweeps"))  # fmt: skip
+                                     ranges_dir=str(out_dir / "sweeps"),
+                                     while_sweeping=while_sweeping)  # fmt: skip
     except BaseException as exc:
         reason = str(exc) if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
         for stream in streams.values():
@@ -507,8 +514,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(format_claims(reproduction.claims))
         print(f"\nreport: {report}\nrecording: {rrd_path}\n({elapsed:.1f} s)")
     try:
-        with progress.task(f"writing {report} and its figures"):
-            write_report(reproduction, out_dir, rrd_path=rrd_path)
+        with progress.task(f"writing {report}"):
+            write_report(reproduction, out_dir, rrd_path=rrd_path, drawn=drawn)
     except OutputError as exc:
         failures.append(str(exc))
     _report(failures)

@@ -5,11 +5,13 @@ from __future__ import annotations
 import datetime
 import math
 import platform
+from collections.abc import Mapping
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from qcar_mj.analysis.result import RunResult
 from qcar_mj.analysis.verdict import GROWTH_RATIO_LIMIT, PLAUSIBLE_TRAVEL_LIMIT_M
 from qcar_mj.controllers.hinf import HInfinityController
 from qcar_mj.errors import OutputError
@@ -106,10 +108,36 @@ def unilateral_tyre_lines(reproduction: Reproduction) -> list[str]:
     return lines + unilateral_tyre_report(reproduction)
 
 
+#: What `draw_figures` gives: per scenario the figures written, or why they were not.
+DrawnFigures = Mapping[str, "list[Path] | OutputError"]
+
+
+def draw_figures(outcomes: Mapping[tuple[str, str], RunResult], out_dir: str | Path
+                 ) -> dict[str, list[Path] | OutputError]:  # fmt: skip
+    """The paper's figures of each scenario's runs (``outcomes``: (scenario, controller)
+    → run), into ``out_dir/figures``; {} when matplotlib is not installed. They need
+    only the exact runs, so ``reproduce`` draws them while its range sweeps finish."""
+    drawn: dict[str, list[Path] | OutputError] = {}
+    if not figures.figures_available():
+        return drawn
+    for scenario in PAPER_SCENARIOS:
+        runs = {c: o.trajectory for (s, c), o in outcomes.items() if s == scenario}
+        if runs:
+            try:
+                drawn[scenario] = figures.draw_scenario_figures(scenario, runs,
+                                                                Path(out_dir) / "figures")
+            except OutputError as exc:  # the report is still written, saying so
+                drawn[scenario] = exc
+    return drawn
+
+
 def write_report(
-    reproduction: Reproduction, out_dir: str | Path, *, rrd_path: Path | None = None
+    reproduction: Reproduction, out_dir: str | Path, *, rrd_path: Path | None = None,
+    drawn: DrawnFigures | None = None,
 ) -> Path:
-    """Write ``out_dir/report.md`` (and the figures, when matplotlib is installed)."""
+    """Write ``out_dir/report.md`` (and the figures, when matplotlib is installed).
+
+    ``drawn``: the figures `draw_figures` already made of these runs; None: drawn here."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     any_outcome = next(iter(reproduction.outcomes.values()))
@@ -277,15 +305,12 @@ def write_report(
     lines += ["## Figures", ""]
     failures: list[str] = []
     if figures.figures_available():
-        for scenario in PAPER_SCENARIOS:
-            runs = {c: o.trajectory for (s, c), o in reproduction.outcomes.items() if s == scenario}
-            if not runs:
-                continue
-            try:
-                paths = figures.draw_scenario_figures(scenario, runs, out_dir / "figures")
-            except OutputError as exc:  # the report is still written, saying so
-                failures.append(str(exc))
-                lines += [f"(the figures of {scenario} could not be written: {exc})", ""]
+        if drawn is None:
+            drawn = draw_figures(reproduction.outcomes, out_dir)
+        for scenario, paths in drawn.items():
+            if isinstance(paths, OutputError):
+                failures.append(str(paths))
+                lines += [f"(the figures of {scenario} could not be written: {paths})", ""]
                 continue
             for path in paths:
                 lines.append(f"![{path.stem}](figures/{path.name})")

@@ -437,6 +437,7 @@ def reproduce(
     ranges_dir: str | None = None,
     range_settings: RangeSettings | None = None,
     tyres: bool = True,
+    while_sweeping: Callable[[Mapping[tuple[str, str], RunResult]], None] | None = None,
 ) -> Reproduction:
     """Run every scenario (and its uncertain variant) with every controller.
 
@@ -459,6 +460,10 @@ def reproduce(
     tyres
         also run the last scenario (paper-3, whose wheel would leave the road) with
         every controller under the unilateral tyre beside the linear one.
+    while_sweeping
+        called with the exact runs ((scenario, controller) → run) once this process's
+        runs are done, before it waits for the range sweeps: work that needs only the
+        runs (the report's figures) done while the sweeps finish in their child.
     """
     hinf_names, notes = available_hinf_variants(hinf_variants)
     controllers = tuple(controllers) + tuple(n for n in hinf_names if n not in controllers)
@@ -473,7 +478,7 @@ def reproduce(
         return _reproduce(scenarios, controllers, names, hinf_names, notes, sweeps,
                           progress=progress, on_run=on_run, window_s=window_s,
                           short_window_s=short_window_s, variants=variants,
-                          tyres=tyres)  # fmt: skip
+                          tyres=tyres, while_sweeping=while_sweeping)  # fmt: skip
     finally:
         if sweeps is not None:
             sweeps.cancel()
@@ -488,7 +493,8 @@ def ranges_and_margins(ranges_dir: str, scenarios: Sequence[str], settings: Rang
 
 
 def _reproduce(scenarios, controllers, names, hinf_names, notes, sweeps, *, progress, on_run,
-               window_s, short_window_s, variants, tyres) -> Reproduction:  # fmt: skip
+               window_s, short_window_s, variants, tyres,
+               while_sweeping) -> Reproduction:  # fmt: skip
     """`reproduce`'s work in this process; ``sweeps``: the range sweeps' `Background`."""
     outcomes: dict[tuple[str, str], RunResult] = {}
     with task("Tables 1-2: exact runs", len(names) * len(controllers), "runs") as exact:
@@ -546,6 +552,8 @@ def _reproduce(scenarios, controllers, names, hinf_names, notes, sweeps, *, prog
         if progress is not None:
             for c in tyre_comparisons:
                 progress(scenarios[-1], f"{c.controller} (unilateral tyre)", c.unilateral)
+    if while_sweeping is not None:
+        while_sweeping(outcomes)
     range_runs, set_b_claims, hinf_table = None, (), ()
     if sweeps is not None:
         range_runs, hinf_table = sweeps.result()
