@@ -476,6 +476,19 @@ def log_scene_label(
     )
 
 
+def _send_strips(stream, entity: str, index, strips: np.ndarray) -> None:
+    """Send ``strips`` (frames, tracks, points, 3) in m as one line strip per track at
+    each frame of ``index``."""
+    n, n_tracks, points, _ = strips.shape
+    stream.send_columns(
+        entity,
+        indexes=index,
+        columns=rr.LineStrips3D.columns(
+            strips=list(strips.reshape(n * n_tracks, points, 3))
+        ).partition(np.full(n, n_tracks)),
+    )
+
+
 def send_scene(
     stream: rr.RecordingStream,
     root: str,
@@ -511,27 +524,14 @@ def send_scene(
             xs.min() - margin, xs.max() + margin + 0.5 * geometry.road_step_m, geometry.road_step_m
         )
         strips = road.strips(t, x_m, s)
-        n_tracks = strips.shape[1]
-        stream.send_columns(
-            f"{root}/scene/road",
-            indexes=index,
-            columns=rr.LineStrips3D.columns(
-                strips=list(strips.reshape(n * n_tracks, len(x_m), 3))
-            ).partition(np.full(n, n_tracks)),
-        )
+        _send_strips(stream, f"{root}/scene/road", index, strips)
         if road.relief_scale is not None:  # the same profile, its height alone scaled
             relief = strips * (road.relief_scale / s if s != 0 else 1.0)
             half_width = _car_half_width_m(geometry, corners)
             for k, (y, _, _, _) in enumerate(road.tracks):
                 relief[:, k, :, 0] = x_m
                 relief[:, k, :, 1] = relief_track_y(y, half_width)
-            stream.send_columns(
-                f"{root}/scene/road_relief",
-                indexes=index,
-                columns=rr.LineStrips3D.columns(
-                    strips=list(relief.reshape(n * n_tracks, len(x_m), 3))
-                ).partition(np.full(n, n_tracks)),
-            )
+            _send_strips(stream, f"{root}/scene/road_relief", index, relief)
     else:  # no road profile given: a short strip at each corner's road height
         segments = []
         for j, (_, x, y) in enumerate(corners):
