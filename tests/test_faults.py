@@ -228,14 +228,10 @@ def _wait_until_running(process: subprocess.Popen, rrd: Path) -> None:
 )  # fmt: skip
 def test_a_signal_mid_run_keeps_the_partial_run(tmp_path, signum, code, says):
     npz, rrd = tmp_path / "partial.npz", tmp_path / "partial.rrd"
-    process = _start(tmp_path, "--save", str(npz), "--rrd", str(rrd))
-    try:
+    with _killed_at_exit(_start(tmp_path, "--save", str(npz), "--rrd", str(rrd))) as process:
         _wait_until_running(process, rrd)
         process.send_signal(signum)
         _, err = process.communicate(timeout=60)
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            process.kill()
     assert process.returncode == code, err
     assert "Traceback" not in err
     assert err.splitlines()[-1].startswith(says)
@@ -334,6 +330,17 @@ def _sweep_file(folder: Path, name: str = "faults", duration: float = 5.0,
     path = folder / f"{name}.toml"
     path.write_text(SWEEP.format(name=name, duration=duration, values=values))
     return path
+
+
+@contextlib.contextmanager
+def _killed_at_exit(process: subprocess.Popen):
+    """``process`` for the ``with`` block, killed at its end if it still runs: a failing
+    test leaves no child behind."""
+    try:
+        yield process
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            process.kill()
 
 
 def _start_sweep(path: Path, out: Path, *options: str) -> subprocess.Popen:
@@ -441,15 +448,11 @@ def _signal_mid_batch(tmp_path: Path, signum: int):
     (sweep file, out folder, the process, its descendants just before the signal, its
     stdout, its stderr)."""
     path, out = _sweep_file(tmp_path), tmp_path / "out"
-    process = _start_sweep(path, out, "--workers", "2")
-    try:
+    with _killed_at_exit(_start_sweep(path, out, "--workers", "2")) as process:
         _wait_for_rows(process, out, 1)
         helpers = _descendants(process.pid)
         process.send_signal(signum)
         stdout, err = process.communicate(timeout=60)
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            process.kill()
     return path, out, process, helpers, stdout, err
 
 
@@ -478,15 +481,11 @@ def test_sigterm_mid_batch_keeps_the_rows_ends_the_workers_and_resumes_exactly(t
 def test_sigterm_before_the_first_batch_ends_gives_143_and_a_report(tmp_path):
     # one run long enough (about 1 s of stepping) that the signal comes inside its batch
     path, out = _sweep_file(tmp_path, duration=600.0, values="[600.0]"), tmp_path / "out"
-    process = _start_sweep(path, out, "--executor", "serial")
-    try:
+    with _killed_at_exit(_start_sweep(path, out, "--executor", "serial")) as process:
         _wait_for_rows(process, out, 0)  # the (empty) table is written before the first batch
         time.sleep(0.5)
         process.send_signal(signal.SIGTERM)
         stdout, err = process.communicate(timeout=60)
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            process.kill()
     assert process.returncode == EXIT_TERMINATED, err
     assert "Traceback" not in err and "Error" not in err, err
     result = json.loads(stdout)
@@ -496,8 +495,7 @@ def test_sigterm_before_the_first_batch_ends_gives_143_and_a_report(tmp_path):
 
 def test_a_different_sweep_into_a_busy_folder_is_refused_naming_the_first(tmp_path, capsys):
     first, out = _sweep_file(tmp_path, duration=10.0), tmp_path / "out"
-    process = _start_sweep(first, out, "--executor", "serial")
-    try:
+    with _killed_at_exit(_start_sweep(first, out, "--executor", "serial")) as process:
         _wait_for_rows(process, out, 0)
         # the same name, other values: another plan (its stamp's name agrees; the lock not)
         edited = tmp_path / "edited"
@@ -513,9 +511,6 @@ def test_a_different_sweep_into_a_busy_folder_is_refused_naming_the_first(tmp_pa
         assert len(lines) == 1 and "'faults'" in lines[0] and "'other'" in lines[0], lines
         process.send_signal(signal.SIGTERM)
         _, err = process.communicate(timeout=120)
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            process.kill()
     assert process.returncode == EXIT_TERMINATED, err
     import pyarrow.parquet as pq
 
