@@ -57,8 +57,9 @@ from qcar_mj.inputs.delay_kernel import (
     arrival,
     delay_rows,
     delay_value,
+    delay_value_called,
 )
-from qcar_mj.inputs.search import bisect_left, bisect_right
+from qcar_mj.inputs.search import bisect_left, bisect_right, sort_in_place
 
 __all__ = [
     "DEFAULT_HISTORY_MARGIN_S",
@@ -217,8 +218,8 @@ def applied_at(qs: QueueState, q: int, t: float, e: int, delays: DelayTable,
     """Applied force u(t - h(t)) (N) of queue ``q`` through delay row ``e``; its left
     limit in t (read time t - h(t⁻), left limit of u) unless ``right``."""
     if right:
-        return command_at(qs, q, t - delay_value(t, e, delays, False), True)
-    return command_at(qs, q, t - delay_value(t, e, delays, True), False)
+        return command_at(qs, q, t - delay_value_called(t, e, delays, False), True)
+    return command_at(qs, q, t - delay_value_called(t, e, delays, True), False)
 
 
 @numba.njit(cache=True, inline="always")
@@ -253,7 +254,10 @@ def _antiderivative(qs: QueueState, q: int, t: float) -> float:
     return qs.cumulative[q, i] + qs.values[q, i] * (t - qs.times[q, i])
 
 
-@numba.njit(cache=True, inline="always")
+# queue_integral and jump_times are called, not inlined: the driver calls them once per
+# control period (not per RK4 stage), where a call costs nothing measurable, and their
+# inlined copies were 2-3 s of a first run's compiling (README, Speed)
+@numba.njit(cache=True)
 def queue_integral(qs: QueueState, q: int, t: float, window: float) -> float:
     """Exact ∫_{t - window}^{t} u(v) dv (N s) of queue ``q``; ``window`` (s) >= 0."""
     if not window >= 0.0 or not math.isfinite(window):
@@ -263,7 +267,7 @@ def queue_integral(qs: QueueState, q: int, t: float, window: float) -> float:
     return _antiderivative(qs, q, t) - _antiderivative(qs, q, t - window)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def jump_times(qs: QueueState, q: int, lo: float, hi: float, e: int, delays: DelayTable,
                found: np.ndarray, n_found: int) -> int:  # fmt: skip
     """The instants in (lo, hi] (s) where queue ``q``'s applied force jumps, appended to
@@ -300,8 +304,8 @@ def jump_times(qs: QueueState, q: int, lo: float, hi: float, e: int, delays: Del
             bi += 1
         else:
             b = hi
-        r_a = a - delay_value(a, e, delays, False)
-        r_b = b - delay_value(b, e, delays, True)
+        r_a = a - delay_value_called(a, e, delays, False)
+        r_b = b - delay_value_called(b, e, delays, True)
         i0 = bisect_right(times, 0, n, r_a)
         if i0 == 0 and qs.pruned[q] and n:
             raise ValueError("delay queue: a read older than the retained history")
@@ -327,7 +331,8 @@ def jump_times(qs: QueueState, q: int, lo: float, hi: float, e: int, delays: Del
             n_found += 1
     # tolerances: drop jumps just after lo, move those just before hi onto it, merge
     tol = STAGE_TIME_TOL_S
-    segment = np.sort(found[start:n_found])
+    sort_in_place(found, start, n_found)
+    segment = found[start:n_found]
     m = start
     for s in segment:
         if s <= lo + tol:

@@ -201,7 +201,9 @@ def run_span_s(duration_s: float, control_period_s: float) -> tuple[float, float
     return -control_period_s, duration_s + control_period_s
 
 
-@numba.njit(cache=True, inline="always")
+# smootherstep is called, not inlined (numba's inline="always"): only a step road uses it,
+# and a copy in each of evaluate's callers was compiled again (README, Speed)
+@numba.njit(cache=True)
 def smootherstep(s: float) -> tuple[float, float]:
     """Quintic smootherstep S(s) = 10 s³ - 15 s⁴ + 6 s⁵ and dS/ds = 30 s² (1 - s)²."""
     s2 = s * s

@@ -5,7 +5,8 @@
 as numba functions inlined where they are called: the measured road's knots
 (`qcar_mj.inputs.roads`), a step delay's breakpoints (`qcar_mj.inputs.delay`), the delay
 queue's push instants (`qcar_mj.inputs.delay_queue`) and the driver's event instants
-(`qcar_mj.sim.periods`).
+(`qcar_mj.sim.periods`). `sort_in_place` sorts the few event instants of one control
+period (the driver's and the queue's) where they are.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 
-__all__ = ["bisect_left", "bisect_right"]
+__all__ = ["bisect_left", "bisect_right", "sort_in_place"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -40,3 +41,16 @@ def bisect_left(a: np.ndarray, lo: int, hi: int, x: float) -> int:
         else:
             hi = mid
     return lo
+
+
+@numba.njit(cache=True)
+def sort_in_place(a: np.ndarray, lo: int, hi: int) -> None:
+    """Sort ``a[lo:hi]`` ascending in place by insertion (no NaN in it): the few event
+    instants of one period, where ``np.sort`` would compile numba's whole quicksort."""
+    for i in range(lo + 1, hi):
+        x = a[i]
+        j = i - 1
+        while j >= lo and a[j] > x:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = x

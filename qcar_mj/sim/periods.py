@@ -32,7 +32,7 @@ import numpy as np
 
 from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
 from qcar_mj.controllers.laws import LAW_PYTHON, LAW_SMC, N_SMC_INTERNALS, corner_law
-from qcar_mj.inputs.delay_kernel import DelayTable, delay_value
+from qcar_mj.inputs.delay_kernel import DelayTable, delay_value_called
 from qcar_mj.inputs.delay_queue import (
     MAX_JUMPS_PER_INTERVAL,
     QueueState,
@@ -42,7 +42,7 @@ from qcar_mj.inputs.delay_queue import (
 )
 from qcar_mj.inputs.python_functions import call_python_law
 from qcar_mj.inputs.road_kernel import RoadTable, evaluate_all
-from qcar_mj.inputs.search import bisect_left, bisect_right
+from qcar_mj.inputs.search import bisect_left, bisect_right, sort_in_place
 from qcar_mj.sim.borrow import borrowed
 from qcar_mj.sim.stepping import StepperState, advance
 from qcar_mj.vehicle import cabi
@@ -223,7 +223,7 @@ def run_periods(
             for c in range(n_c):
                 u_integral = 0.0
                 if law.kind == LAW_SMC:
-                    window = delay_value(t_k, law.estimate_rows[c], delays, False)
+                    window = delay_value_called(t_k, law.estimate_rows[c], delays, False)
                     u_integral = queue_integral(queues, c, t_k, window)
                 u[c] = corner_law(law.kind, c, law.corner[c], zs, zs_dot, zu, zu_dot, zr, q_dot,
                                   u_integral, 0.0, 0.0, law.gain, law.j_pinv,
@@ -265,7 +265,7 @@ def run_periods(
             row[col + 5 * n_c + c] = u[c]
             row[col + 6 * n_c + c] = u_lim[c]
             row[col + 7 * n_c + c] = actuator_force[act[c]]
-            row[col + 8 * n_c + c] = delay_value(t_k, c, delays, False)
+            row[col + 8 * n_c + c] = delay_value_called(t_k, c, delays, False)
             force = 0.0
             if disturbance_kind != 0:
                 force = disturbance_force_N(disturbance_kind, disturbance_params[0],
@@ -277,7 +277,7 @@ def run_periods(
         if k == n_periods:
             return k + 1, STOP_DONE
         t_next = (k + 1) * period
-        n_events = 0
+        n_events = np.int64(0)  # not a literal 0: numba compiled jump_times twice for it
         if split:
             lo = bisect_right(static_events, 0, static_events.size,
                               t_k + EVENT_MERGE_TOLERANCE_S)  # fmt: skip
@@ -294,7 +294,8 @@ def run_periods(
         segment_start = t_k
         first = True
         if n_events:
-            candidates = np.sort(found[:n_events])
+            sort_in_place(found, 0, n_events)
+            candidates = found[:n_events]
             last = t_k
             for event in candidates:
                 if (event - last > EVENT_MERGE_TOLERANCE_S

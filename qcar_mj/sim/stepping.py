@@ -153,6 +153,14 @@ def new_stepper_state(
     )  # fmt: skip
 
 
+@numba.njit(cache=True)
+def _copy(source: np.ndarray, target: np.ndarray) -> None:
+    """``target[:] = source`` (same size) element by element: a slice assignment compiles
+    numba's broadcast checks and their formatted messages, seconds of compiling."""
+    for i in range(target.size):
+        target[i] = source[i]
+
+
 @numba.njit(cache=True, inline="always")
 def _py_max(x: float, y: float) -> float:
     """Python's max(x, y) for floats: x unless y > x (a NaN in x stays)."""
@@ -165,7 +173,10 @@ def _py_min(x: float, y: float) -> float:
     return y if y < x else x
 
 
-@numba.njit(cache=True, inline="always")
+# _event and _events are called, not inlined: each inlined copy (4 and 3 of them) carried
+# the roads' code into advance and _locate, 9 s of a first run's compiling; inlined, runs
+# were at most 3 % faster, within this machine's noise (README, Speed)
+@numba.njit(cache=True)
 def _event(j: int, t: float, qpos: np.ndarray, qvel: np.ndarray, kink_dofs: np.ndarray,
            kink_coefs: np.ndarray, kink_count: np.ndarray, tyre_int: np.ndarray,
            tyre_float: np.ndarray, roads: RoadTable) -> float:  # fmt: skip
@@ -182,7 +193,7 @@ def _event(j: int, t: float, qpos: np.ndarray, qvel: np.ndarray, kink_dofs: np.n
                          tyre_float[i, 0], tyre_float[i, 1], tyre_float[i, 2])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _events(t: float, qpos: np.ndarray, qvel: np.ndarray, kink_dofs: np.ndarray,
             kink_coefs: np.ndarray, kink_count: np.ndarray, tyre_int: np.ndarray,
             tyre_float: np.ndarray, roads: RoadTable, out: np.ndarray) -> None:  # fmt: skip
@@ -232,8 +243,8 @@ def _locate(m_ptr, d_ptr, t0: float, h: float, r0: float, r1: float, event: int,
     for _ in range(KINK_MAX_ITERATIONS):
         s = lo - f_lo * (hi - lo) / (f_hi - f_lo)
         s = _py_min(_py_max(s, lo + 1e-3 * (hi - lo)), hi - 1e-3 * (hi - lo))
-        qpos[:] = saved_q
-        qvel[:] = saved_v
+        _copy(saved_q, qpos)
+        _copy(saved_v, qvel)
         time[0] = t0
         _one_step(m_ptr, d_ptr, t0, s, timestep, time, start, False, -1)
         f = _event(event, t0 + s, qpos, qvel, kink_dofs, kink_coefs, kink_count, tyre_int,
@@ -285,10 +296,10 @@ def advance(m_addr: int, d_addr: int, start_s: float, end_s: float, max_step_s: 
                 if python_error[0]:
                     return
                 continue
-            saved_q[:] = qpos
-            saved_v[:] = qvel
+            _copy(qpos, saved_q)
+            _copy(qvel, saved_v)
             if carried:
-                before[:] = after
+                _copy(after, before)
             else:
                 _events(t, saved_q, saved_v, kink_dofs, kink_coefs, kink_count, tyre_int,
                         tyre_float, roads, before)  # fmt: skip
