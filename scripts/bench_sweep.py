@@ -11,7 +11,10 @@ floor, the Monte Carlo sweep's time, and the batch against the exact single-car 
    motors kept) with MuJoCo's own springs and dampers on them (suspension tendon
    stiffness k_s1 + k_n1 d^3, damping the mean of b_e and b_c, tyre joint stiffness and
    damping), no callback, a flat road, a bare ``mj_step`` loop: what MuJoCo alone costs
-   for these cars. The ratio is measured in the same run.
+   for these cars. The ratio is measured in the same run. **MuJoCo alone**: the same
+   replicas with their springs and dampers disabled too (no force at all), the cost of
+   MuJoCo's RK4 pipeline itself, against which 1 M car-steps per CPU second (#17) is
+   measured.
 2. **Monte Carlo**: ``qcar-mj sweep monte-carlo`` (1000 samples x 5 controllers x 5 s)
    into a temporary folder, wall and CPU time (this process's children).
 3. **Agreement** (``--agreement``): every bundled scenario with every controller, run by
@@ -100,7 +103,12 @@ def bench_batch(n: int, repeats: int) -> dict:
     steps = scenario.settings.n_periods
     run_batch(scenario.model, runs[:2])  # compile and cache before timing
     native = _native_model(n)
-    ours, floor, two = [], [], []
+    # MuJoCo's pipeline alone: the same replicas with no force at all (what 1 M car-steps
+    # per CPU second is measured against; #17)
+    stripped = _native_model(n)
+    stripped.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_SPRING
+                                  | mujoco.mjtDisableBit.mjDSBL_DAMPER)
+    ours, floor, bare, two = [], [], [], []
     for _ in range(repeats):
         wall0, cpu0 = time.perf_counter(), time.process_time()
         outcomes = run_batch(scenario.model, runs)
@@ -111,6 +119,12 @@ def bench_batch(n: int, repeats: int) -> dict:
         for _ in range(steps):
             mujoco.mj_step(native, data)
         floor.append((time.perf_counter() - wall0, time.process_time() - cpu0))
+        data = mujoco.MjData(stripped)
+        data.qvel[:] = 0.1
+        cpu0 = time.process_time()
+        for _ in range(steps):
+            mujoco.mj_step(stripped, data)
+        bare.append(time.process_time() - cpu0)
         wall0, cpu0 = time.perf_counter(), time.process_time()
         threaded = run_batch(scenario.model, runs, threads=2)
         two.append((time.perf_counter() - wall0, time.process_time() - cpu0))
@@ -124,6 +138,7 @@ def bench_batch(n: int, repeats: int) -> dict:
         "car_steps_per_s_cpu": n * steps / cpu, "car_steps_per_s_wall": n * steps / wall,
         "native_cpu_s": n_cpu, "native_car_steps_per_s_cpu": n * steps / n_cpu,
         "ratio_to_native_cpu": statistics.median(ratios),
+        "stripped_car_steps_per_s_cpu": n * steps / statistics.median(bare),
         "two_threads_wall_s": wall2, "two_threads_car_steps_per_s_wall": n * steps / wall2,
         "two_threads_cpu_s": statistics.median(c for _, c in two),
         "diverged": sum(o.diverged for o in outcomes),
@@ -192,7 +207,8 @@ def main() -> None:
           f"{args.repeats}): {b['car_steps_per_s_cpu'] / 1e6:.3f} M car-steps per CPU second, "
           f"{b['car_steps_per_s_wall'] / 1e6:.3f} M per wall second; native springs "
           f"{b['native_car_steps_per_s_cpu'] / 1e6:.3f} M per CPU second; ratio "
-          f"{b['ratio_to_native_cpu']:.2f}x; two threads: "
+          f"{b['ratio_to_native_cpu']:.2f}x; MuJoCo alone (no force: springs and dampers "
+          f"off too) {b['stripped_car_steps_per_s_cpu'] / 1e6:.3f} M per CPU second; two threads: "
           f"{b['two_threads_car_steps_per_s_wall'] / 1e6:.3f} M per wall second "
           f"({b['two_threads_wall_s']:.2f} s wall, "
           f"{b['two_threads_cpu_s']:.2f} s CPU)")  # fmt: skip
