@@ -98,6 +98,16 @@ def _same(a: list, b: list) -> bool:
     return json.dumps([r.as_json() for r in a]) == json.dumps([r.as_json() for r in b])
 
 
+def _bare_steps(model: mujoco.MjModel, steps: int) -> tuple[float, float]:
+    """(wall s, CPU s) of ``steps`` bare ``mj_step`` calls on ``model``, all cars moving."""
+    data = mujoco.MjData(model)
+    data.qvel[:] = 0.1
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    return time.perf_counter() - wall0, time.process_time() - cpu0
+
+
 def bench_batch(n: int, repeats: int) -> dict:
     scenario, runs = _runs(n)
     steps = scenario.settings.n_periods
@@ -113,18 +123,8 @@ def bench_batch(n: int, repeats: int) -> dict:
         wall0, cpu0 = time.perf_counter(), time.process_time()
         outcomes = run_batch(scenario.model, runs)
         ours.append((time.perf_counter() - wall0, time.process_time() - cpu0))
-        data = mujoco.MjData(native)
-        data.qvel[:] = 0.1
-        wall0, cpu0 = time.perf_counter(), time.process_time()
-        for _ in range(steps):
-            mujoco.mj_step(native, data)
-        floor.append((time.perf_counter() - wall0, time.process_time() - cpu0))
-        data = mujoco.MjData(stripped)
-        data.qvel[:] = 0.1
-        cpu0 = time.process_time()
-        for _ in range(steps):
-            mujoco.mj_step(stripped, data)
-        bare.append(time.process_time() - cpu0)
+        floor.append(_bare_steps(native, steps))
+        bare.append(_bare_steps(stripped, steps)[1])
         wall0, cpu0 = time.perf_counter(), time.process_time()
         threaded = run_batch(scenario.model, runs, threads=2)
         two.append((time.perf_counter() - wall0, time.process_time() - cpu0))
