@@ -201,6 +201,9 @@ def main() -> None:
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--agreement", action="store_true")
     args = parser.parse_args()
+    for name in ("cars", "repeats"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be at least 1, not {getattr(args, name)}")
     out: dict = {"batch": bench_batch(args.cars, args.repeats)}
     b = out["batch"]
     print(f"batch, {b['cars']} quarter cars, SMC, h(t), RK4 1 ms, {b['steps']} steps (median of "
