@@ -242,6 +242,56 @@ class BatchMetrics(NamedTuple):
     harmonic_spec: np.ndarray
 
 
+class BatchScratch(NamedTuple):
+    """The loop's work space, fresh for each call (`new_scratch`): per corner the
+    measured zs, ż_s, z_u, ż_u (C,); per replica and corner the road (R, C) and its rate;
+    the measurements of every corner row (4, G); the chassis rates (D,); the SMC's
+    internals; each road row's value (roads, 2); per delay row the window's start, its
+    push, the first push of the step and the step's force pieces (`MAX_PIECES`); a
+    replica's metric inputs (C, 6) and (max(D, 1),), the metrics' work space and the
+    chassis accelerations (D,)."""
+
+    zs: np.ndarray
+    zs_dot: np.ndarray
+    zu: np.ndarray
+    zu_dot: np.ndarray
+    zr: np.ndarray
+    zr_dot: np.ndarray
+    meas: np.ndarray
+    q_dot: np.ndarray
+    internals: np.ndarray
+    road_value: np.ndarray
+    window_at: np.ndarray
+    window_index: np.ndarray
+    first_index: np.ndarray
+    piece_count: np.ndarray
+    piece_index: np.ndarray
+    piece_w0: np.ndarray
+    piece_w1: np.ndarray
+    corner_values: np.ndarray
+    dof_values: np.ndarray
+    metric_scratch: np.ndarray
+    dof_acc: np.ndarray
+
+
+def new_scratch(n_rep: int, n_corners: int, n_dofs: int, n_roads: int,
+                n_delays: int) -> BatchScratch:  # fmt: skip
+    """A fresh `BatchScratch` for ``n_rep`` replicas of ``n_corners`` and ``n_dofs``."""
+    n_g = n_rep * n_corners
+    n_metric_dofs = 0 if (n_corners == 1 and n_dofs == 1) else n_dofs
+    return BatchScratch(
+        np.empty(n_corners), np.empty(n_corners), np.empty(n_corners), np.empty(n_corners),
+        np.empty((n_rep, n_corners)), np.empty((n_rep, n_corners)), np.empty((4, n_g)),
+        np.empty(n_dofs), np.zeros(N_SMC_INTERNALS), np.empty((n_roads, 2)),
+        np.empty(n_delays), np.empty(n_delays, dtype=np.int64),
+        np.empty(n_delays, dtype=np.int64), np.empty(n_delays, dtype=np.int64),
+        np.empty((n_delays, MAX_PIECES), dtype=np.int64), np.empty((n_delays, MAX_PIECES)),
+        np.empty((n_delays, MAX_PIECES)), np.empty((n_corners, 6)),
+        np.empty(max(n_metric_dofs, 1)), np.empty(16 + CORNER_SIGNALS * n_corners + 2 * n_dofs),
+        np.empty(n_dofs),
+    )  # fmt: skip
+
+
 @numba.njit(cache=True, nogil=True)
 def _park(r: int, layout: BatchLayout, qpos: np.ndarray, qvel: np.ndarray,
           active: np.ndarray) -> None:  # fmt: skip
@@ -261,7 +311,7 @@ def _run_periods(
     m_ptr: int, d_ptr: int, time_view: np.ndarray, qpos: np.ndarray, qvel: np.ndarray,
     qacc: np.ndarray, layout: BatchLayout, law: BatchLaw, roads: RoadTable,
     road_index: np.ndarray, delays: DelayTable, values: np.ndarray, cumulative: np.ndarray,
-    state: BatchState, forces: BatchForces, metrics: BatchMetrics,
+    state: BatchState, forces: BatchForces, metrics: BatchMetrics, scratch: BatchScratch,
 ) -> int:  # fmt: skip
     """Step control periods k_begin .. k_end - 1 (module docstring); returns the next k.
 
@@ -270,13 +320,16 @@ def _run_periods(
     so memory does not grow with the run; what depends only on a road or a delay profile
     (the road's height, the delay's pieces) is computed once per row, not per corner.
     """
-    # The caller holds every array for the call: borrowed views take no references
-    # (`qcar_mj.sim.borrow`; each passed or unpacked tuple of arrays otherwise costs an
-    # atomic increment and decrement per array).
+    # The caller holds every array for the call, work space included: borrowed views take
+    # no references (`qcar_mj.sim.borrow`; each passed or unpacked tuple of arrays, and
+    # each array the kernel allocated and hands to a function, otherwise costs an atomic
+    # increment and decrement per array: allocated here, the work space took about 9 %
+    # of a car-step in such pairs).
     (time_view, qpos, qvel, qacc, layout, law, roads, road_index, delays, values, cumulative,
-     state, forces, metrics) = borrowed((time_view, qpos, qvel, qacc, layout, law, roads,
-                                         road_index, delays, values, cumulative, state,
-                                         forces, metrics))  # fmt: skip
+     state, forces, metrics, scratch) = borrowed((time_view, qpos, qvel, qacc, layout, law,
+                                                  roads, road_index, delays, values,
+                                                  cumulative, state, forces, metrics,
+                                                  scratch))  # fmt: skip
     n_rep, n_dofs = layout.cq.shape
     n_corners = layout.lever.shape[0]
     n_g = layout.delay_row.shape[0]
@@ -287,30 +340,12 @@ def _run_periods(
     dp = cabi.as_pointer(d_ptr)
     status, status_value, n_rows, bounds, active = state
     u_cmd, u_lim, u_start, alpha, beta, start, corr_in, corr_out = forces
-    zs = np.empty(n_corners)
-    zs_dot = np.empty(n_corners)
-    zu = np.empty(n_corners)
-    zu_dot = np.empty(n_corners)
-    zr = np.empty((n_rep, n_corners))
-    zr_dot = np.empty((n_rep, n_corners))
-    meas = np.empty((4, n_g))  # zs, zu, zs_dot, zu_dot of every corner row at t_k
-    q_dot = np.empty(n_dofs)
-    internals = np.zeros(N_SMC_INTERNALS)
-    road_value = np.empty((roads.ints.shape[0], 2))
-    window_at = np.empty(n_delays)  # per delay row: t - ĥ(t) and the push before it
-    window_index = np.empty(n_delays, dtype=np.int64)
-    first_index = np.empty(n_delays, dtype=np.int64)
-    piece_count = np.empty(n_delays, dtype=np.int64)
-    piece_index = np.empty((n_delays, MAX_PIECES), dtype=np.int64)
-    piece_w0 = np.empty((n_delays, MAX_PIECES))
-    piece_w1 = np.empty((n_delays, MAX_PIECES))
+    (zs, zs_dot, zu, zu_dot, zr, zr_dot, meas, q_dot, internals, road_value, window_at,
+     window_index, first_index, piece_count, piece_index, piece_w0, piece_w1, corner_values,
+     dof_values, metric_scratch, dof_acc) = scratch  # fmt: skip
     ring = values.shape[0]
     n_metric_dofs = 0 if (n_corners == 1 and n_dofs == 1) else n_dofs
-    corner_values = np.empty((n_corners, 6))
-    dof_values = np.empty(max(n_metric_dofs, 1))
-    metric_scratch = np.empty(16 + CORNER_SIGNALS * n_corners + 2 * n_dofs)
     with_harmonics = metrics.harmonic_spec.shape[0] > 0
-    dof_acc = np.empty(n_dofs)
     k = k_begin
     while k < k_end:
         t = k * period
@@ -722,6 +757,8 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
                     code, model_obj._address, data._address, time_view, data.qpos,
                     data.qvel, data.qacc, layout, batch_law, road_table, road_of, delays,
                     values, cumulative, state, forces, metrics,
+                    new_scratch(n_rep, n_corners, n_dofs, road_table.ints.shape[0],
+                                delays.ints.shape[0]),
                 )  # fmt: skip
     del context
 
