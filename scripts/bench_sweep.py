@@ -11,10 +11,13 @@ floor, the Monte Carlo sweep's time, and the batch against the exact single-car 
    motors kept) with MuJoCo's own springs and dampers on them (suspension tendon
    stiffness k_s1 + k_n1 d^3, damping the mean of b_e and b_c, tyre joint stiffness and
    damping), no callback, a flat road, a bare ``mj_step`` loop: what MuJoCo alone costs
-   for these cars. The ratio is measured in the same run. **MuJoCo alone**: the same
-   replicas with their springs and dampers disabled too (no force at all), the cost of
-   MuJoCo's RK4 pipeline itself, against which 1 M car-steps per CPU second (#17) is
-   measured.
+   for these cars. The ratio is measured in the same run. **MuJoCo alone**: the batch's
+   own model (`qcar_mj.sim.replicas.replica_model` of the same runs: no tendons or motors;
+   springs, gravity and constraints off) stepped with no callback, so no force at all:
+   MuJoCo's RK4 pipeline for exactly the bodies and dofs the batch steps, the part of a
+   car-step that is not ours, beside which 1 M car-steps per CPU second (#17) is
+   measured. (The native-spring replicas keep their tendons and motors, which cost
+   MuJoCo about a third of a step: they are not this floor.)
 2. **Monte Carlo**: ``qcar-mj sweep monte-carlo`` (1000 samples x 5 controllers x 5 s)
    into a temporary folder, wall and CPU time (this process's children).
 3. **Agreement** (``--agreement``): every bundled scenario with every controller, run by
@@ -48,6 +51,7 @@ import numpy as np
 from qcar_mj.experiment import build_controller, run_scenario
 from qcar_mj.scenarios import bundled_scenarios, load_scenario
 from qcar_mj.sim.batch import BatchRun, run_batch
+from qcar_mj.sim.replicas import replica_model
 from qcar_mj.vehicle.model import resolve_model_path
 
 MASS_RANGE_KG = (500.0, 700.0)
@@ -113,11 +117,8 @@ def bench_batch(n: int, repeats: int) -> dict:
     steps = scenario.settings.n_periods
     run_batch(scenario.model, runs[:2])  # compile and cache before timing
     native = _native_model(n)
-    # MuJoCo's pipeline alone: the same replicas with no force at all (what 1 M car-steps
-    # per CPU second is measured against; #17)
-    stripped = _native_model(n)
-    stripped.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_SPRING
-                                  | mujoco.mjtDisableBit.mjDSBL_DAMPER)
+    # MuJoCo's pipeline alone: the batch's own model, no callback, so no force (#17)
+    stripped, _ = replica_model(scenario.model, [run.params for run in runs])
     ours, floor, bare, two = [], [], [], []
     for _ in range(repeats):
         wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -138,7 +139,9 @@ def bench_batch(n: int, repeats: int) -> dict:
         "car_steps_per_s_cpu": n * steps / cpu, "car_steps_per_s_wall": n * steps / wall,
         "native_cpu_s": n_cpu, "native_car_steps_per_s_cpu": n * steps / n_cpu,
         "ratio_to_native_cpu": statistics.median(ratios),
-        "stripped_car_steps_per_s_cpu": n * steps / statistics.median(bare),
+        "mujoco_alone_car_steps_per_s_cpu": n * steps / statistics.median(bare),
+        "ratio_to_mujoco_alone_cpu": statistics.median(
+            c / m for (_, c), m in zip(ours, bare, strict=True)),
         "two_threads_wall_s": wall2, "two_threads_car_steps_per_s_wall": n * steps / wall2,
         "two_threads_cpu_s": statistics.median(c for _, c in two),
         "diverged": sum(o.diverged for o in outcomes),
@@ -210,8 +213,9 @@ def main() -> None:
           f"{args.repeats}): {b['car_steps_per_s_cpu'] / 1e6:.3f} M car-steps per CPU second, "
           f"{b['car_steps_per_s_wall'] / 1e6:.3f} M per wall second; native springs "
           f"{b['native_car_steps_per_s_cpu'] / 1e6:.3f} M per CPU second; ratio "
-          f"{b['ratio_to_native_cpu']:.2f}x; MuJoCo alone (no force: springs and dampers "
-          f"off too) {b['stripped_car_steps_per_s_cpu'] / 1e6:.3f} M per CPU second; two threads: "
+          f"{b['ratio_to_native_cpu']:.2f}x; MuJoCo alone (the batch's model, no callback) "
+          f"{b['mujoco_alone_car_steps_per_s_cpu'] / 1e6:.3f} M per CPU second (ours "
+          f"{b['ratio_to_mujoco_alone_cpu']:.2f}x that); two threads: "
           f"{b['two_threads_car_steps_per_s_wall'] / 1e6:.3f} M per wall second "
           f"({b['two_threads_wall_s']:.2f} s wall, "
           f"{b['two_threads_cpu_s']:.2f} s CPU)")  # fmt: skip
