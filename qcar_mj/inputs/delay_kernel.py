@@ -173,7 +173,9 @@ def delay_value(t: float, e: int, table: DelayTable, left: bool) -> float:
 # search, arrival's Newton iterations) call this one, not an inlined copy each: every
 # copy was compiled again (README, Speed: 3 s of a first run's compiling), and the call
 # costs nothing measurable there. The per-stage callers (the control callback, the
-# batch's ring) keep delay_value inlined: called there, runs were 5-13 % slower.
+# batch's ring) keep delay_value inlined: called there, runs were 5-13 % slower. Callers
+# pass ``left`` as np.bool_(...), not a literal: numba compiles a called function once
+# per literal value (False and True were two compiles of it).
 @numba.njit(cache=True)
 def delay_value_called(t: float, e: int, table: DelayTable, left: bool) -> float:
     """`delay_value`, behind a call (above)."""
@@ -217,12 +219,12 @@ def arrival(t_push: float, lo: float, hi: float, e: int, table: DelayTable) -> f
     if kind == DELAY_NONE:
         return t_push if lo < t_push <= hi else math.nan
     if kind == DELAY_CONSTANT or kind == DELAY_STEPS:  # h is constant on (lo, hi]
-        s = t_push + delay_value_called(0.5 * (lo + hi), e, table, False)
+        s = t_push + delay_value_called(0.5 * (lo + hi), e, table, np.bool_(False))
         return s if lo < s <= hi else math.nan
-    g_lo = lo - delay_value_called(lo, e, table, False) - t_push
+    g_lo = lo - delay_value_called(lo, e, table, np.bool_(False)) - t_push
     if g_lo >= 0.0:
         return math.nan
-    g_hi = hi - delay_value_called(hi, e, table, True) - t_push
+    g_hi = hi - delay_value_called(hi, e, table, np.bool_(True)) - t_push
     if g_hi < 0.0:
         return math.nan
     if g_hi == 0.0:
@@ -230,7 +232,7 @@ def arrival(t_push: float, lo: float, hi: float, e: int, table: DelayTable) -> f
     a, b = lo, hi  # g(a) < 0 <= g(b)
     s = lo + (hi - lo) * (-g_lo / (g_hi - g_lo))
     for _ in range(ARRIVAL_MAX_ITERATIONS):
-        g = s - delay_value_called(s, e, table, False) - t_push
+        g = s - delay_value_called(s, e, table, np.bool_(False)) - t_push
         if g == 0.0:
             return s
         if g < 0.0:

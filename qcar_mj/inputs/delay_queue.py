@@ -218,8 +218,8 @@ def applied_at(qs: QueueState, q: int, t: float, e: int, delays: DelayTable,
     """Applied force u(t - h(t)) (N) of queue ``q`` through delay row ``e``; its left
     limit in t (read time t - h(t⁻), left limit of u) unless ``right``."""
     if right:
-        return command_at(qs, q, t - delay_value_called(t, e, delays, False), True)
-    return command_at(qs, q, t - delay_value_called(t, e, delays, True), False)
+        return command_at(qs, q, t - delay_value_called(t, e, delays, np.bool_(False)), True)
+    return command_at(qs, q, t - delay_value_called(t, e, delays, np.bool_(True)), False)
 
 
 @numba.njit(cache=True, inline="always")
@@ -304,8 +304,8 @@ def jump_times(qs: QueueState, q: int, lo: float, hi: float, e: int, delays: Del
             bi += 1
         else:
             b = hi
-        r_a = a - delay_value_called(a, e, delays, False)
-        r_b = b - delay_value_called(b, e, delays, True)
+        r_a = a - delay_value_called(a, e, delays, np.bool_(False))
+        r_b = b - delay_value_called(b, e, delays, np.bool_(True))
         i0 = bisect_right(times, 0, n, r_a)
         if i0 == 0 and qs.pruned[q] and n:
             raise ValueError("delay queue: a read older than the retained history")

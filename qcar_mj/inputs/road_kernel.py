@@ -304,6 +304,12 @@ def evaluate_all(t_s: float, table: RoadTable, out: np.ndarray) -> None:
 @numba.njit(cache=True)
 def evaluate_times(times_s: np.ndarray, r: int, table: RoadTable,
                    z: np.ndarray, zd: np.ndarray) -> None:  # fmt: skip
-    """(z_r, ż_r) of row ``r`` at every time of ``times_s`` (n,) into ``z``, ``zd`` (n,)."""
+    """(z_r, ż_r) of row ``r`` at every time of ``times_s`` (n,) into ``z``, ``zd`` (n,).
+
+    Through `evaluate_all` (every row at each time; `Road.profile`'s tables have one),
+    not its own inlined `evaluate`: the drivers have compiled that already, and a first
+    run then does not compile the road kernel a third time (0.8 s)."""
+    out = np.empty((table.ints.shape[0], 2))
     for i in range(times_s.size):
-        z[i], zd[i] = evaluate(times_s[i], r, table)
+        evaluate_all(times_s[i], table, out)
+        z[i], zd[i] = out[r, 0], out[r, 1]

@@ -223,7 +223,7 @@ def run_periods(
             for c in range(n_c):
                 u_integral = 0.0
                 if law.kind == LAW_SMC:
-                    window = delay_value_called(t_k, law.estimate_rows[c], delays, False)
+                    window = delay_value_called(t_k, law.estimate_rows[c], delays, np.bool_(False))
                     u_integral = queue_integral(queues, c, t_k, window)
                 u[c] = corner_law(law.kind, c, law.corner[c], zs, zs_dot, zu, zu_dot, zr, q_dot,
                                   u_integral, 0.0, 0.0, law.gain, law.j_pinv,
@@ -265,7 +265,7 @@ def run_periods(
             row[col + 5 * n_c + c] = u[c]
             row[col + 6 * n_c + c] = u_lim[c]
             row[col + 7 * n_c + c] = actuator_force[act[c]]
-            row[col + 8 * n_c + c] = delay_value_called(t_k, c, delays, False)
+            row[col + 8 * n_c + c] = delay_value_called(t_k, c, delays, np.bool_(False))
             force = 0.0
             if disturbance_kind != 0:
                 force = disturbance_force_N(disturbance_kind, disturbance_params[0],
@@ -294,7 +294,7 @@ def run_periods(
         segment_start = t_k
         first = True
         if n_events:
-            sort_in_place(found, 0, n_events)
+            sort_in_place(found, np.int64(0), n_events)  # not a literal 0: one compile
             candidates = found[:n_events]
             last = t_k
             for event in candidates:
