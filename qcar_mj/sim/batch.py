@@ -749,26 +749,25 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
                                     (forces.alpha, forces.beta, forces.start))  # fmt: skip
     code = INTEGRATOR_CODES[integrator]
 
-    def periods(k_begin: int, k_end: int) -> int:
-        return _run_periods(
-            k_begin, k_end, n_periods, period, n_sub, code, model_obj._address,
-            data._address, time_view, data.qpos, data.qvel, data.qacc, layout, batch_law,
-            road_table, road_of, delays, values, cumulative, state, forces, metrics,
-            new_scratch(n_rep, n_corners, n_dofs, road_table.ints.shape[0],
-                        delays.ints.shape[0]),
-        )  # fmt: skip
-
+    arrays = (time_view, data.qpos, data.qvel, data.qacc, layout, batch_law, road_table,
+              road_of, delays, values, cumulative, state, forces, metrics)
+    n_roads, n_delays = road_table.ints.shape[0], delays.ints.shape[0]
     # The loop is compiled (or loaded) first, by a call that steps nothing, and the passive
     # callback after it. A cold cache's first batch then compiles its own kernels while a
     # single-run driver in a parallel process (reproduce's parent) compiles the callback
     # and the laws and roads they share, and each takes the other's from numba's cache
     # instead of compiling it twice at the same time.
-    periods(0, 0)
+    _run_periods(0, 0, n_periods, period, n_sub, code, model_obj._address, data._address,
+                 *arrays, new_scratch(n_rep, n_corners, n_dofs, n_roads, n_delays))
     with cabi.registered(data, passive=context):
         with callbacks.installed(data, passive=plant.passive_callback()):
             k = 0
             while k <= n_periods:
-                k = periods(k, min(k + PERIODS_PER_CALL, n_periods + 1))
+                k = _run_periods(
+                    k, min(k + PERIODS_PER_CALL, n_periods + 1), n_periods, period, n_sub,
+                    code, model_obj._address, data._address, *arrays,
+                    new_scratch(n_rep, n_corners, n_dofs, n_roads, n_delays),
+                )  # fmt: skip
     del context
 
     results = []
