@@ -1,9 +1,9 @@
 """The batch engine's model: one MjModel holding a replica of a vehicle file per run.
 
-`replica_model` builds it from the file's own MjSpec: each replica with its masses and
-coefficients applied as `qcar_mj.vehicle.model.load_vehicle` applies overrides, stripped
-of what the compiled callback computes itself (tendons, motors, drawing), attached in
-groups under a prefix, compiled, and read back and checked against the parameters given
+`replica_model` builds it from the file's own MjSpec: each replica stripped of what the
+compiled callback computes itself (tendons, motors, drawing), attached in groups under a
+prefix, with its masses and coefficients written as `qcar_mj.vehicle.model.load_vehicle`
+writes overrides, compiled, and read back and checked against the parameters given
 (`ReplicaIndex`: the replica's addresses and corner rows, `qcar_mj.vehicle.plant`'s one
 derivation of them). The stepping is `qcar_mj.sim.batch`'s.
 """
@@ -74,6 +74,15 @@ def _copy_options(target: mujoco.MjSpec, source: mujoco.MjSpec) -> None:
         setattr(target.option, name, getattr(source.option, name))
 
 
+def _group(source: mujoco.MjSpec, root: mujoco.MjSpec, n: int) -> mujoco.MjSpec:
+    """A spec of ``n`` copies of ``source`` attached under the prefixes ``r<k>_``."""
+    group = mujoco.MjSpec()
+    _copy_options(group, root)
+    for k in range(n):
+        group.attach(source.copy(), prefix=f"r{k}_", frame=group.worldbody.add_frame())
+    return group
+
+
 def _check_nothing_to_disable(model: mujoco.MjModel, path: Path) -> None:
     checks = {
         "native joint or tendon stiffness": bool(model.jnt_stiffness.any())
@@ -100,10 +109,11 @@ def replica_model(
 ) -> tuple[mujoco.MjModel, list[ReplicaIndex]]:
     """One MjModel with a replica of the vehicle file per parameter set.
 
-    Each replica is the file's MjSpec with its parameters applied as `load_vehicle`
-    applies overrides, stripped (`_strip`), attached with the prefix ``g<j>_r<k>_``.
-    After compiling, every replica's masses, inertias and coefficients are read back and
-    must equal the parameters given.
+    Each replica is the file's MjSpec, stripped (`_strip`), attached with the prefix
+    ``g<j>_r<k>_`` (a full group of `ATTACH_GROUP_SIZE` built once and copied), with its
+    parameters written as `load_vehicle` writes overrides (`apply_to_spec` under its
+    prefix). After compiling, every replica's masses, inertias and coefficients are read
+    back and must equal the parameters given.
 
     Raises
     ------
@@ -126,16 +136,23 @@ def replica_model(
     _copy_options(root, source)
     root.option.disableflags |= _DISABLED_STAGES
     prefixes = []
+    full_group = None  # a group of ATTACH_GROUP_SIZE replicas, copied for every full group
     for start in range(0, len(params), ATTACH_GROUP_SIZE):
-        group = mujoco.MjSpec()
-        _copy_options(group, root)
         j = start // ATTACH_GROUP_SIZE
-        for k, p in enumerate(params[start : start + ATTACH_GROUP_SIZE]):
-            child = source.copy()
-            apply_to_spec(child, path, p)
-            group.attach(child, prefix=f"r{k}_", frame=group.worldbody.add_frame())
-            prefixes.append(f"g{j}_r{k}_")
+        n = min(ATTACH_GROUP_SIZE, len(params) - start)
+        if n == ATTACH_GROUP_SIZE:
+            if full_group is None:
+                full_group = _group(source, root, n)
+            group = full_group.copy()
+        else:
+            group = _group(source, root, n)
         root.attach(group, prefix=f"g{j}_", frame=root.worldbody.add_frame())
+        prefixes.extend(f"g{j}_r{k}_" for k in range(n))
+    # each replica's parameters written into the assembled spec (the compiled model is
+    # the same, array for array, as with each child written before attaching; a copied
+    # group costs a tenth of attaching its replicas one by one)
+    for prefix, p in zip(prefixes, params, strict=True):
+        apply_to_spec(root, path, p, prefix)
     try:
         compiled_model = root.compile()
     except ValueError as exc:

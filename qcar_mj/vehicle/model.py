@@ -556,11 +556,14 @@ def _read_tyre(model: mujoco.MjModel, path: Path) -> str:
     return TYRE_UNILATERAL if value == 1.0 else TYRE_LINEAR
 
 
-def apply_to_spec(spec: mujoco.MjSpec, path: Path, params: VehicleParams) -> None:
-    """Write masses, inertias, coefficients and anti-roll stiffness into ``spec``."""
+def apply_to_spec(spec: mujoco.MjSpec, path: Path, params: VehicleParams,
+                  prefix: str = "") -> None:  # fmt: skip
+    """Write masses, inertias, coefficients and anti-roll stiffness into ``spec``: into
+    the vehicle whose element names start with ``prefix`` (a replica attached under it;
+    "" for the file's own spec)."""
 
     def element(kind: str, name: str):
-        found = getattr(spec, kind)(name)
+        found = getattr(spec, kind)(prefix + name)
         if found is None:
             raise InputError(f"{path}: no {kind} named '{name}' (see the corner convention)")
         return found
@@ -574,9 +577,9 @@ def apply_to_spec(spec: mujoco.MjSpec, path: Path, params: VehicleParams) -> Non
             element("numeric", f"{corner.name}_{key}").data = [getattr(corner, key)]
     for bar in params.anti_roll_bars:
         element("numeric", f"anti_roll_{bar.axle}_k").data = [bar.k_N_m_per_rad]
-    tyre = spec.numeric(TYRE_NUMERIC)
+    tyre = spec.numeric(prefix + TYRE_NUMERIC)
     flag = 1.0 if params.tyre == TYRE_UNILATERAL else 0.0
     if tyre is not None:
         tyre.data = [flag]
     elif flag:  # a linear tyre adds nothing: the bundled files stay as they are
-        spec.add_numeric(name=TYRE_NUMERIC, data=[flag])
+        spec.add_numeric(name=prefix + TYRE_NUMERIC, data=[flag])
