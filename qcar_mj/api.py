@@ -40,7 +40,14 @@ from qcar_mj.reference.frequency_cases import frequency_cases
 from qcar_mj.reference.validate import CaseResult, run_validation
 from qcar_mj.scenarios import Scenario, load_scenario
 from qcar_mj.studies.response import ResponseResult, frequency_response, ride
-from qcar_mj.studies.sweeps import SweepSpec, load_sweep, parse_sweep, plan_sweep, run_sweep
+from qcar_mj.studies.sweeps import (
+    SweepSpec,
+    load_sweep,
+    parse_sweep,
+    plan_sweep,
+    refuse_in_starting_worker,
+    run_sweep,
+)
 from qcar_mj.vehicle.description import VehicleDescription, load_description
 from qcar_mj.vehicle.model import Vehicle, build_vehicle
 from qcar_mj.vehicle.model import load_vehicle as load_model
@@ -259,6 +266,7 @@ def sweep(
     """
     import pandas as pd  # (pandas costs about 0.5 s to import: only when asked for)
 
+    refuse_in_starting_worker()  # before planning: an unguarded script's worker
     if isinstance(spec, SweepSpec):
         loaded = spec
     elif isinstance(spec, Mapping):

@@ -295,3 +295,35 @@ def test_random_axes_are_reproducible_and_within_their_bounds(tmp_path):
         bins = np.floor((values["latin-hypercube"] - 14_400.0) / (7_200.0 / 16)).astype(int)
         assert sorted(bins.tolist()) == list(range(16))
     assert not np.array_equal(values["independent"], values["sobol"])
+
+
+_SCRIPT = '''import qcar_mj as qm
+SWEEP = {"sweep": {"name": "tiny", "base": "paper-1", "controllers": ["lqr"]},
+         "set": {"sim.duration_s": 0.2},
+         "grid": [{"key": "vehicle.m_s", "values": [500.0, 600.0, 700.0]}]}
+GUARD
+    table = qm.sweep(SWEEP, OUT, workers=2, batch_size=1)
+    print("rows", len(table), "failed", table.attrs["sweep"]["failed"])
+'''
+
+
+@pytest.mark.parametrize("guarded", [False, True])
+def test_a_script_without_the_main_guard_is_told_so_at_once(tmp_path, guarded):
+    # multiprocessing imports the main script again in every worker: unguarded, each
+    # worker started the sweep again and died, and a 5000-run sweep ended after 490 s
+    # with every run failed. Now the workers refuse at once and the sweep stops, naming
+    # the guard; guarded, the same script runs.
+    text = _SCRIPT.replace("OUT", repr(str(tmp_path / "out")))
+    text = text.replace("GUARD\n", 'if __name__ == "__main__":\n' if guarded else "if True:\n")
+    script = tmp_path / "script.py"
+    script.write_text(text)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=120)  # fmt: skip
+    if guarded:
+        assert done.returncode == 0, done.stderr[-2000:]
+        assert "rows 3 failed 0" in done.stdout
+    else:
+        assert done.returncode != 0
+        last = done.stderr.strip().splitlines()[-1]
+        assert last.startswith("qcar_mj.studies.sweeps.executor.WorkersCannotStart")
+        assert 'if __name__ == "__main__":' in last and str(script) in last

@@ -30,6 +30,7 @@ import math
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 import urllib.parse
@@ -65,9 +66,11 @@ __all__ = [
     "BatchJob",
     "ExecutorLost",
     "SweepResult",
+    "WorkersCannotStart",
     "batch_jobs",
     "check_executor",
     "check_workers",
+    "refuse_in_starting_worker",
     "run_job",
     "run_sweep",
     "worker_context",
@@ -214,10 +217,13 @@ def _die_with(sweep_pid: int) -> None:  # pragma: no cover - runs in the workers
     threading.Thread(target=watch, name="qcar-mj-sweep-watch", daemon=True).start()
 
 
-def _worker_init(sweep_pid: int) -> None:  # pragma: no cover - runs in the workers
-    """Workers leave Ctrl-C to the parent, which stops them, and end with the sweep."""
+def _worker_init(sweep_pid: int, started) -> None:  # pragma: no cover - runs in the workers
+    """Workers leave Ctrl-C to the parent, which stops them, and end with the sweep; each
+    counts itself in ``started`` (a shared integer) once it is up."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with(sweep_pid)
+    with started.get_lock():
+        started.value += 1
 
 
 def run_job(job: BatchJob) -> list[dict[str, Any]]:
@@ -277,6 +283,41 @@ class ExecutorLost(RuntimeError):
     batches that finished are in the table; running the sweep again resumes."""
 
 
+class WorkersCannotStart(RuntimeError):
+    """The pool's worker processes die as they start, before any of them is up (each
+    pool rebuilt for it died the same way): nothing of the sweep ran."""
+
+
+#: How many pools may break before any batch has returned before the sweep stops.
+START_FAILURES = 2
+
+_MAIN_GUARD = (
+    "Python's multiprocessing imports the main script again in every worker process, "
+    "and this script calls the sweep when it is imported. Put the call under "
+    "`if __name__ == \"__main__\":` (see examples/small_sweep.py), or pass "
+    "executor=\"serial\" or \"thread\""
+)
+
+
+def refuse_in_starting_worker() -> None:
+    """Raise `WorkersCannotStart` if this process is a multiprocessing worker still
+    importing its parent's main script: a sweep started there would start workers of its
+    own, for ever. (Its traceback is what that worker prints as it dies.)"""
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise WorkersCannotStart(f"a sweep was started while a worker imported the main "
+                                 f"script: {_MAIN_GUARD}")  # fmt: skip
+
+
+def _start_failure_message(breaks: int) -> str:
+    main = sys.modules.get("__main__")
+    script = (getattr(main, "__spec__", None) is None
+              and getattr(main, "__file__", None) is not None)  # fmt: skip
+    why = (f"the main script is {main.__file__}, run as a file: {_MAIN_GUARD}" if script
+           else "see the workers' tracebacks above")  # fmt: skip
+    return (f"the sweep's worker processes died as they started, {breaks} pools in a row, "
+            f"before any batch ran; {why}")
+
+
 class _Pool:
     """A pool of workers behind one interface: submit, wait for the next result, stop."""
 
@@ -286,6 +327,7 @@ class _Pool:
         self.client = self.cluster = None
         self.executor: cf.Executor | None = None
         self.kind = "callable" if callable(spec) else str(spec)
+        self.started = None  # a process pool's count of workers that came up
         self._start()
 
     def _start(self) -> None:
@@ -294,9 +336,11 @@ class _Pool:
         if callable(spec):
             self.executor = spec()
         elif spec == "process":
+            context = worker_context()
+            self.started = context.Value("i", 0)
             self.executor = cf.ProcessPoolExecutor(
-                max_workers=self.workers, mp_context=worker_context(), initializer=_worker_init,
-                initargs=(os.getpid(),),
+                max_workers=self.workers, mp_context=context, initializer=_worker_init,
+                initargs=(os.getpid(), self.started),
             )  # fmt: skip
         elif spec == "thread":
             self.executor = cf.ThreadPoolExecutor(max_workers=self.workers)
@@ -335,6 +379,12 @@ class _Pool:
     def restartable(self) -> bool:
         """Whether `restart` can replace a broken pool (a process pool or a callable)."""
         return self.kind == "process" or callable(self.spec)
+
+    @property
+    def none_started(self) -> bool:
+        """Whether this process pool's workers all died before they were up (the main
+        script's guard missing); False for other pools."""
+        return self.started is not None and self.started.value == 0
 
     def restart(self) -> None:
         """A fresh pool after a worker died (a broken process pool takes all its futures)."""
@@ -533,6 +583,7 @@ def run_sweep(
     A Ctrl-C or SIGTERM stops the workers and keeps every row already written; the
     result then says ``interrupted`` (and the caller exits 130).
     """
+    refuse_in_starting_worker()
     started, cpu0 = time.perf_counter(), _cpu_s()
     out = Path(out_dir)
     executor = check_executor(executor)
@@ -574,6 +625,10 @@ def run_sweep(
                     if pool is None:
                         pool = running.enter_context(_started(executor, min(workers, len(jobs))))
                     _drive(plan, pool, jobs, rows, out, bar, worker_cpu)
+        except WorkersCannotStart:
+            if not (out / RESULTS_PARQUET).is_file():  # nothing ran: nothing left behind
+                _remove_empty(created)
+            raise
         except ExecutorLost as exc:
             done = sum(1 for r in rows.values() if not r.get("failed"))
             raise ExecutorLost(f"{exc}; the {done} finished runs are in "
@@ -678,6 +733,8 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
     suspects: list[BatchJob] = []
     pending: dict[Any, BatchJob] = {}
     running: dict[int, bool] = {}
+    returned = False  # a batch has come back from a worker
+    breaks_before_any = 0  # pools broken before that, with none of their workers up
 
     def submit(job: BatchJob) -> None:  # counted as an attempt unless refused
         attempts[job.number] += 1
@@ -725,6 +782,7 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
                     fail(job, f"{type(exc).__name__}: {exc}")
                     write_table(plan, list(rows.values()), out)
                 continue
+            returned = True
             for index, result in zip(job.indices, results, strict=True):
                 run = plan.runs[index]
                 rows[run.run_id] = result_row(plan, run, result)
@@ -734,6 +792,10 @@ def _drive(plan: SweepPlan, pool: _Pool, jobs: Sequence[BatchJob],
             write_table(plan, list(rows.values()), out)
         if not broken:
             continue
+        if not returned and pool.none_started:  # (a batch that kills its worker is not this)
+            breaks_before_any += 1
+            if breaks_before_any >= START_FAILURES:
+                raise WorkersCannotStart(_start_failure_message(breaks_before_any))
         lost = broken + list(pending.values())
         pending.clear()
         if pool.restartable:
