@@ -263,6 +263,13 @@ def sweep(
         The results table as a `pandas.DataFrame`, one row per run (metrics, verdict,
         status, the axes' values); ``.attrs["sweep"]`` holds the summary (runs, failed,
         paths, times).
+
+    Raises
+    ------
+    qcar_mj.studies.sweeps.WorkersCannotStart
+        the worker processes die as they start: from a script, call this under
+        ``if __name__ == "__main__":`` (every worker imports the main script again),
+        or use ``executor="serial"`` or ``"thread"``.
     """
     import pandas as pd  # (pandas costs about 0.5 s to import: only when asked for)
 
