@@ -198,13 +198,15 @@ def delay_rate(t: float, e: int, table: DelayTable) -> float:
 @numba.njit(cache=True)
 def delay_values(ts: np.ndarray, e: int, table: DelayTable, which: int) -> np.ndarray:
     """`delay_value` (``which`` 0: h(t); 1: h(t⁻)) or `delay_rate` (2) of row ``e`` at
-    each instant of ``ts`` (s), shape of ``ts``: the same kernels, one call for an array."""
+    each instant of ``ts`` (s), shape of ``ts``: the same kernels, one call for an array
+    (h through `delay_value_called`, which the drivers have compiled already)."""
     out = np.empty(ts.size)
+    left = np.bool_(which == 1)
     for i in range(ts.size):
         if which == 2:
             out[i] = delay_rate(ts[i], e, table)
         else:
-            out[i] = delay_value(ts[i], e, table, which == 1)
+            out[i] = delay_value_called(ts[i], e, table, left)
     return out
 
 
