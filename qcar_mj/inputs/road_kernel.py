@@ -64,6 +64,7 @@ __all__ = [
     "TabulatedRoad",
     "evaluate",
     "evaluate_all",
+    "evaluate_shared",
     "evaluate_times",
     "road_rows",
     "run_span_s",
@@ -301,15 +302,20 @@ def evaluate_all(t_s: float, table: RoadTable, out: np.ndarray) -> None:
         out[r, 1] = zd
 
 
+@numba.njit(cache=True, inline="always")
+def evaluate_shared(t_s: float, r: int, table: RoadTable, out: np.ndarray) -> tuple[float, float]:
+    """`evaluate` of row ``r`` through `evaluate_all` (every row into ``out`` (R, 2)), for
+    callers off the per-stage path: the drivers have compiled `evaluate_all` already, and
+    each inlined `evaluate` was the road kernel compiled once more (0.8 s of a first run)."""
+    evaluate_all(t_s, table, out)
+    return out[r, 0], out[r, 1]
+
+
 @numba.njit(cache=True)
 def evaluate_times(times_s: np.ndarray, r: int, table: RoadTable,
                    z: np.ndarray, zd: np.ndarray) -> None:  # fmt: skip
-    """(z_r, ż_r) of row ``r`` at every time of ``times_s`` (n,) into ``z``, ``zd`` (n,).
-
-    Through `evaluate_all` (every row at each time; `Road.profile`'s tables have one),
-    not its own inlined `evaluate`: the drivers have compiled that already, and a first
-    run then does not compile the road kernel a third time (0.8 s)."""
+    """(z_r, ż_r) of row ``r`` at every time of ``times_s`` (n,) into ``z``, ``zd`` (n,)
+    (`evaluate_shared`; `Road.profile`'s tables have one row)."""
     out = np.empty((table.ints.shape[0], 2))
     for i in range(times_s.size):
-        evaluate_all(times_s[i], table, out)
-        z[i], zd[i] = out[r, 0], out[r, 1]
+        z[i], zd[i] = evaluate_shared(times_s[i], r, table, out)

@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from qcar_mj import numba_cache  # noqa: F401  (numba's cache locator, before any @njit)
-from qcar_mj.inputs.road_kernel import RoadTable, evaluate_all
+from qcar_mj.inputs.road_kernel import RoadTable, evaluate_shared
 from qcar_mj.vehicle import cabi
 from qcar_mj.vehicle.laws import tyre_margin_N
 
@@ -188,12 +188,9 @@ def _event(j: int, t: float, qpos: np.ndarray, qvel: np.ndarray, kink_dofs: np.n
             total += kink_coefs[j, k] * qvel[kink_dofs[j, k]]
         return total
     i = j - n_kink
-    # the road through evaluate_all, which the drivers have compiled already: an inlined
-    # evaluate here was the road kernel compiled once more (0.8 s of a first run; only a
-    # unilateral tyre's events read the road, and the allocation is theirs alone)
+    # only a unilateral tyre's events read the road (the buffer is theirs alone)
     road = np.empty((roads.ints.shape[0], 2))
-    evaluate_all(t, roads, road)
-    z_r, z_r_dot = road[tyre_int[i, 2], 0], road[tyre_int[i, 2], 1]
+    z_r, z_r_dot = evaluate_shared(t, tyre_int[i, 2], roads, road)
     return tyre_margin_N(qpos[tyre_int[i, 0]], qvel[tyre_int[i, 1]], z_r, z_r_dot,
                          tyre_float[i, 0], tyre_float[i, 1], tyre_float[i, 2])
 
