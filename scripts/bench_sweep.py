@@ -13,11 +13,13 @@ floor, the Monte Carlo sweep's time, and the batch against the exact single-car 
    damping), no callback, a flat road, a bare ``mj_step`` loop: what MuJoCo alone costs
    for these cars. The ratio is measured in the same run. **MuJoCo alone**: the batch's
    own model (`qcar_mj.sim.replicas.replica_model` of the same runs: no tendons or motors;
-   springs, gravity and constraints off) stepped with no callback, so no force at all:
-   MuJoCo's RK4 pipeline for exactly the bodies and dofs the batch steps, the part of a
-   car-step that is not ours, beside which 1 M car-steps per CPU second (#17) is
-   measured. (The native-spring replicas keep their tendons and motors, which cost
-   MuJoCo about a third of a step: they are not this floor.)
+   springs, gravity and constraints off) stepped with no callback, so no force at all,
+   twice: by ``mj_step`` (MuJoCo's RK4 pipeline, every stage evaluated four times), and
+   as the batch steps it (`qcar_mj.sim.runge_kutta`: these replicas' position stage is
+   constant, computed once, and every evaluation skips it). The second is the part of
+   a car-step that is MuJoCo's, beside which our own share is measured; 1 M car-steps
+   per CPU second is #17's target. (The native-spring replicas keep their tendons and
+   motors, which cost MuJoCo about a third of a step: they are not this floor.)
 2. **Monte Carlo**: ``qcar-mj sweep monte-carlo`` (1000 samples x 5 controllers x 5 s)
    into a temporary folder, wall and CPU time (this process's children).
 3. **Agreement** (``--agreement``): every bundled scenario with every controller, run by
@@ -52,6 +54,13 @@ from qcar_mj.experiment import build_controller, run_scenario
 from qcar_mj.scenarios import bundled_scenarios, load_scenario
 from qcar_mj.sim.batch import BatchRun, run_batch
 from qcar_mj.sim.replicas import replica_model
+from qcar_mj.sim.runge_kutta import (
+    STAGE_POS,
+    new_work,
+    position_stage_is_constant,
+    rk4_step,
+    step_arrays,
+)
 from qcar_mj.vehicle.model import resolve_model_path
 
 MASS_RANGE_KG = (500.0, 700.0)
@@ -112,6 +121,24 @@ def _bare_steps(model: mujoco.MjModel, steps: int) -> tuple[float, float]:
     return time.perf_counter() - wall0, time.process_time() - cpu0
 
 
+def _bare_steps_skipping(model: mujoco.MjModel, steps: int) -> float:
+    """CPU s of ``steps`` steps of ``model`` as the batch steps a model of slide joints
+    (`qcar_mj.sim.runge_kutta`: the position stage once, then evaluations that skip it
+    and `rk4_step`), no callback, all cars moving."""
+    if not position_stage_is_constant(model):
+        raise RuntimeError("the bench's replicas should have a constant position stage")
+    data = mujoco.MjData(model)
+    data.qvel[:] = 0.1
+    work, arrays = new_work(model), step_arrays(data)
+    h = float(model.opt.timestep)
+    mujoco.mj_fwdPosition(model, data)
+    cpu0 = time.process_time()
+    for _ in range(steps):
+        mujoco.mj_forwardSkip(model, data, STAGE_POS, 0)
+        rk4_step(model._address, data._address, arrays, h, STAGE_POS, work)
+    return time.process_time() - cpu0
+
+
 def bench_batch(n: int, repeats: int) -> dict:
     scenario, runs = _runs(n)
     steps = scenario.settings.n_periods
@@ -119,13 +146,14 @@ def bench_batch(n: int, repeats: int) -> dict:
     native = _native_model(n)
     # MuJoCo's pipeline alone: the batch's own model, no callback, so no force (#17)
     stripped, _ = replica_model(scenario.model, [run.params for run in runs])
-    ours, floor, bare, two = [], [], [], []
+    ours, floor, bare, skipping, two = [], [], [], [], []
     for _ in range(repeats):
         wall0, cpu0 = time.perf_counter(), time.process_time()
         outcomes = run_batch(scenario.model, runs)
         ours.append((time.perf_counter() - wall0, time.process_time() - cpu0))
         floor.append(_bare_steps(native, steps))
         bare.append(_bare_steps(stripped, steps)[1])
+        skipping.append(_bare_steps_skipping(stripped, steps))
         wall0, cpu0 = time.perf_counter(), time.process_time()
         threaded = run_batch(scenario.model, runs, threads=2)
         two.append((time.perf_counter() - wall0, time.process_time() - cpu0))
@@ -142,6 +170,9 @@ def bench_batch(n: int, repeats: int) -> dict:
         "mujoco_alone_car_steps_per_s_cpu": n * steps / statistics.median(bare),
         "ratio_to_mujoco_alone_cpu": statistics.median(
             c / m for (_, c), m in zip(ours, bare, strict=True)),
+        "mujoco_alone_skipping_car_steps_per_s_cpu": n * steps / statistics.median(skipping),
+        "ratio_to_mujoco_alone_skipping_cpu": statistics.median(
+            c / m for (_, c), m in zip(ours, skipping, strict=True)),
         "two_threads_wall_s": wall2, "two_threads_car_steps_per_s_wall": n * steps / wall2,
         "two_threads_cpu_s": statistics.median(c for _, c in two),
         "diverged": sum(o.diverged for o in outcomes),
@@ -215,7 +246,9 @@ def main() -> None:
           f"{b['native_car_steps_per_s_cpu'] / 1e6:.3f} M per CPU second; ratio "
           f"{b['ratio_to_native_cpu']:.2f}x; MuJoCo alone (the batch's model, no callback) "
           f"{b['mujoco_alone_car_steps_per_s_cpu'] / 1e6:.3f} M per CPU second (ours "
-          f"{b['ratio_to_mujoco_alone_cpu']:.2f}x that); two threads: "
+          f"{b['ratio_to_mujoco_alone_cpu']:.2f}x that), stepped as the batch steps it "
+          f"(position stage once) {b['mujoco_alone_skipping_car_steps_per_s_cpu'] / 1e6:.3f} M "
+          f"(ours {b['ratio_to_mujoco_alone_skipping_cpu']:.2f}x that); two threads: "
           f"{b['two_threads_car_steps_per_s_wall'] / 1e6:.3f} M per wall second "
           f"({b['two_threads_wall_s']:.2f} s wall, "
           f"{b['two_threads_cpu_s']:.2f} s CPU)")  # fmt: skip

@@ -52,6 +52,14 @@ or a window's mean square (`qcar_mj.analysis.spectral_ride`) without a trajector
 memory that does not grow with the run. Without it nothing changes (`run_batch`'s numbers
 are the same bit for bit; a test compares them).
 
+MuJoCo's position stage. Replicas whose joints are all slide joints (the quarter car) keep
+what MuJoCo's position stage computes (motion axes, mass matrix and its factor) constant:
+it is computed once, and every evaluation after it skips the stage (RK4 by
+`qcar_mj.sim.runge_kutta.rk4_step`, MuJoCo's RK4 written out with that skip; Euler and
+implicit from the skipping evaluation). That halves MuJoCo's part of a car-step, and the
+results are the same bit for bit as with every stage evaluated (tests, for each
+integrator). Half and full cars (hinge joints) evaluate every stage, with MuJoCo's own RK4.
+
 Determinism. Every replica's arithmetic is its own (MuJoCo's per-body pipeline, the
 per-corner laws and queues, per-replica metrics): the result of a run does not depend on
 the other runs in its batch, on its place in it, or on the process that ran it (a test
@@ -108,6 +116,17 @@ from qcar_mj.inputs.tracks import CornerRoads
 from qcar_mj.sim.borrow import borrowed
 from qcar_mj.sim.periods import first_beyond, measure
 from qcar_mj.sim.replicas import replica_model
+from qcar_mj.sim.runge_kutta import (
+    STAGE_NONE,
+    STAGE_POS,
+    RungeKuttaWork,
+    StepArrays,
+    new_work,
+    no_work,
+    position_stage_is_constant,
+    rk4_step,
+    step_arrays,
+)
 from qcar_mj.sim.settings import InitialState, SimSettings
 from qcar_mj.sim.simulate import divergence_message
 from qcar_mj.sim.stepping import INTEGRATOR_CODES
@@ -312,8 +331,14 @@ def _run_periods(
     qacc: np.ndarray, layout: BatchLayout, law: BatchLaw, roads: RoadTable,
     road_index: np.ndarray, delays: DelayTable, values: np.ndarray, cumulative: np.ndarray,
     state: BatchState, forces: BatchForces, metrics: BatchMetrics, scratch: BatchScratch,
+    skip_stage: int, rk: RungeKuttaWork, step: StepArrays,
 ) -> int:  # fmt: skip
     """Step control periods k_begin .. k_end - 1 (module docstring); returns the next k.
+
+    ``skip_stage``: the stage MuJoCo's evaluations skip (`qcar_mj.sim.runge_kutta`:
+    ``STAGE_POS`` when the position stage is constant and done, then RK4 is
+    `rk4_step` with ``rk`` its work space and ``step`` the data's arrays; ``STAGE_NONE``
+    otherwise, RK4 MuJoCo's own).
 
     The queues are ring buffers (`qcar_mj.inputs.delay_ring`: ``values``, ``cumulative``
     (L, G)) and the metrics accumulate as the run goes (`qcar_mj.analysis.batch_metrics`),
@@ -326,10 +351,9 @@ def _run_periods(
     # increment and decrement per array: allocated here, the work space took about 9 %
     # of a car-step in such pairs).
     (time_view, qpos, qvel, qacc, layout, law, roads, road_index, delays, values, cumulative,
-     state, forces, metrics, scratch) = borrowed((time_view, qpos, qvel, qacc, layout, law,
-                                                  roads, road_index, delays, values,
-                                                  cumulative, state, forces, metrics,
-                                                  scratch))  # fmt: skip
+     state, forces, metrics, scratch, rk, step) = borrowed(
+        (time_view, qpos, qvel, qacc, layout, law, roads, road_index, delays, values,
+         cumulative, state, forces, metrics, scratch, rk, step))  # fmt: skip
     n_rep, n_dofs = layout.cq.shape
     n_corners = layout.lever.shape[0]
     n_g = layout.delay_row.shape[0]
@@ -440,7 +464,7 @@ def _run_periods(
                     i0_moment += value * piece_w0[e, m]
                     i1_moment += value * piece_w1[e, m]
                 alpha[g], beta[g] = linear_force(i0_moment, i1_moment, b - a)
-            cabi.mj_forward(mp, dp)
+            cabi.mj_forwardSkip(mp, dp, skip_stage, 0)  # (STAGE_NONE, 0): mj_forward
             if s == 0:
                 for i in range(corr_in.shape[0]):
                     corr_in[i] = 0.0
@@ -486,7 +510,9 @@ def _run_periods(
                     n_rows[r] = k + 1
                 if k == n_periods:
                     break
-            if integrator == 0:
+            if integrator == 0 and skip_stage == STAGE_POS:
+                rk4_step(m_ptr, d_ptr, step, h, skip_stage, rk)
+            elif integrator == 0:
                 cabi.mj_RungeKutta(mp, dp, 4)
             elif integrator == 1:
                 cabi.mj_Euler(mp, dp)
@@ -751,6 +777,13 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
 
     arrays = (time_view, data.qpos, data.qvel, data.qacc, layout, batch_law, road_table,
               road_of, delays, values, cumulative, state, forces, metrics)
+    # A model of slide joints only keeps its position stage's results (`qcar_mj.sim.
+    # runge_kutta`): computed once here, then every evaluation skips the stage.
+    skip_stage = STAGE_POS if position_stage_is_constant(model_obj) else STAGE_NONE
+    if skip_stage == STAGE_POS:
+        mujoco.mj_fwdPosition(model_obj, data)
+    rk = new_work(model_obj) if skip_stage == STAGE_POS else no_work()
+    step = step_arrays(data)
     n_roads, n_delays = road_table.ints.shape[0], delays.ints.shape[0]
     # The loop is compiled (or loaded) first, by a call that steps nothing, and the passive
     # callback after it. A cold cache's first batch then compiles its own kernels while a
@@ -758,7 +791,8 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
     # and the laws and roads they share, and each takes the other's from numba's cache
     # instead of compiling it twice at the same time.
     _run_periods(0, 0, n_periods, period, n_sub, code, model_obj._address, data._address,
-                 *arrays, new_scratch(n_rep, n_corners, n_dofs, n_roads, n_delays))
+                 *arrays, new_scratch(n_rep, n_corners, n_dofs, n_roads, n_delays), skip_stage,
+                 rk, step)  # fmt: skip
     with cabi.registered(data, passive=context):
         with callbacks.installed(data, passive=plant.passive_callback()):
             k = 0
@@ -766,7 +800,8 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
                 k = _run_periods(
                     k, min(k + PERIODS_PER_CALL, n_periods + 1), n_periods, period, n_sub,
                     code, model_obj._address, data._address, *arrays,
-                    new_scratch(n_rep, n_corners, n_dofs, n_roads, n_delays),
+                    new_scratch(n_rep, n_corners, n_dofs, n_roads, n_delays), skip_stage, rk,
+                    step,
                 )  # fmt: skip
     del context
 

@@ -5,8 +5,8 @@ drivers call MuJoCo's C functions directly. This module is everything that depen
 MuJoCo's binary layout, in one place:
 
 - `as_pointer`, `address_of`: integer addresses and ``void*`` in numba code;
-- MuJoCo's C functions (`mj_step`, `mj_forward`, `mj_RungeKutta`, `mj_Euler`,
-  `mj_implicit`, `mj_solveM`) as numba external functions, bound to the library the
+- MuJoCo's C functions (`mj_step`, `mj_forward`, `mj_forwardSkip`, `mj_RungeKutta`,
+  `mj_Euler`, `mj_implicit`, `mj_solveM`) as numba external functions, bound to the library the
   Python binding uses through symbols given to LLVM's linker (so numba's on-disk cache
   stays valid across processes);
 - the word offsets of the ``mjData`` fields the callbacks read (`FIELDS`) and of
@@ -81,6 +81,7 @@ __all__ = [
     "mj_Euler",
     "mj_RungeKutta",
     "mj_forward",
+    "mj_forwardSkip",
     "mj_implicit",
     "mj_solveM",
     "mj_step",
@@ -182,6 +183,7 @@ _lib = _libmujoco()
 _MJ_FUNCTIONS = {
     "mj_step": types.void(types.voidptr, types.voidptr),
     "mj_forward": types.void(types.voidptr, types.voidptr),
+    "mj_forwardSkip": types.void(types.voidptr, types.voidptr, types.intc, types.intc),
     "mj_RungeKutta": types.void(types.voidptr, types.voidptr, types.intc),
     "mj_Euler": types.void(types.voidptr, types.voidptr),
     "mj_implicit": types.void(types.voidptr, types.voidptr),
@@ -193,6 +195,7 @@ for _name in _MJ_FUNCTIONS:
 #: MuJoCo's C functions, callable from numba code (linker symbols: cacheable).
 mj_step = types.ExternalFunction("qcar_mj_mj_step", _MJ_FUNCTIONS["mj_step"])
 mj_forward = types.ExternalFunction("qcar_mj_mj_forward", _MJ_FUNCTIONS["mj_forward"])
+mj_forwardSkip = types.ExternalFunction("qcar_mj_mj_forwardSkip", _MJ_FUNCTIONS["mj_forwardSkip"])
 mj_RungeKutta = types.ExternalFunction("qcar_mj_mj_RungeKutta", _MJ_FUNCTIONS["mj_RungeKutta"])
 mj_Euler = types.ExternalFunction("qcar_mj_mj_Euler", _MJ_FUNCTIONS["mj_Euler"])
 mj_implicit = types.ExternalFunction("qcar_mj_mj_implicit", _MJ_FUNCTIONS["mj_implicit"])
