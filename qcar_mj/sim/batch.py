@@ -327,18 +327,18 @@ def _park(r: int, layout: BatchLayout, qpos: np.ndarray, qvel: np.ndarray,
 @numba.njit(cache=True, nogil=True)
 def _run_periods(
     k_begin: int, k_end: int, n_periods: int, period: float, n_sub: int, integrator: int,
-    m_ptr: int, d_ptr: int, time_view: np.ndarray, qpos: np.ndarray, qvel: np.ndarray,
-    qacc: np.ndarray, layout: BatchLayout, law: BatchLaw, roads: RoadTable,
+    m_ptr: int, d_ptr: int, step: StepArrays, layout: BatchLayout, law: BatchLaw,
+    roads: RoadTable,
     road_index: np.ndarray, delays: DelayTable, values: np.ndarray, cumulative: np.ndarray,
     state: BatchState, forces: BatchForces, metrics: BatchMetrics, scratch: BatchScratch,
-    skip_stage: int, rk: RungeKuttaWork, step: StepArrays,
+    skip_stage: int, rk: RungeKuttaWork,
 ) -> int:  # fmt: skip
     """Step control periods k_begin .. k_end - 1 (module docstring); returns the next k.
 
     ``skip_stage``: the stage MuJoCo's evaluations skip (`qcar_mj.sim.runge_kutta`:
     ``STAGE_POS`` when the position stage is constant and done, then RK4 is
-    `rk4_step` with ``rk`` its work space and ``step`` the data's arrays; ``STAGE_NONE``
-    otherwise, RK4 MuJoCo's own).
+    `rk4_step` with ``rk`` its work space; ``STAGE_NONE`` otherwise, RK4 MuJoCo's own).
+    ``step``: the data's time, qpos, qvel, qacc (and warm start) arrays.
 
     The queues are ring buffers (`qcar_mj.inputs.delay_ring`: ``values``, ``cumulative``
     (L, G)) and the metrics accumulate as the run goes (`qcar_mj.analysis.batch_metrics`),
@@ -350,10 +350,10 @@ def _run_periods(
     # each array the kernel allocated and hands to a function, otherwise costs an atomic
     # increment and decrement per array: allocated here, the work space took about 9 %
     # of a car-step in such pairs).
-    (time_view, qpos, qvel, qacc, layout, law, roads, road_index, delays, values, cumulative,
-     state, forces, metrics, scratch, rk, step) = borrowed(
-        (time_view, qpos, qvel, qacc, layout, law, roads, road_index, delays, values,
-         cumulative, state, forces, metrics, scratch, rk, step))  # fmt: skip
+    (step, layout, law, roads, road_index, delays, values, cumulative, state, forces, metrics,
+     scratch, rk) = borrowed((step, layout, law, roads, road_index, delays, values, cumulative,
+                              state, forces, metrics, scratch, rk))  # fmt: skip
+    time_view, qpos, qvel, qacc = step.time, step.qpos, step.qvel, step.qacc
     n_rep, n_dofs = layout.cq.shape
     n_corners = layout.lever.shape[0]
     n_g = layout.delay_row.shape[0]
@@ -747,7 +747,6 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
         q0, q0_dot, zu0, zu0_dot = run.initial_state.arrays(n_dofs, n_corners)
         data.qpos[cq[r]], data.qvel[cv[r]] = q0, q0_dot
         data.qpos[wq[r]], data.qvel[wv[r]] = zu0, zu0_dot
-    time_view = cabi.time_view(data)
     n_metric_dofs = 0 if (n_corners == 1 and n_dofs == 1) else n_dofs
     acc = MetricLayout(n_corners, n_metric_dofs).new_rows(
         n_rep, [run.metrics_window_s for run in runs])  # fmt: skip
@@ -775,15 +774,14 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
                                     (forces.alpha, forces.beta, forces.start))  # fmt: skip
     code = INTEGRATOR_CODES[integrator]
 
-    arrays = (time_view, data.qpos, data.qvel, data.qacc, layout, batch_law, road_table,
-              road_of, delays, values, cumulative, state, forces, metrics)
+    arrays = (step_arrays(data), layout, batch_law, road_table, road_of, delays, values,
+              cumulative, state, forces, metrics)
     # A model of slide joints only keeps its position stage's results (`qcar_mj.sim.
     # runge_kutta`): computed once here, then every evaluation skips the stage.
     skip_stage = STAGE_POS if position_stage_is_constant(model_obj) else STAGE_NONE
     if skip_stage == STAGE_POS:
         mujoco.mj_fwdPosition(model_obj, data)
     rk = new_work(model_obj) if skip_stage == STAGE_POS else no_work()
-    step = step_arrays(data)
     n_roads, n_delays = road_table.ints.shape[0], delays.ints.shape[0]
     # The loop is compiled (or loaded) first, by a call that steps nothing, and the passive
     # callback after it. A cold cache's first batch then compiles its own kernels while a
@@ -792,7 +790,7 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
     # instead of compiling it twice at the same time.
     _run_periods(0, 0, n_periods, period, n_sub, code, model_obj._address, data._address,
                  *arrays, new_scratch(n_rep, n_corners, n_dofs, n_roads, n_delays), skip_stage,
-                 rk, step)  # fmt: skip
+                 rk)  # fmt: skip
     with cabi.registered(data, passive=context):
         with callbacks.installed(data, passive=plant.passive_callback()):
             k = 0
@@ -801,7 +799,6 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
                     k, min(k + PERIODS_PER_CALL, n_periods + 1), n_periods, period, n_sub,
                     code, model_obj._address, data._address, *arrays,
                     new_scratch(n_rep, n_corners, n_dofs, n_roads, n_delays), skip_stage, rk,
-                    step,
                 )  # fmt: skip
     del context
 

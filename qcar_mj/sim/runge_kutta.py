@@ -87,12 +87,12 @@ def step_arrays(data: mujoco.MjData) -> StepArrays:
 
 
 class RungeKuttaWork(NamedTuple):
-    """`rk4_step`'s work space: the stage states X (4, nq + nv), the stage accelerations
-    F (4, nv), the increment dX (2 nv) and the tableau (A (9,) then B (4,))."""
+    """`rk4_step`'s work space: the stage positions Q (4, n) and velocities V (4, n), the
+    stage accelerations F (4, n), and the tableau (A (9,) then B (4,)); n = nq = nv."""
 
-    x: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
     f: np.ndarray
-    dx: np.ndarray
     tableau: np.ndarray
 
 
@@ -102,8 +102,9 @@ def new_work(model: mujoco.MjModel) -> RungeKuttaWork:
     Raises
     ------
     ValueError
-        a model with activations or with joints that are not scalar (nq != nv): the
-        step integrates positions as ``q += h q̇`` (slide and hinge joints).
+        a model with activations or with joints that are not scalar: the step integrates
+        positions as ``q += h q̇`` coordinate by coordinate (slide and hinge joints, whose
+        qpos and dof addresses are the same, nq = nv).
     """
     if model.na != 0 or model.nq != model.nv or not np.all(
         (model.jnt_type == mujoco.mjtJoint.mjJNT_SLIDE)
@@ -111,14 +112,15 @@ def new_work(model: mujoco.MjModel) -> RungeKuttaWork:
     ):
         raise ValueError("rk4_step: only models of slide and hinge joints without "
                          "activations")  # fmt: skip
-    n_q, n_v = model.nq, model.nv
-    return RungeKuttaWork(np.zeros((4, n_q + n_v)), np.zeros((4, n_v)), np.zeros(2 * n_v),
+    n = model.nv
+    return RungeKuttaWork(np.zeros((4, n)), np.zeros((4, n)), np.zeros((4, n)),
                           np.concatenate([_A, _B]))  # fmt: skip
 
 
 def no_work() -> RungeKuttaWork:
     """An empty `RungeKuttaWork`, for a caller that steps with MuJoCo's own RK4."""
-    return RungeKuttaWork(np.zeros((4, 0)), np.zeros((4, 0)), np.zeros(0), np.concatenate([_A, _B]))
+    empty = np.zeros((4, 0))
+    return RungeKuttaWork(empty, empty, empty, np.concatenate([_A, _B]))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -131,61 +133,46 @@ def rk4_step(m_addr: int, d_addr: int, arrays: StepArrays, h: float, skip_stage:
     ``m_addr``, ``d_addr``: the model's and data's addresses; ``arrays`` the data's
     (`step_arrays`); ``h`` the model's timestep (s); the work space of `new_work` (slide
     and hinge joints only). As MuJoCo 4.0 leaves them: ``qacc`` the step's weighted
-    acceleration, ``qacc_warmstart`` the last stage's.
+    acceleration, ``qacc_warmstart`` the last stage's. Each coordinate's sums are
+    MuJoCo's, term by term in its order (``mju_addToScl`` over the stages j, from 0).
     """
     time_view, qpos, qvel, qacc, qacc_warmstart = arrays
-    x, f, dx, tableau = work
+    q, v, f, tableau = work
     m_ptr = cabi.as_pointer(m_addr)
     d_ptr = cabi.as_pointer(d_addr)
-    n_q = qpos.shape[0]
-    n_v = qvel.shape[0]
+    n = qvel.shape[0]
     t0 = time_view[0]
-    for i in range(n_q):
-        x[0, i] = qpos[i]
-    for i in range(n_v):
-        x[0, n_q + i] = qvel[i]
-        f[0, i] = qacc[i]
+    for k in range(n):
+        q[0, k] = qpos[k]
+        v[0, k] = qvel[k]
+        f[0, k] = qacc[k]
     for i in range(1, 4):
-        # C(i) = sum_j A(i, j), in MuJoCo's order
-        c = 0.0
+        c = 0.0  # C(i) = sum_j A(i, j)
         for j in range(i):
             c += tableau[(i - 1) * 3 + j]
-        for v in range(2 * n_v):
-            dx[v] = 0.0
-        for j in range(i):
-            a = tableau[(i - 1) * 3 + j]
-            for v in range(n_v):
-                dx[v] += x[j, n_q + v] * a
-            for v in range(n_v):
-                dx[n_v + v] += f[j, v] * a
-        for p in range(n_q):  # mj_integratePos of scalar joints: q += h q_dot
-            x[i, p] = x[0, p] + h * dx[p]
-        for v in range(n_v):
-            x[i, n_q + v] = x[0, n_q + v] + dx[n_v + v] * h
-        for p in range(n_q):
-            qpos[p] = x[i, p]
-        for v in range(n_v):
-            qvel[v] = x[i, n_q + v]
+        for k in range(n):
+            dq = 0.0
+            dv = 0.0
+            for j in range(i):
+                a = tableau[(i - 1) * 3 + j]
+                dq += v[j, k] * a
+                dv += f[j, k] * a
+            q[i, k] = qpos[k] = q[0, k] + h * dq  # mj_integratePos: q += h q_dot
+            v[i, k] = qvel[k] = v[0, k] + dv * h
         time_view[0] = t0 + c * h
         cabi.mj_forwardSkip(m_ptr, d_ptr, skip_stage, 1)
-        for v in range(n_v):
-            f[i, v] = qacc[v]
-    for v in range(2 * n_v):
-        dx[v] = 0.0
-    for j in range(4):
-        b = tableau[9 + j]
-        for v in range(n_v):
-            dx[v] += x[j, n_q + v] * b
-        for v in range(n_v):
-            dx[n_v + v] += f[j, v] * b
-    # mj_advance from the initial state: q_dot += h * acceleration, q += h * velocity
-    for p in range(n_q):
-        qpos[p] = x[0, p]
-    for v in range(n_v):
-        qvel[v] = x[0, n_q + v] + dx[n_v + v] * h
-    for p in range(n_q):
-        qpos[p] = qpos[p] + h * dx[p]
+        for k in range(n):
+            f[i, k] = qacc[k]
+    # mj_advance from the initial state with the weighted increments
+    for k in range(n):
+        dq = 0.0
+        dv = 0.0
+        for j in range(4):
+            b = tableau[9 + j]
+            dq += v[j, k] * b
+            dv += f[j, k] * b
+        qvel[k] = v[0, k] + dv * h
+        qpos[k] = q[0, k] + h * dq
+        qacc_warmstart[k] = qacc[k]
+        qacc[k] = dv
     time_view[0] = t0 + h
-    for v in range(n_v):
-        qacc_warmstart[v] = qacc[v]
-        qacc[v] = dx[n_v + v]
