@@ -95,7 +95,7 @@ from qcar_mj.analysis.result import RunResult, max_travel_m
 from qcar_mj.analysis.verdict import judge
 from qcar_mj.controllers.base import Controller
 from qcar_mj.controllers.entry import ControllerEntry
-from qcar_mj.controllers.laws import LAW_SMC, N_SMC_INTERNALS, corner_law
+from qcar_mj.controllers.laws import LAW_SMC, N_SMC_INTERNALS, LawParams, corner_law
 from qcar_mj.controllers.registry import entries, law_of
 from qcar_mj.errors import InputError
 from qcar_mj.inputs.delay import DelayProfile
@@ -680,15 +680,24 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
     delay_keys: dict[str, int] = {}
     profiles: list[DelayProfile] = []
 
+    # Runs of a sweep share their controller, road and delay objects: each distinct one
+    # has its law built and its key written once (by identity: the runs hold them).
+    keys: dict[int, str] = {}
+
+    def key_of(obj: Road | DelayProfile) -> str:
+        if id(obj) not in keys:
+            keys[id(obj)] = _key(obj)
+        return keys[id(obj)]
+
     def road_row(road: Road) -> int:
-        key = _key(road)
+        key = key_of(road)
         if key not in road_keys:
             road_keys[key] = len(roads)
             roads.append(road)
         return road_keys[key]
 
     def delay_row(profile: DelayProfile) -> int:
-        key = _key(profile)
+        key = key_of(profile)
         if key not in delay_keys:
             delay_keys[key] = len(profiles)
             profiles.append(profile)
@@ -706,6 +715,7 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
     wv = np.zeros((n_rep, n_corners), dtype=np.int64)
     bounds = np.zeros((n_rep, 4))
     laws = []
+    laws_by_controller: dict[int, LawParams | None] = {}
     tyre = np.zeros((n_rep, n_corners, 4))  # W (N), k_f, b_f, unilateral: `tyre_rows`
     for r, (run, rep) in enumerate(zip(runs, index, strict=True)):
         if run.roads.corners != base_params.corner_names:
@@ -714,7 +724,9 @@ def _run_batch(model: str | Path, runs: Sequence[BatchRun], windows: np.ndarray 
         s = run.settings
         bounds[r] = (s.max_displacement_m, s.max_velocity_m_per_s, s.max_force_N,
                      math.nan if s.force_limit_N is None else s.force_limit_N)  # fmt: skip
-        law = law_of(run.controller, n_corners, n_dofs)
+        if id(run.controller) not in laws_by_controller:
+            laws_by_controller[id(run.controller)] = law_of(run.controller, n_corners, n_dofs)
+        law = laws_by_controller[id(run.controller)]
         laws.append(law)
         estimates = law.estimates or run.delays
         tyre[r] = tyre_rows(run.params)

@@ -146,13 +146,14 @@ def replica_model(
             group = full_group.copy()
         else:
             group = _group(source, root, n)
+        # each replica's parameters written into its group's copy before the group is
+        # attached (the compiled model is the same, array for array, as with each child
+        # written before attaching; looking the elements up by name in a group of 32 is
+        # what keeps it cheap: in the assembled spec a lookup scans every replica's)
+        for k, p in enumerate(params[start : start + n]):
+            apply_to_spec(group, path, p, f"r{k}_")
         root.attach(group, prefix=f"g{j}_", frame=root.worldbody.add_frame())
         prefixes.extend(f"g{j}_r{k}_" for k in range(n))
-    # each replica's parameters written into the assembled spec (the compiled model is
-    # the same, array for array, as with each child written before attaching; a copied
-    # group costs a tenth of attaching its replicas one by one)
-    for prefix, p in zip(prefixes, params, strict=True):
-        apply_to_spec(root, path, p, prefix)
     try:
         compiled_model = root.compile()
     except ValueError as exc:
