@@ -14,13 +14,15 @@ valid for every later state, and `rk4_step` evaluates the stages with
 callback included), actuation and acceleration, about half of a stage's cost
 (`scripts/bench_sweep.py`).
 
-`rk4_step` is MuJoCo's `mj_RungeKutta` for N = 4 written out, operation for operation
-(its Butcher tableau, the sums in its order, ``mj_integratePos`` for scalar joints and
-``mj_advance``'s final update), so that with ``skip_stage = mjSTAGE_NONE`` it gives
-MuJoCo's numbers bit for bit, and with ``mjSTAGE_POS`` on a model that
-`position_stage_is_constant` accepts it gives them too (both tested, on the bundled
-vehicles; the test also shows a hinge-jointed model changes when the stage is skipped,
-which is why the check exists).
+`rk4_step` is MuJoCo 4.0's `mj_RungeKutta` for N = 4 written out, operation for
+operation (its Butcher tableau, the sums in its order, ``mj_integratePos`` for scalar
+joints and ``mj_advance``'s final update, ``qacc`` and ``qacc_warmstart`` left as it
+leaves them), so that with ``skip_stage = mjSTAGE_NONE`` it gives MuJoCo's numbers bit
+for bit, and with ``mjSTAGE_POS`` on a model that `position_stage_is_constant` accepts
+it gives them too. `tests/test_runge_kutta.py` compares every array of mjData after each
+of 400 steps with MuJoCo's own (a MuJoCo release that changes its RK4 fails it), shows
+that a hinge-jointed model changes when the stage is skipped (which is why the check
+exists), and runs the batch both ways.
 """
 
 from __future__ import annotations
